@@ -1,0 +1,5 @@
+import sys
+
+from hamrgen.cli import main
+
+sys.exit(main())

@@ -1,0 +1,1 @@
+"""The plant model: one symbolic CasADi expression and what derives from it."""

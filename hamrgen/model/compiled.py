@@ -1,0 +1,138 @@
+"""The plant tick compiled to native code, batched over transmissions.
+
+CasADi generates C for the tick function of ``transmission.tick_function``; we append a
+loop that steps ``n`` independent transmissions (each with its own parameter vector) in one
+call, compile it once with the host C compiler and cache the shared library under
+``$HAMRGEN_CACHE`` (default ``~/.cache/hamrgen``), keyed by a hash of the source and flags.
+
+Floating-point contraction is disabled (``-ffp-contract=off``) so that results do not
+depend on whether the compiler fuses multiply-adds: the same seed gives the same numbers.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from functools import lru_cache
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from hamrgen.errors import UserError
+from hamrgen.model.params import N_PARAMS, N_STATES
+from hamrgen.model.transmission import outputs_function, tick_function
+
+CFLAGS: tuple[str, ...] = ("-O2", "-ffp-contract=off", "-fPIC", "-shared", "-std=c99")
+
+def _batch_loop(fn: ca.Function) -> str:
+    """C loop that evaluates ``fn`` on ``n`` rows of every (dense, vector) argument."""
+    ins = [fn.size1_in(i) * fn.size2_in(i) for i in range(fn.n_in())]
+    outs = [fn.size1_out(i) * fn.size2_out(i) for i in range(fn.n_out())]
+    name = fn.name()
+    params = ", ".join([f"const casadi_real* a{i}" for i in range(len(ins))]
+                       + [f"casadi_real* r{j}" for j in range(len(outs))])
+    sets = "".join(f"    arg[{i}] = a{i} + {s} * i;\n" for i, s in enumerate(ins))
+    sets += "".join(f"    res[{j}] = r{j} + {s} * i;\n" for j, s in enumerate(outs))
+    return f"""
+/* Added by hamrgen.model.compiled: evaluate {name} on n rows (row-major arrays),
+   each row an independent transmission. Returns 0 on success. Not reentrant. */
+static casadi_real {name}_bw[{max(fn.sz_w(), 1)}];
+static casadi_int {name}_biw[{fn.sz_iw() + 1}];
+int {name}_batch(int n, {params}) {{
+  int i;
+  const casadi_real* arg[{max(len(ins), 1)}];
+  casadi_real* res[{max(len(outs), 1)}];
+  for (i = 0; i < n; ++i) {{
+{sets}    if ({name}(arg, res, {name}_biw, {name}_bw, 0)) return 1;
+  }}
+  return 0;
+}}
+"""
+
+
+def cache_dir() -> Path:
+    root = os.environ.get("HAMRGEN_CACHE") or Path.home() / ".cache" / "hamrgen"
+    return Path(root)
+
+
+def _source(fns: list[ca.Function]) -> str:
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator("hamr_plant.c", {"with_header": False})
+        for fn in fns:
+            cg.add(fn)
+        cg.generate(tmp + os.sep)
+        text = Path(tmp, "hamr_plant.c").read_text()
+    return text + "".join(_batch_loop(fn) for fn in fns)
+
+
+def _compile(src: str, out: Path) -> None:
+    cc = os.environ.get("CC", "cc")
+    if shutil.which(cc) is None:
+        raise UserError(f"no C compiler '{cc}' on PATH: the plant simulation compiles its "
+                        "model once; install gcc (apt-get install gcc) or set CC")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
+        c_file = Path(tmp, "plant.c")
+        c_file.write_text(src)
+        so_tmp = Path(tmp, out.name)
+        proc = subprocess.run([cc, *CFLAGS, "-o", str(so_tmp), str(c_file)],
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"compiling the plant failed:\n{proc.stderr[-4000:]}")
+        os.replace(so_tmp, out)  # atomic: concurrent processes never see a partial file
+
+
+class CompiledPlant:
+    """Native batched plant functions for one (period, substeps).
+
+    ``step(x, v_cmd, p)`` advances each row of ``x`` (n, N_STATES) by one tick;
+    ``outputs(x, p)`` returns the ground-truth outputs (n, n_outputs), columns as in
+    ``transmission.OUTPUT_LAYOUT``.
+    """
+
+    def __init__(self, period_s: float, substeps: int):
+        tick = tick_function(period_s, substeps)
+        flat = outputs_function()
+        src = _source([tick, flat])
+        key = hashlib.sha256((src + " ".join(CFLAGS)).encode()).hexdigest()[:16]
+        so = cache_dir() / f"hamr_plant_{key}.so"
+        if not so.exists():
+            _compile(src, so)
+        self._lib = ctypes.CDLL(str(so))
+        dbl = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
+        self._tick = self._lib.hamr_plant_tick_batch
+        self._tick.argtypes = [ctypes.c_int, dbl, dbl, dbl, dbl]
+        self._tick.restype = ctypes.c_int
+        self._outs = self._lib.hamr_plant_outputs_batch
+        self._outs.argtypes = [ctypes.c_int, dbl, dbl, dbl]
+        self._outs.restype = ctypes.c_int
+        self.n_outputs = flat.size1_out(0)
+        self.period_s = period_s
+        self.substeps = substeps
+
+    def step(self, x: np.ndarray, v_cmd: np.ndarray, p: np.ndarray,
+             out: np.ndarray | None = None) -> np.ndarray:
+        """Advance every row of ``x`` by one tick with ``v_cmd`` held; returns ``x_next``."""
+        if out is None:
+            out = np.empty_like(x)
+        if self._tick(x.shape[0], x, v_cmd, p, out) != 0:
+            raise RuntimeError("plant tick evaluation failed")
+        return out
+
+    def outputs(self, x: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """Ground-truth outputs of every row of ``x``, shape (n, n_outputs)."""
+        out = np.empty((x.shape[0], self.n_outputs))
+        if self._outs(x.shape[0], x, p, out) != 0:
+            raise RuntimeError("plant output evaluation failed")
+        return out
+
+
+@lru_cache(maxsize=8)
+def compiled_plant(period_s: float, substeps: int) -> CompiledPlant:
+    """Shared :class:`CompiledPlant` per (period, substeps) in this process."""
+    return CompiledPlant(period_s, substeps)

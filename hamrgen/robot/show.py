@@ -1,0 +1,71 @@
+"""Render a validated robot description as TOML, with derived quantities as comments."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from hamrgen.robot.load import Robot
+
+
+def _value(v: Any) -> str:
+    if isinstance(v, str):
+        return json.dumps(v)  # a JSON string literal is a valid TOML basic string
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__} as TOML")
+
+
+def to_toml(data: dict[str, Any], comments: dict[str, list[str]] | None = None) -> str:
+    """TOML text of a nested dict of scalars, lists and tables; ``comments`` maps a table's
+    dotted name to comment lines written under its header."""
+    comments = comments or {}
+    lines: list[str] = []
+
+    def emit(table: dict[str, Any], prefix: str) -> None:
+        scalars = {k: v for k, v in table.items() if not isinstance(v, dict)}
+        tables = {k: v for k, v in table.items() if isinstance(v, dict)}
+        if prefix and (scalars or prefix in comments):
+            lines.append(f"\n[{prefix}]")
+            lines.extend(f"# {c}" for c in comments.get(prefix, []))
+        for k, v in scalars.items():
+            lines.append(f"{k} = {_value(v)}")
+        for k, v in tables.items():
+            emit(v, f"{prefix}.{k}" if prefix else k)
+
+    emit(data, "")
+    return "\n".join(lines).lstrip("\n") + "\n"
+
+
+def derived_comments(robot: Robot) -> dict[str, list[str]]:
+    """Per-leg quantities that follow from the description (for reading, not for input)."""
+    from hamrgen.model.from_robot import transmission_params
+    from hamrgen.model.linearize import resonances
+
+    out: dict[str, list[str]] = {}
+    vb = robot.data["drive"]["bias_V"]
+    for leg in robot.legs:
+        modes = resonances(transmission_params(robot, leg))
+        text = ", ".join(f"{m.freq_Hz:.1f} Hz (zeta {m.damping:.3f})" for m in modes)
+        out[f"legs.{leg}"] = [f"derived: linearised in-air modes at u_0: {text}"]
+        for act in ("swing", "lift"):
+            a = robot.data["legs"][leg][act]
+            c0, df = a["force_per_volt_N_per_V"], a["free_deflection_m"]
+            out[f"legs.{leg}.{act}"] = [
+                f"derived: alpha = 1/(2 c0) = {1 / (2 * c0):.1f} (m/s)/A; electrical stiffening "
+                f"c0 V_b/(3 d_f) = {c0 * vb / (3 * df):.0f} N/m; R_s C = "
+                f"{a['shunt_ohm'] * a['capacitance_F'] * 1e3:.2f} ms"]
+    return out
+
+
+def render(robot: Robot) -> str:
+    """The resolved description as loadable TOML, headed by its source."""
+    head = (f"# robot '{robot.name}' resolved from {robot.source}\n"
+            "# (values validated and in SI units; lines starting 'derived:' are computed)\n\n")
+    return head + to_toml(robot.data, derived_comments(robot))

@@ -1,0 +1,53 @@
+"""Open-loop experiments on transmissions (voltage level), used by checks and reports."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hamrgen.model.linearize import frequency_response
+from hamrgen.model.params import PARAM_INDEX
+from sil.plant import TransmissionPlant
+
+
+def fundamental(signal: np.ndarray, t_s: np.ndarray, freq_Hz: float) -> np.ndarray:
+    """Complex amplitude of the ``freq_Hz`` component of ``signal`` (time on axis 0) over
+    a window holding whole periods."""
+    ph = np.exp(-2j * np.pi * freq_Hz * t_s)
+    return 2.0 * np.tensordot(ph, signal, axes=(0, 0)) / len(t_s)
+
+
+def small_signal_drive_V(params: np.ndarray, freq_Hz: float, amplitude_m: float) -> np.ndarray:
+    """Per-transmission sine amplitudes (N, 2) giving ``amplitude_m`` in the in-air
+    linearisation at rest."""
+    out = np.empty((params.shape[0], 2))
+    for i, p in enumerate(params):
+        p = p.copy()
+        p[PARAM_INDEX["contact_on"]] = 0.0
+        g = frequency_response(p, np.array([freq_Hz]))[0]
+        out[i] = amplitude_m / abs(g[0, 0]), amplitude_m / abs(g[1, 1])
+    return out
+
+
+def sine_gains(params: np.ndarray, period_s: float, substeps: int, freq_Hz: float,
+               v_amp_V: np.ndarray, lift_phase_deg: float = 90.0, settle_cycles: int = 6,
+               cycles: int = 6) -> tuple[np.ndarray, np.ndarray]:
+    """Steady-state first-harmonic gain of each actuator under simultaneous sine drive.
+
+    Both actuators of each transmission are driven at once, ``u_0 + a sin(wt + phase)``.
+    Returns (gain_m_per_V (N, 2), amplitude_m (N, 2)) of the deflection's fundamental,
+    measured over ``cycles`` whole periods after ``settle_cycles``.
+    """
+    plant = TransmissionPlant(params, period_s, substeps)
+    u0 = 0.5 * plant.params[:, [PARAM_INDEX["bias_V"]] * 2]
+    phase = np.array([0.0, np.deg2rad(lift_phase_deg)])
+    n_settle = int(round(settle_cycles / freq_Hz / period_s))
+    n_meas = int(round(cycles / freq_Hz / period_s))
+    t = np.arange(n_settle + n_meas) * period_s
+    q = np.empty((n_meas, plant.n, 2))
+    for k, tk in enumerate(t):
+        x = plant.step(u0 + v_amp_V * np.sin(2 * np.pi * freq_Hz * tk + phase))
+        if k >= n_settle:
+            q[k - n_settle] = x[:, [0, 2]]
+    # x after step k is the state at t_{k+1}
+    amp = np.abs(fundamental(q, t[n_settle:] + period_s, freq_Hz))
+    return amp / v_amp_V, amp

@@ -1,0 +1,109 @@
+"""Robot description files: the embedded default, validation errors, `robot show`."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from conftest import set_key
+from hamrgen.robot.load import load, parse
+from hamrgen.robot.schema import iter_fields
+from hamrgen.robot.show import render
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def run_cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "hamrgen", *args], capture_output=True,
+                          text=True, cwd=REPO)
+
+
+def test_embedded_default_loads_with_four_differing_legs():
+    r = load()
+    assert r.name == "hamr" and r.loop_hz == 2500.0
+    assert r.legs == ("FL", "FR", "RL", "RR") and len(r.channel_names) == 8
+    k = [r.get(f"legs.{leg}.swing.stiffness_N_per_m") for leg in r.legs]
+    assert len(set(k)) == 4 and max(k) / min(k) < 1.1
+
+
+def test_show_output_is_loadable_and_equal(hamr_text):
+    r = load()
+    again = parse(render(r), "shown")
+    assert again.data == r.data
+
+
+# Each error class: (description, edit of the default text, words the message must hold)
+BAD = {
+    "unknown key": (lambda t: t.replace("[loop]\n", "[loop]\nrate_hz = 2500.0\n", 1),
+                    ["loop.rate_hz", "unknown key", "rate_Hz"]),
+    "unknown table": (lambda t: t + "\n[legs.XX]\nfoo = 1\n", ["legs.XX", "unknown key"]),
+    "missing key": (lambda t: re.sub(r"(?m)^bias_V = .*\n", "", t, count=1),
+                    ["drive.bias_V", "missing key", "(0, 1000] V"]),
+    "missing leg": (lambda t: t[:t.index("[legs.RR]")], ["legs.RR", "missing key"]),
+    "wrong type": (lambda t: set_key(t, "drive", "dac_bits", '"twelve"'),
+                   ["drive.dac_bits", "expected a number", "integer in [4, 24]"]),
+    "float for int": (lambda t: set_key(t, "drive", "dac_bits", "12.5"),
+                      ["drive.dac_bits", "expected an integer"]),
+    "bool for number": (lambda t: set_key(t, "adc", "bits", "true"),
+                        ["adc.bits", "expected a number"]),
+    "list length": (lambda t: set_key(t, "legs.FR", "foot_offset_m", "[0.0, 1e-3]"),
+                    ["legs.FR.foot_offset_m", "expected 3 numbers"]),
+    "out of range": (lambda t: set_key(t, "legs.RL.lift", "stiffness_N_per_m", "-5.0"),
+                     ["legs.RL.lift.stiffness_N_per_m", "out of range", "(0, 100000] N/m"]),
+    "zero where positive": (lambda t: set_key(t, "loop", "rate_Hz", "0.0"),
+                            ["loop.rate_Hz", "out of range", "(0, 100000] Hz"]),
+    "nan": (lambda t: set_key(t, "legs.FL.swing", "capacitance_F", "nan"),
+            ["legs.FL.swing.capacitance_F", "not finite"]),
+    "inf": (lambda t: set_key(t, "contact", "friction_coefficient", "inf"),
+            ["contact.friction_coefficient", "not finite"]),
+    "inconsistent limits": (lambda t: set_key(t, "drive", "v_min_V", "230.0"),
+                            ["drive.v_min_V", "v_min_V < v_max_V"]),
+    "bad name": (lambda t: t.replace('name = "hamr"', 'name = "my robot/1"'), ["name", "letters"]),
+    "schema version": (lambda t: t.replace("schema_version = 1", "schema_version = 2"),
+                       ["schema_version", "[1, 1]"]),
+    "toml syntax": (lambda t: t.replace("[loop]", "[loop", 1), ["not valid TOML", "line"]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_robot_file_gives_one_clear_error(case, hamr_text, write_robot):
+    edit, words = BAD[case]
+    path = write_robot(edit(hamr_text))
+    proc = run_cli("robot", "show", "--robot", str(path))
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr and proc.stdout == ""
+    assert str(path) in proc.stderr
+    for w in words:
+        assert w in proc.stderr, (w, proc.stderr)
+    problems = [ln for ln in proc.stderr.splitlines() if str(path) in ln]
+    assert len(problems) == 1, proc.stderr  # one error per problem, no cascade
+
+
+def test_several_problems_are_all_reported(hamr_text, write_robot):
+    t = set_key(set_key(hamr_text, "adc", "bits", "99"), "legs.FL.lift", "shunt_ohm", "-1.0")
+    proc = run_cli("robot", "show", "--robot", str(write_robot(t)))
+    assert proc.returncode == 2
+    assert "adc.bits" in proc.stderr and "legs.FL.lift.shunt_ohm" in proc.stderr
+
+
+def test_missing_file_and_directory(tmp_path):
+    for target in (str(tmp_path / "nope.toml"), str(tmp_path)):
+        proc = run_cli("robot", "show", "--robot", target)
+        assert proc.returncode == 2 and "Traceback" not in proc.stderr and target in proc.stderr
+
+
+def test_robot_show_prints_resolved_description_with_derived_values():
+    proc = run_cli("robot", "show")
+    assert proc.returncode == 0, proc.stderr
+    assert "[legs.RR.lift]" in proc.stdout and "derived: linearised in-air modes" in proc.stdout
+
+
+def test_docs_describe_every_key():
+    doc = (REPO / "docs" / "robot-format.md").read_text()
+    for key, _ in iter_fields():
+        leaf = key.split(".")[-1]
+        assert f"`{leaf}`" in doc, leaf
