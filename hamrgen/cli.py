@@ -7,6 +7,8 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+import numpy as np
+
 from hamrgen import __version__
 from hamrgen.errors import UserError
 
@@ -40,8 +42,6 @@ def cmd_robot_show(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    import numpy as np
-
     from hamrgen.atomic import staged
     from hamrgen.plots import plot_trajectory
     from hamrgen.robot.load import load
@@ -66,6 +66,177 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(f"wrote {out} ({traj.n_ticks} ticks at {traj.loop_hz:g} Hz) and {png}")
         print(f"peak-to-peak deflection: swing {np.ptp(q[:, 0::2], axis=0).mean() * 1e6:.1f} um, "
               f"lift {np.ptp(q[:, 1::2], axis=0).mean() * 1e6:.1f} um (mean over legs)")
+    return 0
+
+
+def _design_options(args: argparse.Namespace, base=None):
+    from dataclasses import replace
+
+    from hamrgen.design.pipeline import DesignOptions
+
+    opts = base or DesignOptions()
+    over = {k: getattr(args, k) for k in ("k_p", "k_d", "k_u", "process_noise_scale")
+            if getattr(args, k, None) is not None}
+    for k, v in over.items():
+        if not (np.isfinite(v) and v > 0):
+            raise UserError(f"--{k.replace('_', '-')} {v:g}: must be a positive number")
+    return replace(opts, **over)
+
+
+def _say(quiet: bool):
+    if quiet:
+        return None
+    return lambda s: print(f"hamrgen: {s}", file=sys.stderr, flush=True)
+
+
+def _check_out(out: Path, suffix: str) -> None:
+    if out.suffix != suffix:
+        raise UserError(f"--out {out}: the design file must end in {suffix}")
+    if out.is_dir():
+        raise UserError(f"--out {out}: is a directory; give a file name ending in {suffix}")
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    from hamrgen.design import artifact
+    from hamrgen.design.pipeline import design, records_from_files
+    from hamrgen.design.report import format_tables, identification_report
+    from hamrgen.robot.load import load
+
+    out = Path(args.out)
+    _check_out(out, ".json")
+    robot = load(args.robot)
+    records = records_from_files(args.data) if args.data else None
+    opts = _design_options(args)
+    from dataclasses import replace
+    opts = replace(opts, gaits=())
+    say = _say(args.quiet)
+    if records is None:
+        from hamrgen.design.pipeline import simulated_records
+        if say:
+            say("recording rest, identification and validation runs on the simulated robot")
+        records = simulated_records(robot, opts)
+    des = design(robot, opts, records, progress=say)
+    rep = {"identification": identification_report(des, records, simulate=not args.data)}
+    artifact.save(des, out, rep)
+    if not args.quiet:
+        print(format_tables(rep["identification"], {}))
+        print(f"wrote {out} (identified: calibration and models; complete it with "
+              f"`hamrgen design --out {out}`)")
+    return 0
+
+
+def cmd_design(args: argparse.Namespace) -> int:
+    from hamrgen.design import artifact
+    from hamrgen.design.pipeline import (DesignOptions, add_reference, design,
+                                         records_from_files, simulated_records)
+    from hamrgen.design.report import (figures, format_tables, identification_report,
+                                       validation_report)
+    from hamrgen.robot.load import load
+
+    out = Path(args.out)
+    _check_out(out, ".json")
+    robot = load(args.robot)
+    say = _say(args.quiet)
+    opts = _design_options(args)
+    des = None
+    report: dict = {}
+    if out.exists() and not args.data:
+        # Reuse the identification when the file is for the same robot description.
+        try:
+            prev, prev_report = artifact.load(out)
+        except artifact.DesignFileError as exc:
+            raise UserError(f"{exc}\n  (delete it, or choose another --out, to design afresh)") from None
+        if prev.robot.text == robot.text:
+            if say:
+                say(f"reusing the calibration and models in {out}")
+            from dataclasses import replace
+
+            from hamrgen.design.controller import design_controller
+            from hamrgen.design.estimator import design_estimator
+            d = robot.data["drive"]
+            ests = [design_estimator(m, prev.calibration[2 * i], prev.calibration[2 * i + 1],
+                                     opts.process_noise_scale) for i, m in enumerate(prev.models)]
+            ctls = [design_controller(m, opts.k_p, opts.k_d, opts.k_u, d["v_min_V"], d["v_max_V"])
+                    for m in prev.models]
+            des = replace(prev, options=opts, estimators=ests, controllers=ctls,
+                          references={}, feedforward={})
+            from hamrgen.design.references import GaitSpec
+            for gait in opts.gaits:
+                for f in opts.freqs_Hz:
+                    spec = GaitSpec(gait, f, opts.s1, opts.s2, opts.s3)
+                    if say:
+                        say(f"reference and feed-forward {spec.key}")
+                    add_reference(des, spec)
+            report["identification"] = prev_report.get("identification", {})
+    if des is None:
+        records = records_from_files(args.data) if args.data else None
+        if records is None:
+            if say:
+                say("recording rest, identification and validation runs on the simulated robot")
+            records = simulated_records(robot, opts)
+        des = design(robot, opts, records, progress=say)
+        report["identification"] = identification_report(des, records, simulate=not args.data)
+    if args.report:
+        report["validation"] = validation_report(des, progress=say)
+    artifact.save(des, out, report)
+    if not args.quiet:
+        print(format_tables(report["identification"], report.get("validation", {})))
+    if args.report:
+        figdir = Path(args.report_dir) if args.report_dir else out.with_suffix("")
+        paths = figures(des, report["validation"], figdir)
+        if not args.quiet:
+            print("figures: " + ", ".join(str(p) for p in paths))
+    if not args.quiet:
+        print(f"wrote {out}")
+    return 0
+
+
+def cmd_reference(args: argparse.Namespace) -> int:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from hamrgen.atomic import staged
+    from hamrgen.design.references import GaitSpec, build_reference, leg_shape
+    from hamrgen.robot.load import load
+
+    if args.gait == "trot" and args.s3 is not None:
+        raise UserError("--s3 (leg adduction period) applies to pronk; trot takes --s2")
+    if args.gait == "pronk" and args.s2 is not None:
+        raise UserError("--s2 (maximum leg adduction) applies to trot; pronk takes --s3")
+    out = Path(args.out)
+    if out.suffix != ".png":
+        raise UserError(f"--out {out}: the plot must end in .png")
+    spec = GaitSpec(args.gait, args.freq, args.s1,
+                    -25.0 if args.s2 is None else args.s2, 50.0 if args.s3 is None else args.s3)
+    ref = build_reference(load(args.robot), spec)
+    ph = np.arange(ref.x_ref.shape[1]) / ref.x_ref.shape[1]
+    t_ms = ph / spec.freq_Hz * 1e3
+    fig, ax = plt.subplots(1, 3, figsize=(14, 4))
+    pl = leg_shape(spec.validated(), ph)
+    ax[0].plot(t_ms, pl[:, 0], "k--", lw=0.8, label="desired swing (normalised)")
+    ax[0].plot(t_ms, pl[:, 1], "k:", lw=0.8, label="desired lift (normalised)")
+    ax[0].set(title="piecewise-linear shape", xlabel="t [ms]")
+    ax[0].legend(fontsize=7)
+    for i, leg in enumerate(("FL", "FR", "RL", "RR")):
+        ax[1].plot(t_ms, ref.x_ref[i, :, 0] * 1e6, label=f"{leg} swing")
+        ax[1].plot(t_ms, ref.x_ref[i, :, 2] * 1e6, "--", label=f"{leg} lift")
+        ax[2].plot(ref.leg_xz_m[i, :, 0] * 1e3, ref.leg_xz_m[i, :, 1] * 1e3, label=leg)
+    ax[1].set(title=f"actuator references {spec.key} (own phase)", xlabel="t [ms] (phase)",
+              ylabel="q [um]")
+    ax[1].legend(fontsize=6, ncol=2)
+    ax[2].set(title="leg-tip path", xlabel="l^x [mm]", ylabel="l^z [mm]")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    with staged([out]) as (tmp,):
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    if not args.quiet:
+        q = ref.x_ref
+        print(f"{spec.key}: swing {q[:, :, 0].min() * 1e6:.0f}..{q[:, :, 0].max() * 1e6:.0f} um, "
+              f"lift {q[:, :, 2].min() * 1e6:.0f}..{q[:, :, 2].max() * 1e6:.0f} um, phase offsets "
+              f"{ref.phase_offsets}; wrote {out}")
     return 0
 
 
@@ -101,6 +272,58 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", required=True, metavar="FILE", help="trajectory file (.npz)")
     sim.add_argument("--quiet", action="store_true", help="no progress or summary output")
     sim.set_defaults(func=cmd_simulate)
+
+    def weights(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--k-p", type=float, default=None, help="LQR position weight, 1/m^2")
+        p.add_argument("--k-d", type=float, default=None, help="LQR velocity weight, (s/m)^2")
+        p.add_argument("--k-u", type=float, default=None, help="LQR drive weight, 1/V^2")
+        p.add_argument("--process-noise-scale", type=float, default=None,
+                       help="multiplier of the identified process noise W^p")
+
+    ide = sub.add_parser(
+        "identify", help="calibrate the sensors and identify a linear model per transmission",
+        description="Excite every transmission of the simulated robot (multisine, +-0.15 mm, "
+                    "5-200 Hz) or read recorded runs (--data, repeatable: a rest record and one "
+                    "or two excited records with ground truth), calibrate the sensing channels "
+                    "and run N4SID per transmission. Writes an identified design file.")
+    ide.add_argument("--robot", default=None, metavar="FILE", help=ROBOT_HELP)
+    ide.add_argument("--data", action="append", metavar="FILE",
+                     help="recorded trajectory file (docs/trajectory-format.md); repeat")
+    ide.add_argument("--out", required=True, metavar="DESIGN", help="design file (.json)")
+    ide.add_argument("--quiet", action="store_true")
+    weights(ide)
+    ide.set_defaults(func=cmd_identify)
+
+    des = sub.add_parser(
+        "design", help="full offline design: estimator, LQR, references, feed-forward",
+        description="Identify when needed (reusing an identified DESIGN of the same robot), "
+                    "design the Kalman estimators and LQR controllers, the trot and pronk "
+                    "references at 10-50 Hz and their feed-forward; with --report run the "
+                    "paper's validation experiments on the float loop and save figures.")
+    des.add_argument("--robot", default=None, metavar="FILE", help=ROBOT_HELP)
+    des.add_argument("--data", action="append", metavar="FILE",
+                     help="recorded trajectory file; repeat (see identify)")
+    des.add_argument("--out", required=True, metavar="DESIGN", help="design file (.json)")
+    des.add_argument("--report", action="store_true",
+                     help="run the validation experiments, print the table, save PNG figures")
+    des.add_argument("--report-dir", default=None, metavar="DIR",
+                     help="folder for the figures (default: DESIGN without .json)")
+    des.add_argument("--quiet", action="store_true")
+    weights(des)
+    des.set_defaults(func=cmd_design)
+
+    ref = sub.add_parser("reference", help="plot a trot, pronk or sine leg reference")
+    ref.add_argument("--robot", default=None, metavar="FILE", help=ROBOT_HELP)
+    ref.add_argument("--gait", required=True, choices=("trot", "pronk", "sine"))
+    ref.add_argument("--freq", type=float, required=True, metavar="HZ", help="stride frequency")
+    ref.add_argument("--s1", type=float, default=60.0, help="leg retraction period, %% T (default 60)")
+    ref.add_argument("--s2", type=float, default=None,
+                     help="trot: maximum leg adduction, %% A_L (default -25)")
+    ref.add_argument("--s3", type=float, default=None,
+                     help="pronk: leg adduction period, %% T (default 50)")
+    ref.add_argument("--out", required=True, metavar="FILE", help="plot (.png)")
+    ref.add_argument("--quiet", action="store_true")
+    ref.set_defaults(func=cmd_reference)
     return ap
 
 

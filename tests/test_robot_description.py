@@ -65,6 +65,8 @@ BAD = {
     "bad name": (lambda t: t.replace('name = "hamr"', 'name = "my robot/1"'), ["name", "letters"]),
     "schema version": (lambda t: t.replace("schema_version = 1", "schema_version = 2"),
                        ["schema_version", "[1, 1]"]),
+    "stiff circuit": (lambda t: set_key(t, "legs.RR.lift", "dielectric_capacitance_F", "1e-13"),
+                      ["legs.RR.lift.dielectric_resistance_ohm", "plant_substeps"]),
     "toml syntax": (lambda t: t.replace("[loop]", "[loop", 1), ["not valid TOML", "line"]),
 }
 

@@ -145,11 +145,32 @@ def _cross_checks(d: dict[str, Any], errors: list[tuple[str, str]]) -> None:
         if afs is not None and afs < vmax:
             errors.append(("adc.full_scale_V", f"{afs:g} V cannot read the drive range up to "
                            f"v_max_V = {vmax:g} V; set it to at least v_max_V"))
+    loop = d.get("loop", {})
+    h_sub = None
+    if "rate_Hz" in loop and "plant_substeps" in loop:
+        h_sub = 1.0 / (loop["rate_Hz"] * loop["plant_substeps"])
+        bw = drive.get("amplifier_bandwidth_Hz")
+        if bw is not None and 1 / (2 * math.pi * bw) < h_sub / 2:
+            errors.append(("drive.amplifier_bandwidth_Hz", f"{bw:g} Hz is too fast for the plant's "
+                           f"integration step {h_sub * 1e6:.0f} us (time constant must be >= "
+                           "half a step); raise loop.plant_substeps"))
     for leg in LEG_NAMES:
         ld = d.get("legs", {}).get(leg)
         if not isinstance(ld, dict):
             continue
         p = f"legs.{leg}."
+        for act in ACTUATOR_NAMES:
+            a = ld.get(act)
+            if not isinstance(a, dict) or h_sub is None:
+                continue
+            for key, tau in (("dielectric_resistance_ohm", a.get("dielectric_resistance_ohm", 1)
+                              * a.get("dielectric_capacitance_F", 1)),
+                             ("shunt_ohm", a.get("shunt_ohm", 1) * a.get("capacitance_F", 1))):
+                if tau < h_sub / 2:
+                    errors.append((f"{p}{act}.{key}", f"the circuit time constant {tau * 1e6:.2g} us "
+                                   f"is below half the plant's integration step "
+                                   f"({h_sub * 1e6:.0f} us), which would make the simulation "
+                                   "unstable; raise loop.plant_substeps or the component values"))
         for key in ("swing_angle_coeffs", "lift_angle_coeffs"):
             if key in ld and ld[key][0] <= 0:
                 errors.append((p + key, f"the linear coefficient must be > 0 (got {ld[key][0]:g}); "

@@ -1,0 +1,1 @@
+"""Offline design: calibration, estimator, controller, references, feed-forward."""

@@ -1,0 +1,133 @@
+"""The paper's validation experiments, closed through the firmware interface.
+
+* Estimator validation: feedback off (L = 0), sinusoidal drive of every actuator at the
+  stride frequency (lift leading by 90 deg), in air and with ground contact.
+* Controller validation: trot and pronk references with feed-forward and LQR feedback, in
+  air and with contact.
+
+Metrics (paper, Sec. Experimental Design): over N = 15 cycles after a settling time,
+E_est = mean over cycles of RMS(q_hat - q) / peak-to-peak(q); E_cont = mean over cycles of
+RMS(q_hat - q_ref) / peak-to-peak(q_ref); and, which the paper could not measure, the true
+tracking error E_track = mean over cycles of RMS(q - q_ref) / peak-to-peak(q_ref). All in
+percent, per actuator channel; reported per (swing, lift) as the worst leg.
+
+The loop object is any callable ``step(vm_counts, v_counts, x_ref, u_f, feedback) -> dac``
+with a ``x_hat`` attribute, so the fixed-point firmware can run the same experiments.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hamrgen.design.pipeline import Design
+from hamrgen.floatloop import FloatLoop
+
+SETTLE_CYCLES = 5
+MEASURE_CYCLES = 15
+SINE_AMPLITUDE_M = 150e-6
+
+
+@dataclass
+class Run:
+    """Per-tick records of one experiment, channel order FL.swing, FL.lift, ..."""
+
+    t_s: np.ndarray
+    q: np.ndarray       # truth (T, 8)
+    q_hat: np.ndarray   # estimate (T, 8)
+    q_ref: np.ndarray | None
+    dac: np.ndarray
+    freq_Hz: float
+
+
+def cycle_metric(a: np.ndarray, b: np.ndarray, norm: np.ndarray, t_s: np.ndarray,
+                 freq_Hz: float) -> np.ndarray:
+    """Mean over MEASURE_CYCLES of per-cycle RMS(a - b) / ptp(norm), percent, per channel."""
+    out = []
+    for c in range(SETTLE_CYCLES, SETTLE_CYCLES + MEASURE_CYCLES):
+        sel = (t_s >= c / freq_Hz) & (t_s < (c + 1) / freq_Hz)
+        e = np.sqrt(np.mean((a[sel] - b[sel]) ** 2, axis=0))
+        out.append(e / np.ptp(norm[sel], axis=0))
+    return 100 * np.mean(out, axis=0)
+
+
+def _drive_u0(design: Design, n: int) -> np.ndarray:
+    return np.full((n, 1, 4, 2), design.u0_V)
+
+
+def run_experiment(design: Design, freq_Hz: float, contact: bool, gait: str | None,
+                   seed: int = 11, loop=None) -> Run:
+    """Estimator validation (``gait=None``) or controller validation (trot/pronk)."""
+    from sil.experiments import small_signal_drive_V
+    from sil.plant import RobotPlant
+
+    robot = design.robot
+    h = robot.period_s
+    n = int(np.ceil((SETTLE_CYCLES + MEASURE_CYCLES) / freq_Hz / h)) + 1
+    t = np.arange(n) * h
+    plant = RobotPlant(robot, contact=contact, seed=seed)
+    loop = loop or FloatLoop(design.loop_matrices())
+    loop.reset()
+    if gait is None:
+        # The operator's open-loop sine (as in `hamrgen simulate`); the estimator is judged.
+        amp = small_signal_drive_V(plant.params, freq_Hz, SINE_AMPLITUDE_M).reshape(1, 4, 2)
+        ph = np.array([0.0, np.pi / 2])
+        u_f = design.u0_V + amp * np.sin(2 * np.pi * freq_Hz * t[:, None, None, None] + ph)
+        x_ref = np.zeros((n, 1, 4, 4))
+        q_ref = None
+        feedback = False
+    else:
+        key = f"{gait}-{freq_Hz:g}Hz"
+        if key not in design.references:
+            raise KeyError(f"design has no reference {key}")
+        ref, ffs = design.references[key], design.feedforward[key]
+        x_ref = ref.at(t)[:, None]
+        u_f = np.stack([ffs[i].at_phase(freq_Hz * t + ref.phase_offsets[i]) for i in range(4)],
+                       axis=1)[:, None]
+        q_ref = x_ref[:, 0][:, :, [0, 2]].reshape(n, 8)
+        feedback = True
+    s = plant.reset()
+    q = np.empty((n, 8))
+    q_hat = np.empty((n, 8))
+    dac = np.empty((n, 8), np.int32)
+    for k in range(n):
+        q[k] = plant.truth().q_m[0]
+        d = loop.step(s.vm_counts, s.v_counts, x_ref[k], u_f[k], feedback=feedback)
+        q_hat[k] = loop.x_hat[0][:, [0, 2]].reshape(8)
+        dac[k] = d[0]
+        s = plant.step(d)
+    return Run(t, q, q_hat, q_ref, dac, freq_Hz)
+
+
+def channel_pair(values: np.ndarray) -> dict[str, float]:
+    """Worst leg per actuator kind: {'swing': max over legs, 'lift': max over legs}."""
+    return {"swing": float(np.max(values[0::2])), "lift": float(np.max(values[1::2]))}
+
+
+def estimator_validation(design: Design, freqs_Hz=None) -> dict:
+    """E_est[air|contact][freq] -> {'swing', 'lift'} (percent, worst leg)."""
+    out: dict = {}
+    for contact in (False, True):
+        key = "contact" if contact else "air"
+        out[key] = {}
+        for f in freqs_Hz or design.options.freqs_Hz:
+            r = run_experiment(design, f, contact, None)
+            out[key][f"{f:g}"] = channel_pair(cycle_metric(r.q_hat, r.q, r.q, r.t_s, f))
+    return out
+
+
+def controller_validation(design: Design, freqs_Hz=None) -> tuple[dict, dict]:
+    """(E_cont, E_track)[air|contact][gait][freq] -> {'swing', 'lift'} (percent, worst leg)."""
+    e_cont: dict = {}
+    e_track: dict = {}
+    for contact in (False, True):
+        key = "contact" if contact else "air"
+        e_cont[key], e_track[key] = {}, {}
+        for gait in design.options.gaits:
+            e_cont[key][gait], e_track[key][gait] = {}, {}
+            for f in freqs_Hz or design.options.freqs_Hz:
+                r = run_experiment(design, f, contact, gait)
+                e_cont[key][gait][f"{f:g}"] = channel_pair(cycle_metric(r.q_hat, r.q_ref, r.q_ref, r.t_s, f))
+                e_track[key][gait][f"{f:g}"] = channel_pair(cycle_metric(r.q, r.q_ref, r.q_ref, r.t_s, f))
+    return e_cont, e_track

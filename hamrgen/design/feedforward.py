@@ -1,0 +1,135 @@
+"""Feed-forward u^t from a periodic trajectory optimisation (the paper's Note S3 heuristic).
+
+The optimisation runs in CasADi on a nonlinear in-air model of each transmission that is
+*identified from the same records* as the linear model (the design never reads the plant's
+parameters):
+
+    x_{k+1} = A^p x_k + B^p ((V_k + V_{k+1})/2 - u_0) + Gamma phi(q_k)   (phi: quadratic and
+    V_{k+1} - u_0 = a (V_k - u_0) + b (c_k - u_0)                  cubic monomials of q)
+
+``A^p, B^p`` are the N4SID model; ``Gamma`` is the least-squares fit of its one-step
+residual on phi (the transmission's stiffness and inertia nonlinearity); the second line is
+the amplifier-shunt-actuator lag from DAC command c to actuator voltage V, per actuator.
+
+Over one stride of N = round(f_loop / f_stride) ticks the optimiser chooses the command
+sequence c_0..c_{N-1} and states such that the model is periodic (x_N = x_0), the commands
+stay within the drive limits, and the deflections follow the reference:
+
+    min sum_k |q_k - q^r_k|^2 / s_q^2 + w_v |qdot_k - qdot^r_k|^2 / s_v^2 + w_du |c_{k+1} - c_k|^2 / s_c^2
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from hamrgen.errors import UserError
+from hamrgen.ident.model import TransmissionModel
+
+Q_SCALE_M = 1e-4
+
+
+def _features(q: np.ndarray | ca.SX) -> list:
+    """Quadratic and cubic monomials of the scaled deflections (q / 100 um)."""
+    s, l = q[0] / Q_SCALE_M, q[1] / Q_SCALE_M
+    return [s * s, s * l, l * l, s ** 3, s * s * l, s * l * l, l ** 3]
+
+
+@dataclass(frozen=True)
+class FeedforwardModel:
+    """Identified nonlinear in-air model of one transmission (module docstring)."""
+
+    leg: str
+    A: np.ndarray
+    B: np.ndarray
+    Gamma: np.ndarray    # (4, 7)
+    lag_a: np.ndarray    # (2,)
+    lag_b: np.ndarray    # (2,)
+    u0_V: float
+
+    def step(self, x: np.ndarray, v: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        phi = np.array(_features(x[[0, 2]]))
+        v1 = self.u0_V + self.lag_a * (v - self.u0_V) + self.lag_b * (c - self.u0_V)
+        x1 = self.A @ x + self.B @ (0.5 * (v + v1) - self.u0_V) + self.Gamma @ phi
+        return x1, v1
+
+
+def identify_feedforward_model(model: TransmissionModel, x: np.ndarray, v_V: np.ndarray,
+                               cmd_V: np.ndarray) -> FeedforwardModel:
+    """Fit Gamma and the voltage lag from a record: states x (T, 4), sampled actuator
+    voltages v (T, 2), DAC command voltages cmd (T, 2)."""
+    u0 = model.u0_V
+    r = x[1:] - x[:-1] @ model.A.T - (0.5 * (v_V[:-1] + v_V[1:]) - u0) @ model.B.T
+    phi = np.array(_features(x[:-1, [0, 2]].T)).T
+    gamma = np.linalg.lstsq(phi, r, rcond=None)[0].T
+    a, b = np.empty(2), np.empty(2)
+    for i in range(2):
+        X = np.c_[v_V[:-1, i] - u0, cmd_V[:-1, i] - u0]
+        a[i], b[i] = np.linalg.lstsq(X, v_V[1:, i] - u0, rcond=None)[0]
+    if np.any(np.abs(a) >= 1):
+        raise UserError(f"feed-forward model of transmission {model.leg}: the voltage lag fit "
+                        f"is unstable (a = {a}); the record may be saturated")
+    return FeedforwardModel(model.leg, model.A, model.B, gamma, a, b, u0)
+
+
+@dataclass(frozen=True)
+class Feedforward:
+    """Periodic command sequence (N, 2) in volts and what the model predicts it achieves."""
+
+    cmd_V: np.ndarray
+    x_model: np.ndarray     # (N, 4) model states along the optimum
+    solve_s: float
+    model_rms_error_m: float
+
+    def at_phase(self, phase: np.ndarray) -> np.ndarray:
+        """Command at stride phase in [0, 1) (zero-order hold of the tick sequence)."""
+        n = self.cmd_V.shape[0]
+        return self.cmd_V[np.floor(np.mod(phase, 1.0) * n + 1e-9).astype(int) % n]
+
+
+def periodic_feedforward(ffm: FeedforwardModel, x_ref: np.ndarray, v_min_V: float,
+                         v_max_V: float, w_vel: float = 0.01, w_du: float = 1e-4) -> Feedforward:
+    """Solve the periodic trajectory optimisation for one leg's reference ``x_ref`` (N, 4)
+    sampled at the N ticks of one stride."""
+    n = x_ref.shape[0]
+    opti = ca.Opti()
+    X = opti.variable(4, n)
+    V = opti.variable(2, n)
+    C = opti.variable(2, n)
+    A, B, G = ca.DM(ffm.A), ca.DM(ffm.B), ca.DM(ffm.Gamma)
+    a, b, u0 = ca.DM(ffm.lag_a), ca.DM(ffm.lag_b), ffm.u0_V
+    s_q = max(np.abs(x_ref[:, [0, 2]]).max(), 1e-6)
+    s_v = max(np.abs(x_ref[:, [1, 3]]).max(), 1e-6)
+    s_c = 10.0
+    cost = 0
+    for k in range(n):
+        k1 = (k + 1) % n
+        xk = X[:, k]
+        phi = ca.vertcat(*_features(xk[[0, 2]]))
+        opti.subject_to(X[:, k1] == A @ xk + B @ (0.5 * (V[:, k] + V[:, k1]) - u0) + G @ phi)
+        opti.subject_to(V[:, k1] == u0 + a * (V[:, k] - u0) + b * (C[:, k] - u0))
+        eq = xk[[0, 2]] - x_ref[k, [0, 2]]
+        ev = xk[[1, 3]] - x_ref[k, [1, 3]]
+        dc = C[:, k1] - C[:, k]
+        cost += ca.sumsqr(eq) / s_q ** 2 + w_vel * ca.sumsqr(ev) / s_v ** 2 + w_du * ca.sumsqr(dc) / s_c ** 2
+    opti.subject_to(opti.bounded(v_min_V, ca.vec(C), v_max_V))
+    opti.minimize(cost / n)
+    opti.set_initial(X, x_ref.T)
+    opti.set_initial(V, u0)
+    opti.set_initial(C, u0)
+    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes",
+                                                  "max_iter": 200, "tol": 1e-8})
+    t0 = time.perf_counter()
+    try:
+        sol = opti.solve()
+    except RuntimeError as exc:
+        raise UserError(f"feed-forward of transmission {ffm.leg}: the trajectory optimisation "
+                        f"failed ({str(exc).splitlines()[-1]}); the reference may be infeasible "
+                        "within the drive limits") from None
+    solve_s = time.perf_counter() - t0
+    xm = np.asarray(sol.value(X)).T
+    rms = float(np.sqrt(np.mean((xm[:, [0, 2]] - x_ref[:, [0, 2]]) ** 2)))
+    return Feedforward(np.asarray(sol.value(C)).T.reshape(n, 2), xm, solve_s, rms)

@@ -1,0 +1,273 @@
+"""Float design pipeline: calibration, measurement model, Kalman/LQR, references, design file."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+
+from hamrgen import trajectory
+from hamrgen.design import artifact
+from hamrgen.design.calibration import features, readings_V
+from hamrgen.design.controller import design_controller
+from hamrgen.design.estimator import DesignError, design_estimator, measurement_model
+from hamrgen.design.experiments import cycle_metric, estimator_validation, run_experiment
+from hamrgen.design.pipeline import DesignOptions, design, leg_states
+from hamrgen.design.references import GaitSpec, build_reference, leg_shape
+from hamrgen.errors import UserError
+from hamrgen.ident.excitation import record_drive
+from hamrgen.robot.load import load
+from sil.experiments import small_signal_drive_V
+from sil.plant import RobotPlant
+
+REPO = Path(__file__).resolve().parents[1]
+ROBOT = load()
+
+
+@pytest.fixture(scope="module")
+def des():
+    return design(ROBOT, DesignOptions(freqs_Hz=(20.0,), gaits=("trot", "pronk")))
+
+
+def sine_record(f=30.0, noise=True, contact=False, seconds=0.3):
+    p = RobotPlant(ROBOT).params
+    amp = small_signal_drive_V(p, f, 120e-6).reshape(8)
+    t = np.arange(int(seconds * 2500)) / 2500
+    d = 112.5 + amp * np.sin(2 * np.pi * f * t[:, None] + np.tile([0, np.pi / 2], 4))
+    return record_drive(ROBOT, d, contact=contact, seed=4)
+
+
+def test_calibration_recovers_alpha_and_capacitance(des):
+    for ch, cal in zip(ROBOT.channel_names, des.calibration):
+        leg, act = ch.split(".")
+        a = ROBOT.data["legs"][leg][act]
+        alpha_true = 1 / (2 * a["force_per_volt_N_per_V"])
+        assert abs(cal.alpha_m_per_s_per_A / alpha_true - 1) < 0.02, ch
+        assert abs(cal.capacitance_F / a["capacitance_F"] - 1) < 0.05, ch
+        assert abs(cal.offset_vm_V - a["adc_offset_vm_V"]) < 0.01
+        assert abs(np.sqrt(cal.noise_var_v_V2) - a["adc_noise_v_V"]) < 0.01
+        # the tick-integrated law fits better than the paper's backward difference
+        assert cal.fit_percent > cal.fit_backward_difference_percent + 2
+
+
+def test_measurement_model_matches_the_simulated_circuit(des):
+    """V^m predicted by H x + D u from the true deflections and the measured V equals the
+    measured V^m to within a fraction of its swing (noise-free sampling)."""
+    tr = sine_record(30.0)
+    offs = (np.array([c.offset_vm_V for c in des.calibration]),
+            np.array([c.offset_v_V for c in des.calibration]))
+    vm, v = readings_V(tr, offs)
+    q = tr.truth["q_m"]
+    for c, cal in enumerate(des.calibration):
+        hq, d, var = measurement_model(cal)
+        F = features(vm[:, c], v[:, c], des.u0_V, cal.tau1_s, ROBOT.period_s)
+        # rebuild the D inputs from the features: V_k, V_{k-1}, V^m_{k-1}, dV1, dcb
+        u = np.c_[v[1:, c], v[:-1, c], vm[:-1, c], F[:, 3], F[:, 4]]
+        pred = hq * np.diff(q[:, c]) + u @ d
+        err = (pred - vm[1:, c])[100:]
+        assert np.sqrt(np.mean(err ** 2)) < 3 * np.sqrt(var), c       # within the noise model
+        assert np.sqrt(np.mean(err ** 2)) < 0.02 * np.ptp(vm[:, c]), c
+
+
+def test_kalman_gain_solves_the_filter_riccati_equation(des):
+    for e in des.estimators:
+        P = e.P
+        S = e.H @ P @ e.H.T + e.N
+        riccati = e.A @ (P - P @ e.H.T @ np.linalg.solve(S, e.H @ P)) @ e.A.T + e.W - P
+        assert np.abs(riccati).max() < 1e-9 * np.abs(P).max()
+        assert np.allclose(e.K, P @ e.H.T @ np.linalg.inv(S))
+        assert np.max(np.abs(np.linalg.eigvals(e.error_dynamics))) < 1
+        # the augmented rows copy the positions
+        assert e.A[4, 0] == 1 and e.A[5, 2] == 1 and np.all(e.A[4:, 4:] == 0)
+
+
+def test_lqr_matches_python_control(des):
+    m, c = des.models[0], des.controllers[0]
+    L, S, E = control.dlqr(m.A, m.B, c.Q, c.R)
+    assert np.allclose(c.L, L) and np.all(np.abs(E) < 1)
+    u = c.law(np.full(2, 112.5), np.array([1e-3, 0, 0, 0]), np.zeros(4))
+    assert np.all(u <= 225.0) and np.all(u >= 0.0)  # saturated to the drive range
+
+
+def test_design_errors_name_the_transmission_and_cause(des):
+    m, cs, cl = des.models[1], des.calibration[2], des.calibration[3]
+    with pytest.raises(DesignError, match="FR.*k_u"):
+        design_controller(m, 1e10, 1e3, 0.0, 0, 225)
+    with pytest.raises(DesignError, match="FR.*k_p"):
+        design_controller(m, -1.0, 1e3, 1.0, 0, 225)
+    with pytest.raises(DesignError, match="FR.*process_noise_scale"):
+        design_estimator(m, cs, cl, 0.0)
+    with pytest.raises(DesignError, match="FR.*not positive definite"):
+        design_estimator(m, replace(cs, noise_var_vm_V2=0.0, noise_var_v_V2=0.0), cl)
+    unstable = replace(m, A=m.A * 1.05)  # modes outside the unit circle ...
+    blind = replace(cs, g1=1e12)          # ... and a swing channel that sees nothing
+    blind_l = replace(cl, g1=1e12)
+    with pytest.raises(DesignError, match="FR.*not detectable"):
+        design_estimator(unstable, blind, blind_l)
+    with pytest.raises(DesignError, match="FR.*(stabilis|stable)"):
+        design_controller(replace(m, A=m.A * 1.05, B=m.B * 0), 1e10, 1e3, 1.0, 0, 225)
+
+
+def test_references_follow_table_1(des):
+    spec = GaitSpec("trot", 20.0, s1=70, s2=-50)
+    ph = np.linspace(0, 1, 1001, endpoint=False)
+    pl = leg_shape(spec, ph)
+    ret = ph < 0.7
+    speed = np.diff(pl[ret, 0]) / np.diff(ph[ret])
+    assert np.allclose(speed, speed[0])                 # constant retraction speed
+    assert pl[:, 1].min() == pytest.approx(-0.5, abs=1e-3)  # S2 = -50 % A_L
+    ref = build_reference(ROBOT, spec)
+    assert ref.phase_offsets == (0.0, 0.5, 0.5, 0.0)     # diagonal pairs
+    assert np.abs(ref.x_ref[:, :, 0]).max() == pytest.approx(175e-6, rel=0.06)
+    pronk = build_reference(ROBOT, GaitSpec("pronk", 20.0, s3=35))
+    assert pronk.phase_offsets == (0.0,) * 4
+    with pytest.raises(UserError, match="outside the actuator range"):
+        build_reference(ROBOT, GaitSpec("trot", 20.0, amplitude_swing_m=230e-6))
+    with pytest.raises(UserError, match="--s1"):
+        build_reference(ROBOT, GaitSpec("trot", 20.0, s1=5))
+
+
+def test_float_loop_estimator_and_controller_at_20_Hz(des):
+    e = estimator_validation(des, (20.0,))
+    assert e["air"]["20"]["swing"] < 10 and e["air"]["20"]["lift"] < 10
+    assert e["contact"]["20"]["swing"] < 10 and e["contact"]["20"]["lift"] < 16
+    r = run_experiment(des, 20.0, False, "trot")
+    e_cont = cycle_metric(r.q_hat, r.q_ref, r.q_ref, r.t_s, 20.0)
+    e_track = cycle_metric(r.q, r.q_ref, r.q_ref, r.t_s, 20.0)
+    assert e_cont.max() < 15 and e_track.max() < 15
+    assert np.all(r.dac >= 0) and np.all(r.dac <= 4095)
+    # and feedback matters: without it the true tracking is worse
+    assert e_track.max() < 0.95 * feedforward_only_track(des)
+
+
+def feedforward_only_track(des):
+    from hamrgen.floatloop import FloatLoop
+
+    loop = FloatLoop(des.loop_matrices())
+    loop.m = replace(loop.m, L=np.zeros_like(loop.m.L))
+    r = run_experiment(des, 20.0, False, "trot", loop=loop)
+    return cycle_metric(r.q, r.q_ref, r.q_ref, r.t_s, 20.0).max()
+
+
+def test_design_file_roundtrip_is_byte_identical_and_loads_statespace(des, tmp_path):
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    artifact.save(des, a)
+    back, _ = artifact.load(a)
+    artifact.save(back, b)
+    assert a.read_bytes() == b.read_bytes()
+    ss = artifact.process_model(back, "RL")
+    assert isinstance(ss, control.StateSpace) and ss.dt == pytest.approx(4e-4)
+    assert np.allclose(ss.A, des.models[2].A)
+    est = artifact.estimator_model(back, "FL")
+    assert est.nstates == 6 and est.ninputs == 12 and est.noutputs == 2
+
+
+@pytest.mark.parametrize("edit, words", [
+    (lambda d: d.update(format="hamrgen.design/0"), "is not 'hamrgen.design/1'"),
+    (lambda d: d.pop("estimators"), "incomplete or corrupted"),
+    (lambda d: d["robot"].update(toml_sha256="0" * 64), "does not match its hash"),
+])
+def test_bad_design_files(des, tmp_path, edit, words):
+    p = tmp_path / "d.json"
+    artifact.save(des, p)
+    doc = json.loads(p.read_text())
+    edit(doc)
+    p.write_text(json.dumps(doc))
+    with pytest.raises(artifact.DesignFileError, match=words):
+        artifact.load(p)
+    p.write_text("{ not json")
+    with pytest.raises(artifact.DesignFileError, match="not a readable"):
+        artifact.load(p)
+
+
+def cli(*args):
+    return subprocess.run([sys.executable, "-m", "hamrgen", *args], capture_output=True,
+                          text=True, cwd=REPO)
+
+
+def _rig_files(tmp_path):
+    """A lab's recordings: a rest record and an excited record with truth."""
+    from hamrgen.ident.excitation import identification_drive
+
+    rest = record_drive(ROBOT, np.full((1000, 8), 112.5), seed=2)
+    exc = record_drive(ROBOT, identification_drive(ROBOT, 4.0, seed=3), seed=3)
+    paths = [tmp_path / "rest.npz", tmp_path / "exc.npz"]
+    trajectory.save(rest, paths[0])
+    trajectory.save(exc, paths[1])
+    return paths, exc
+
+
+def test_identify_from_recorded_data_and_its_errors(tmp_path):
+    (rest, exc_path), exc = _rig_files(tmp_path)
+    out = tmp_path / "id.json"
+    proc = cli("identify", "--data", str(rest), "--data", str(exc_path), "--out", str(out), "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    d, rep = artifact.load(out)
+    fits = rep["identification"]["FL"]["validation_fit_percent"]
+    assert min(fits.values()) > 80
+    # bad data: each a clear error, exit 2, no design file
+    bad = tmp_path / "bad.npz"
+    short = replace(exc, t_s=exc.t_s[:500], dac_counts=exc.dac_counts[:500],
+                    adc_vm_counts=exc.adc_vm_counts[:500], adc_v_counts=exc.adc_v_counts[:500],
+                    truth={k: v[:500] for k, v in exc.truth.items()})
+    nonfinite = replace(exc, truth={**exc.truth, "q_m": np.where(np.arange(exc.n_ticks)[:, None] == 7,
+                                                                  np.nan, exc.truth["q_m"])})
+    one_input = replace(exc, dac_counts=exc.dac_counts.copy())
+    one_input.dac_counts[:, 1::2] = exc.dac_counts[0, 1]
+    cases = [(short, "too short"), (nonfinite, "non-finite")]
+    for traj, words in cases:
+        trajectory.save(traj, bad)
+        o = tmp_path / "x.json"
+        proc = cli("identify", "--data", str(rest), "--data", str(bad), "--out", str(o))
+        assert proc.returncode == 2 and words in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+        assert not o.exists()
+    proc = cli("identify", "--data", str(exc_path), "--out", str(tmp_path / "y.json"))
+    assert proc.returncode == 2 and "no rest record" in proc.stderr
+
+
+def test_identify_rejects_data_without_enough_excitation(tmp_path):
+    rest = record_drive(ROBOT, np.full((1000, 8), 112.5), seed=2)
+    t = np.arange(10000) / 2500
+    flat = record_drive(ROBOT, 112.5 + 20 * np.sin(2 * np.pi * 20 * t)[:, None] * np.ones(8), seed=3)
+    trajectory.save(rest, tmp_path / "r.npz")
+    trajectory.save(flat, tmp_path / "f.npz")
+    proc = cli("identify", "--data", str(tmp_path / "r.npz"), "--data", str(tmp_path / "f.npz"),
+               "--out", str(tmp_path / "x.json"))
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "excite" in proc.stderr, proc.stderr
+    assert not (tmp_path / "x.json").exists()
+
+
+@pytest.mark.parametrize("args, words", [
+    (["reference", "--gait", "trot", "--freq", "20", "--s3", "40", "--out", "r.png"], "--s3"),
+    (["reference", "--gait", "walk", "--freq", "20", "--out", "r.png"], "invalid choice"),
+    (["design", "--k-p", "-1", "--out", "d.json"], "--k-p"),
+    (["design", "--out", "d.txt"], ".json"),
+])
+def test_cli_bad_input(tmp_path, args, words):
+    args = [str(tmp_path / a) if a.endswith((".png", ".json", ".txt")) else a for a in args]
+    proc = cli(*args)
+    assert proc.returncode == 2 and words in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_reference_outside_actuator_range(tmp_path, hamr_text):
+    robot = tmp_path / "short-stops.toml"
+    robot.write_text(hamr_text.replace("hard_stop_m = 2.0e-4", "hard_stop_m = 1.5e-4"))
+    out = tmp_path / "r.png"
+    proc = cli("reference", "--robot", str(robot), "--gait", "trot", "--freq", "20", "--out", str(out))
+    assert proc.returncode == 2 and "outside the actuator range" in proc.stderr, proc.stderr
+    assert not out.exists()
+
+
+def test_cli_reference_plots(tmp_path):
+    proc = cli("reference", "--gait", "pronk", "--freq", "30", "--s1", "50", "--s3", "80",
+               "--out", str(tmp_path / "p.png"))
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "p.png").read_bytes()[:4] == b"\x89PNG"
