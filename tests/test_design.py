@@ -271,3 +271,19 @@ def test_cli_reference_plots(tmp_path):
                "--out", str(tmp_path / "p.png"))
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "p.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_cli_design_reuses_identification_when_a_gain_changes(tmp_path):
+    out = tmp_path / "d.json"
+    proc = cli("identify", "--out", str(out), "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    first, _ = artifact.load(out)
+    assert first.references == {}
+    proc = cli("design", "--out", str(out), "--k-p", "2e11")
+    assert proc.returncode == 0, proc.stderr
+    assert "reusing the calibration and models" in proc.stderr
+    assert "recording" not in proc.stderr
+    second, _ = artifact.load(out)
+    assert np.array_equal(second.models[0].A, first.models[0].A)
+    assert second.options.k_p == 2e11
+    assert set(second.references) == {f"{g}-{f}Hz" for g in ("trot", "pronk") for f in (10, 20, 30, 40, 50)}

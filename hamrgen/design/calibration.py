@@ -27,9 +27,13 @@ Per actuator channel:
    * The capacitance is voltage dependent: cb(V) = u_0 ((V - u_0)/u_0)^3 carries the
      charge's cubic part.
 
-   The g's come from least squares against the true increments. With the board's
-   nominal R_s they give alpha, the effective (high-frequency) capacitance beta C, and an
-   unconstrained fit gives the effective parallel resistance R in the band.
+   The g's come from least squares against the true increments, summed over blocks of
+   10 ms (the estimator integrates the increments, so slow errors matter most, while
+   per-tick residuals are dominated by ADC noise). With the board's nominal R_s they give
+   alpha, the effective capacitance beta C, and from the relaxing branch the actuator's
+   effective C and parallel R at 10 and 50 Hz (the paper's voltage- and frequency-
+   dependent C and R). The DC leakage itself is below one ADC LSB of shunt drop and is not
+   resolved.
 """
 
 from __future__ import annotations
@@ -62,7 +66,10 @@ class ChannelCalibration:
     tau1_s: float              # dielectric relaxation time constant
     alpha_m_per_s_per_A: float
     capacitance_F: float       # effective high-frequency beta C
-    resistance_ohm: float | None  # effective parallel R in the band (None: not measurable)
+    capacitance_10Hz_F: float  # effective C at 10 and 50 Hz (with the relaxing part)
+    capacitance_50Hz_F: float
+    resistance_10Hz_ohm: float | None  # effective parallel R at 10 and 50 Hz (dielectric
+    resistance_50Hz_ohm: float | None  # loss); None where the fit shows no loss
     fit_percent: float         # 100 (1 - NRMSE) of the increment fit
     fit_backward_difference_percent: float  # the paper's velocity form, for comparison
 
@@ -147,10 +154,17 @@ def sensor_law(traj: Trajectory, offsets: tuple[np.ndarray, np.ndarray], shunt_o
             raise UserError(f"calibration of channel {c}: sensor-law fit gave g1={g1:.3g}, "
                             f"alpha={alpha:.3g}; both must be positive (is the channel wired?)")
         norm = float(np.linalg.norm(y - y.mean()))
-        # Effective R in the band, from a fit that also lets a constant level carry current.
-        X4 = np.c_[vm[1:, c], vm[:-1, c], v[1:, c], v[:-1, c]]
-        gf, *_ = np.linalg.lstsq(X4, y, rcond=None)
-        conductance = (-(gf[2] + gf[3]) / alpha - h / shunt_ohm[c]) / h
+        # The relaxing branch: i_1 = C_1 dV1/dt with V1 = V low-passed by tau_1, so
+        # C_1 = -g5 / alpha; it adds C_1 / (1 + (w tau)^2) to C and a loss conductance
+        # C_1 w^2 tau / (1 + (w tau)^2) (the frequency-dependent C and R of the actuator).
+        c1 = -g5 / alpha
+        cap_hf = -g3 / alpha - h / (2 * shunt_ohm[c])
+        at = {}
+        for f in (10.0, 50.0):
+            wt = 2 * np.pi * f * tau1
+            at[f"capacitance_{f:g}Hz_F"] = float(cap_hf + c1 / (1 + wt ** 2))
+            g_loss = c1 * (2 * np.pi * f) * wt / (1 + wt ** 2)
+            at[f"resistance_{f:g}Hz_ohm"] = float(1 / g_loss) if g_loss > 0 else None
         # The paper's form, qdot = c1 (V^m - V) - c2 V - c3 dV (backward difference), for the record.
         qd = np.diff(q[:, c]) / h
         Xp = np.c_[vm[1:, c] - v[1:, c], -v[1:, c], -(v[1:, c] - v[:-1, c])]
@@ -158,8 +172,7 @@ def sensor_law(traj: Trajectory, offsets: tuple[np.ndarray, np.ndarray], shunt_o
         fit_p = 100 * (1 - np.linalg.norm(qd - Xp @ cp) / np.linalg.norm(qd - qd.mean()))
         out.append({"g1": g1, "g2": g2, "g3": g3, "g5": g5, "g6": g6, "tau1_s": tau1,
                     "alpha_m_per_s_per_A": float(alpha),
-                    "capacitance_F": float(-g3 / alpha - h / (2 * shunt_ohm[c])),
-                    "resistance_ohm": float(1 / conductance) if conductance > 0 else None,
+                    "capacitance_F": float(cap_hf), **at,
                     "fit_percent": 100 * (1 - res / norm),
                     "fit_backward_difference_percent": float(fit_p)})
     return out
