@@ -48,11 +48,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from hamrgen.simulate import open_loop_sine
     from hamrgen.trajectory import save
 
+    from hamrgen.atomic import check_writable
+
     out = Path(args.out)
     if out.suffix != ".npz":
         raise UserError(f"--out {out}: the trajectory file must end in .npz")
-    if out.is_dir():
-        raise UserError(f"--out {out}: is a directory; give a file name ending in .npz")
+    check_writable(out)
+    check_writable(out.with_suffix(".png"))
+    if args.seed < 0:
+        raise UserError(f"--seed {args.seed}: must be >= 0")
     robot = load(args.robot)
     traj = open_loop_sine(robot, args.freq, args.amplitude_um * 1e-6, args.seconds,
                           contact=args.contact, seed=args.seed,
@@ -90,10 +94,11 @@ def _say(quiet: bool):
 
 
 def _check_out(out: Path, suffix: str) -> None:
+    from hamrgen.atomic import check_writable
+
     if out.suffix != suffix:
         raise UserError(f"--out {out}: the design file must end in {suffix}")
-    if out.is_dir():
-        raise UserError(f"--out {out}: is a directory; give a file name ending in {suffix}")
+    check_writable(out)
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
@@ -105,7 +110,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     out = Path(args.out)
     _check_out(out, ".json")
     robot = load(args.robot)
-    records = records_from_files(args.data) if args.data else None
+    records = records_from_files(args.data, robot) if args.data else None
     opts = _design_options(args)
     from dataclasses import replace
     opts = replace(opts, gaits=())
@@ -135,6 +140,10 @@ def cmd_design(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     _check_out(out, ".json")
+    figdir = Path(args.report_dir) if args.report_dir else out.with_suffix("")
+    if args.report:
+        from hamrgen.atomic import check_folder
+        check_folder(figdir)
     robot = load(args.robot)
     say = _say(args.quiet)
     opts = _design_options(args)
@@ -169,7 +178,7 @@ def cmd_design(args: argparse.Namespace) -> int:
                     add_reference(des, spec)
             report["identification"] = prev_report.get("identification", {})
     if des is None:
-        records = records_from_files(args.data) if args.data else None
+        records = records_from_files(args.data, robot) if args.data else None
         if records is None:
             if say:
                 say("recording rest, identification and validation runs on the simulated robot")
@@ -182,7 +191,6 @@ def cmd_design(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(format_tables(report["identification"], report.get("validation", {})))
     if args.report:
-        figdir = Path(args.report_dir) if args.report_dir else out.with_suffix("")
         paths = figures(des, report["validation"], figdir)
         if not args.quiet:
             print("figures: " + ", ".join(str(p) for p in paths))
@@ -204,9 +212,12 @@ def cmd_reference(args: argparse.Namespace) -> int:
         raise UserError("--s3 (leg adduction period) applies to pronk; trot takes --s2")
     if args.gait == "pronk" and args.s2 is not None:
         raise UserError("--s2 (maximum leg adduction) applies to trot; pronk takes --s3")
+    from hamrgen.atomic import check_writable
+
     out = Path(args.out)
     if out.suffix != ".png":
         raise UserError(f"--out {out}: the plot must end in .png")
+    check_writable(out)
     spec = GaitSpec(args.gait, args.freq, args.s1,
                     -25.0 if args.s2 is None else args.s2, 50.0 if args.s3 is None else args.s3)
     ref = build_reference(load(args.robot), spec)

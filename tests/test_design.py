@@ -40,7 +40,7 @@ def sine_record(f=30.0, noise=True, contact=False, seconds=0.3):
     amp = small_signal_drive_V(p, f, 120e-6).reshape(8)
     t = np.arange(int(seconds * 2500)) / 2500
     d = 112.5 + amp * np.sin(2 * np.pi * f * t[:, None] + np.tile([0, np.pi / 2], 4))
-    return record_drive(ROBOT, d, contact=contact, seed=4)
+    return record_drive(ROBOT, d, contact=contact, seed=4, noise=noise)
 
 
 def test_calibration_recovers_alpha_and_capacitance(des):
@@ -59,7 +59,7 @@ def test_calibration_recovers_alpha_and_capacitance(des):
 def test_measurement_model_matches_the_simulated_circuit(des):
     """V^m predicted by H x + D u from the true deflections and the measured V equals the
     measured V^m to within a fraction of its swing (noise-free sampling)."""
-    tr = sine_record(30.0)
+    tr = sine_record(30.0, noise=False)
     offs = (np.array([c.offset_vm_V for c in des.calibration]),
             np.array([c.offset_v_V for c in des.calibration]))
     vm, v = readings_V(tr, offs)
@@ -87,10 +87,14 @@ def test_kalman_gain_solves_the_filter_riccati_equation(des):
         assert e.A[4, 0] == 1 and e.A[5, 2] == 1 and np.all(e.A[4:, 4:] == 0)
 
 
-def test_lqr_matches_python_control(des):
+def test_lqr_gain_solves_the_control_riccati_equation(des):
     m, c = des.models[0], des.controllers[0]
-    L, S, E = control.dlqr(m.A, m.B, c.Q, c.R)
-    assert np.allclose(c.L, L) and np.all(np.abs(E) < 1)
+    A, B, S = m.A, m.B, c.S
+    G = np.linalg.solve(c.R + B.T @ S @ B, B.T @ S @ A)
+    residual = A.T @ S @ A - S - A.T @ S @ B @ G + c.Q
+    assert np.abs(residual).max() < 1e-8 * np.abs(S).max()
+    assert np.allclose(c.L, G)
+    assert np.all(np.abs(np.linalg.eigvals(A - B @ c.L)) < 1)
     u = c.law(np.full(2, 112.5), np.array([1e-3, 0, 0, 0]), np.zeros(4))
     assert np.all(u <= 225.0) and np.all(u >= 0.0)  # saturated to the drive range
 
@@ -129,6 +133,12 @@ def test_references_follow_table_1(des):
     assert pronk.phase_offsets == (0.0,) * 4
     with pytest.raises(UserError, match="outside the actuator range"):
         build_reference(ROBOT, GaitSpec("trot", 20.0, amplitude_swing_m=230e-6))
+    # stance: the foot is low and moves backwards (retraction), swing phase it returns high
+    xz = ref.leg_xz_m[0]
+    n = xz.shape[0]
+    stance = slice(int(0.1 * n), int(0.6 * n))
+    assert np.all(np.diff(xz[stance, 0]) < 0)
+    assert xz[stance, 1].mean() < 0 < xz[int(0.85 * n), 1]
     with pytest.raises(UserError, match="--s1"):
         build_reference(ROBOT, GaitSpec("trot", 20.0, s1=5))
 
@@ -218,9 +228,12 @@ def test_identify_from_recorded_data_and_its_errors(tmp_path):
                     truth={k: v[:500] for k, v in exc.truth.items()})
     nonfinite = replace(exc, truth={**exc.truth, "q_m": np.where(np.arange(exc.n_ticks)[:, None] == 7,
                                                                   np.nan, exc.truth["q_m"])})
-    one_input = replace(exc, dac_counts=exc.dac_counts.copy())
-    one_input.dac_counts[:, 1::2] = exc.dac_counts[0, 1]
-    cases = [(short, "too short"), (nonfinite, "non-finite")]
+    from hamrgen.ident.excitation import identification_drive
+
+    same = identification_drive(ROBOT, 2.0, seed=3)
+    same[:, 1::2] = same[:, 0::2]  # swing and lift driven alike: inputs collinear
+    one_input = record_drive(ROBOT, same, seed=3)
+    cases = [(short, "too short"), (nonfinite, "non-finite"), (one_input, "do not excite")]
     for traj, words in cases:
         trajectory.save(traj, bad)
         o = tmp_path / "x.json"

@@ -165,6 +165,7 @@ def test_cli_simulate_writes_trajectory_and_plot(tmp_path):
     (["--freq", "40", "--amplitude-um", "240"], None),  # feasible: reaches the stops
     (["--freq", "20", "--seconds", "0"], "--seconds"),
     (["--freq", "20", "--robot", "/nonexistent.toml"], "no such robot file"),
+    (["--freq", "20", "--seed", "-1"], "--seed"),
 ])
 def test_cli_simulate_bad_input_exits_2_and_writes_nothing(tmp_path, args, words):
     out = tmp_path / "run.npz"
@@ -190,6 +191,32 @@ def test_cli_simulate_rejects_infeasible_amplitude_and_bad_out(tmp_path):
     assert proc.returncode == 2 and existing.read_bytes() == b"old"
 
 
+def test_cli_output_paths_are_checked_before_the_run(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    proc = cli("simulate", "--freq", "20", "--out", str(blocker / "run.npz"))
+    assert proc.returncode == 2 and "is a file" in proc.stderr and "Traceback" not in proc.stderr
+    (tmp_path / "run.png").mkdir()
+    proc = cli("simulate", "--freq", "20", "--seconds", "0.01", "--out", str(tmp_path / "run.npz"))
+    assert proc.returncode == 2 and "is a directory" in proc.stderr
+    assert not (tmp_path / "run.npz").exists()
+
+
 def test_cli_help_lists_commands():
     proc = cli("--help")
     assert proc.returncode == 0 and "simulate" in proc.stdout and "robot" in proc.stdout
+
+
+def test_built_package_ships_every_module_and_the_default_robot(tmp_path):
+    import zipfile
+
+    proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps",
+                           "-w", str(tmp_path), str(REPO)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    (wheel,) = tmp_path.glob("hamrgen-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    for src in REPO.joinpath("hamrgen").rglob("*.py"):
+        assert str(src.relative_to(REPO)) in names, src
+    for src in REPO.joinpath("sil").rglob("*.py"):
+        assert str(src.relative_to(REPO)) in names, src
+    assert "hamrgen/robot/data/hamr.toml" in names

@@ -1,6 +1,6 @@
 """The design file: one versioned JSON document per robot holding everything designed.
 
-Format ``hamrgen.design/1`` (``docs/design-file.md``): the robot description's text and
+Format ``hamrgen.design/1`` (``docs/design.md``): the robot description's text and
 hash, the design options, per-channel calibration, per-transmission identified models
 (with their validation report), estimators, controllers, feed-forward models, and per
 reference the actuator-space tables and the feed-forward commands. Arrays are nested
@@ -80,7 +80,9 @@ def to_document(des: Design, report: dict | None = None) -> dict[str, Any]:
         "references": {k: {"spec": _plain(r.spec), "x_ref": _plain(r.x_ref),
                            "leg_xz_m": _plain(r.leg_xz_m), "phase_offsets": list(r.phase_offsets)}
                        for k, r in sorted(des.references.items())},
-        "feedforward": {k: _plain(v) for k, v in sorted(des.feedforward.items())},
+        # solver wall time is a measurement, not design: it goes to the report only
+        "feedforward": {k: [{**_plain(f), "solve_s": 0.0} for f in v]
+                        for k, v in sorted(des.feedforward.items())},
         "report": _plain(report or {}),
     }
 
@@ -167,7 +169,7 @@ def process_model(des: Design, leg: str) -> control.StateSpace:
 def estimator_model(des: Design, leg: str) -> control.StateSpace:
     """Augmented estimator plant (A, [B, 0], H, [0, D]) of one leg as a StateSpace.
 
-    Inputs: V_{k-1} - u_0 (2), then the measurement inputs u (10); outputs V^m (2).
+    Inputs: (V_{k-1} + V_k)/2 - u_0 (2), then the measurement inputs u (10); outputs V^m (2).
     """
     e = des.estimators[des.robot.legs.index(leg)]
     B = np.hstack([e.B, np.zeros((6, e.D.shape[1]))])

@@ -133,7 +133,7 @@ def sensor_law(traj: Trajectory, offsets: tuple[np.ndarray, np.ndarray], shunt_o
         y = np.diff(q[:, c])
         if np.std(y) == 0 or np.std(v[:, c]) < 1e-3:
             raise UserError(f"calibration of channel {c}: the record does not excite it")
-        # Fit increments over blocks of BLOCK ticks (10 ms): the estimator integrates these
+        # Fit increments over blocks of BLOCK ticks (10 ms at 2.5 kHz): the estimator integrates these
         # increments, so slow errors matter most, while per-tick residuals are dominated by
         # ADC noise; over a block the V terms telescope and the noise averages.
         best = None

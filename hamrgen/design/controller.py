@@ -5,7 +5,7 @@
     Q = diag(k_p, k_d, k_p, k_d),   R = k_u I,
 
 with the drive saturated to the electronics' limits. The weights are in SI units of the
-state (m, m/s) and input (V); defaults live in ``hamrgen.design.defaults``.
+state (m, m/s) and input (V); defaults are ``hamrgen.design.pipeline.DesignOptions``.
 """
 
 from __future__ import annotations

@@ -163,7 +163,7 @@ def add_reference(des: Design, spec: GaitSpec) -> None:
     des.feedforward[spec.key] = ffs
 
 
-def records_from_files(paths: list[str]) -> Records:
+def records_from_files(paths: list[str], robot: Robot) -> Records:
     """Records from a lab's trajectory files (``docs/trajectory-format.md``).
 
     A file whose DAC commands never change is the rest record (offsets and noise); the
@@ -194,9 +194,18 @@ def records_from_files(paths: list[str]) -> Records:
     if not excited:
         raise UserError("--data: no excited record with ground truth among "
                         f"{', '.join(paths)}")
-    rates = {t.loop_hz for t in [rest, *excited]}
-    if len(rates) != 1:
-        raise UserError(f"--data: records at different loop rates {sorted(rates)}")
+    d = robot.data
+    lsb = {"adc_lsb_V": d["adc"]["full_scale_V"] / (2 ** d["adc"]["bits"] - 1),
+           "dac_lsb_V": d["drive"]["dac_full_scale_V"] / (2 ** d["drive"]["dac_bits"] - 1)}
+    for p, t in zip(paths, [rest, *excited]):
+        if abs(t.loop_hz - robot.loop_hz) > 1e-9 * robot.loop_hz:
+            raise UserError(f"--data: a record runs at {t.loop_hz:g} Hz but robot '{robot.name}' "
+                            f"ticks at {robot.loop_hz:g} Hz; record at the robot's loop rate")
+        for key, value in lsb.items():
+            got = t.meta.setdefault(key, value)  # absent: the board's spec
+            if abs(got - value) > 1e-9 * value:
+                raise UserError(f"--data: meta.{key} = {got:g} V differs from the robot "
+                                f"description's {value:g} V; check the robot file")
     if len(excited) == 1:
         t = excited[0]
         cut = int(0.7 * t.n_ticks)

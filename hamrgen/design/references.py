@@ -177,11 +177,13 @@ def build_reference(robot: Robot, spec: GaitSpec, stop_margin: float = 0.95) -> 
     xs, xzs = [], []
     for leg in robot.legs:
         kin = Kinematics(robot, leg)
-        # scale each half-axis by the travel of +-A: +1 maps to q = +A, -1 to q = -A
-        xp, xm = kin.forward([a_s, 0])[0], -kin.forward([-a_s, 0])[0]
-        zp, zm = kin.forward([0, a_l])[1], -kin.forward([0, -a_l])[1]
-        target = np.c_[np.where(shape[:, 0] > 0, xp, xm) * shape[:, 0],
-                       np.where(shape[:, 1] > 0, zp, zm) * shape[:, 1]]
+        # Scale each half-axis by the leg-tip travel of +-A. +1 is the front (largest l^x)
+        # and the top (largest l^z), whichever actuator sign produces it.
+        fx = [kin.forward([a_s, 0])[0], kin.forward([-a_s, 0])[0]]
+        fz = [kin.forward([0, a_l])[1], kin.forward([0, -a_l])[1]]
+        sx, sz = shape[:, 0], shape[:, 1]
+        target = np.c_[np.where(sx > 0, sx * max(fx), -sx * min(fx)),
+                       np.where(sz > 0, sz * max(fz), -sz * min(fz))]
         q = np.empty((TABLE_POINTS, 2))
         qk = np.zeros(2)
         for j in range(TABLE_POINTS):

@@ -33,7 +33,7 @@ def multisine(n: int, fs_Hz: float, f_lo_Hz: float, f_hi_Hz: float, n_channels: 
 
 
 def record_drive(robot: Robot, drive_V: np.ndarray, contact: bool = False, seed: int = 0,
-                 experiment: dict | None = None) -> Trajectory:
+                 experiment: dict | None = None, noise: bool = True) -> Trajectory:
     """Run the simulated robot under a prescribed drive (T, 8) volts and record it.
 
     Plays the role of a rig session: DAC commands in, ADC counts out, and the ground truth
@@ -42,7 +42,7 @@ def record_drive(robot: Robot, drive_V: np.ndarray, contact: bool = False, seed:
     from hamrgen import __version__
     from sil.plant import RobotPlant
 
-    plant = RobotPlant(robot, contact=contact, seed=seed)
+    plant = RobotPlant(robot, contact=contact, seed=seed, noise=noise)
     el = plant.electronics
     n = drive_V.shape[0]
     dac = el.volts_to_dac(drive_V)

@@ -36,7 +36,7 @@ TRANSMISSION_PARAMS: tuple[str, ...] = (
 ACTUATOR_PARAMS: tuple[str, ...] = (
     "tip_mass_kg",
     "c0_N_per_V",              # force per volt at zero deflection
-    "free_deflection_m",       # d_f in c_{t,b}(q) = c0 (1 -/+ q / (3 d_f))
+    "free_deflection_m",       # d_f in c_{t,b}(q) = c0 (1 +/- q / (3 d_f))
     "k_N_per_m",               # lumped mechanical stiffness at the actuator tip
     "k_cubic_per_m2",          # relative cubic stiffening: F = -k q (1 + kappa q^2)
     "b_Ns_per_m",              # actuator damping

@@ -77,6 +77,8 @@ def _check_value(key: str, spec: Field, value: Any) -> tuple[Any, str | None]:
         for i, v in enumerate(value):
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 return None, f"element {i} is {type(v).__name__} {v!r}, expected a number"
+            if isinstance(v, int) and abs(v) > 1e300:
+                return None, f"element {i} is too large"
             if not math.isfinite(v):
                 return None, f"element {i} is {v}, which is not finite"
             if not spec.in_range(float(v)):
@@ -91,6 +93,8 @@ def _check_value(key: str, spec: Field, value: Any) -> tuple[Any, str | None]:
         if not spec.in_range(float(value)):
             return None, f"value {value} is out of range"
         return int(value), None
+    if isinstance(value, int) and abs(value) > 1e300:
+        return None, "value is too large"
     if not math.isfinite(value):
         return None, f"value {value} is not finite"
     if not spec.in_range(float(value)):

@@ -37,7 +37,7 @@ class Field:
     def range_text(self) -> str:
         """Human-readable allowed range, e.g. ``(0, 1e+05] N/m``."""
         if self.kind == "str":
-            return "a non-empty string"
+            return "a non-empty string" if self.lo else "a string"
         lo = "-inf" if self.lo is None else f"{self.lo:g}"
         hi = "inf" if self.hi is None else f"{self.hi:g}"
         left = "(" if self.lo_open or self.lo is None else "["
@@ -77,7 +77,7 @@ def real(unit: str, doc: str, lo: float, hi: float) -> Field:
 ACTUATOR: Table = {
     "tip_mass_kg": nonneg("kg", "effective mass of the bender at its tip (not part of the reflected leg inertia)", 1e-3),
     "force_per_volt_N_per_V": pos("N/V", "c0: blocked force per volt of one layer at zero deflection", 1e-1),
-    "free_deflection_m": pos("m", "d_f in the deflection-dependent coefficient c_{t,b}(q) = c0 (1 -/+ q/(3 d_f))", 1e-2),
+    "free_deflection_m": pos("m", "d_f in the deflection-dependent coefficient c_{t,b}(q) = c0 (1 +/- q/(3 d_f))", 1e-2),
     "stiffness_N_per_m": pos("N/m", "lumped mechanical stiffness at the actuator tip (bender and series flexures)", 1e5),
     "stiffness_cubic_per_m2": real("1/m^2", "relative cubic stiffening kappa: F = -k q (1 + kappa q^2)", -1e8, 1e9),
     "damping_Ns_per_m": nonneg("N s/m", "viscous damping of the bender", 10.0),

@@ -10,7 +10,9 @@ from hamrgen.robot.load import Robot
 
 def _value(v: Any) -> str:
     if isinstance(v, str):
-        return json.dumps(v)  # a JSON string literal is a valid TOML basic string
+        # a JSON string literal is a valid TOML basic string (keep non-ASCII as is: TOML
+        # has no surrogate-pair escapes)
+        return json.dumps(v, ensure_ascii=False)
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):

@@ -1,0 +1,1 @@
+"""Fixed-point C generation: integer program, Python twin, jinja2 rendering."""
