@@ -251,6 +251,25 @@ def cmd_reference(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_codegen(args: argparse.Namespace) -> int:
+    from hamrgen.atomic import check_folder
+    from hamrgen.codegen.render import build_core, explain, write
+    from hamrgen.design import artifact
+
+    out = Path(args.out)
+    check_folder(out)
+    des, _ = artifact.load(args.design)
+    gaits = tuple(args.gait) if args.gait else None
+    core = build_core(des, gaits)
+    if args.explain:
+        print(explain(core))
+    paths = write(core, des, out)
+    if not args.quiet:
+        print(f"wrote {', '.join(p.name for p in paths)} and the firmware support files to {out} "
+              f"({len(core.refs)} references; `make -C {out}` builds the host library)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="hamrgen",
@@ -335,6 +354,20 @@ def build_parser() -> argparse.ArgumentParser:
     ref.add_argument("--out", required=True, metavar="FILE", help="plot (.png)")
     ref.add_argument("--quiet", action="store_true")
     ref.set_defaults(func=cmd_reference)
+
+    cg = sub.add_parser(
+        "codegen", help="emit the fixed-point C core of a design",
+        description="Render the design's estimator, control law and reference/feed-forward "
+                    "tables as integer-only C99 (templates/), with the firmware support files, "
+                    "into DIR (replaced as a whole). --explain prints every signal's format, "
+                    "bound and headroom.")
+    cg.add_argument("--design", required=True, metavar="DESIGN", help="design file (.json)")
+    cg.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    cg.add_argument("--gait", action="append", choices=("trot", "pronk", "sine"),
+                    help="only these gaits' references (repeat; default: all in the design)")
+    cg.add_argument("--explain", action="store_true", help="print formats, bounds, headroom")
+    cg.add_argument("--quiet", action="store_true")
+    cg.set_defaults(func=cmd_codegen)
     return ap
 
 
@@ -348,6 +381,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("hamrgen: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # output piped into e.g. `head`: stop quietly
+        import os
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

@@ -220,3 +220,7 @@ def test_built_package_ships_every_module_and_the_default_robot(tmp_path):
     for src in REPO.joinpath("sil").rglob("*.py"):
         assert str(src.relative_to(REPO)) in names, src
     assert "hamrgen/robot/data/hamr.toml" in names
+    for src in REPO.joinpath("templates").glob("*.j2"):
+        assert f"hamrgen/templates/{src.name}" in names, src
+    for name in ("Makefile", "test_random.c"):
+        assert f"hamrgen/firmware/{name}" in names

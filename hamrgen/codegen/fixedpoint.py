@@ -15,6 +15,11 @@ int32 range (one bit of headroom). Hence no statement can overflow for any input
 and no saturation is needed except where a physical limit applies: the DAC range, where
 the result is clamped to [lo, hi].
 
+Error feedback (statements marked ``carry``: the recursive estimator states): the
+statement keeps ``r = acc - (result << F)`` (|r| <= 2^(F-1)) and adds it to the next
+tick's ``acc`` before rounding, so rounding errors are differenced instead of summed by
+the slow estimator dynamics. ``r`` starts at 0 on reset.
+
 Products of two signals (the cubic of V) use the same rule with K_j replaced by the
 second signal. The arithmetic right shift of a negative value is implementation-defined
 in C99; the generated C checks at compile time that it is arithmetic (gcc and

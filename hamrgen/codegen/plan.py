@@ -8,11 +8,12 @@ the tests check that they do.
 Signals of transmission ``t`` (``a`` = 0 swing, 1 lift; ``i`` = state index):
 
 * inputs: ``vm_raw[a]``, ``v_raw[a]`` (ADC counts), ``xr[i]`` (reference table, i < 4),
-  ``uf[a]`` (feed-forward table, DAC counts as a signal); states carried between ticks:
-  ``x[i]`` (estimate), ``vm_p[a]``, ``v_p[a]``, ``v1_p[a]``, ``cb_p[a]``;
-* per tick: ``vm``, ``v`` (volts), ``v1`` (dielectric low-pass), ``d``, ``dd``, ``cb``
-  (cubic of V about u_0), ``dv1``, ``dcb``, ``ua`` (process input), ``xp`` (prediction),
-  ``inn`` (innovation), ``x`` (update), ``e`` (reference error), ``cmd`` (DAC counts).
+  ``uf[a]`` (feed-forward table, volts); states carried between ticks:
+  ``x[i]`` (estimate), ``vm_p[a]``, ``v_p[a]``, ``vlp_p[a]``, ``cb_p[a]``;
+* per tick: ``vm``, ``v`` (volts), ``vlp`` (dielectric low-pass of V), ``d``, ``dd``,
+  ``cb`` (cubic of V about u_0), ``dvlp``, ``dcb``, ``f_mv``, ``f_pv``, ``f_vv`` (voltage
+  differences), ``ua`` (process input), ``xp`` (prediction), ``xn`` (update, with the
+  innovation folded in), ``e`` (reference error), ``cmd`` (DAC counts).
 
 Bounds: ADC counts lie in [0, 2^bits - 1] and table values are known, so every signal
 has a bound: interval arithmetic for the feed-forward parts, and for the estimate the
@@ -65,6 +66,7 @@ class Stmt:
     kind: str = "lin"
     operands: tuple[str, str] | None = None
     acc_bound: int = 0
+    carry: bool = False   # error feedback: the rounding residual joins the next tick's sum
 
 
 @dataclass
@@ -87,7 +89,7 @@ class Program:
         return s
 
     def lin(self, target: str, terms: list[tuple[float, str]], const: float = 0.0,
-            clamp: tuple[int, int] | None = None) -> None:
+            clamp: tuple[int, int] | None = None, carry: bool = False) -> None:
         """Append ``target = const + sum c_j src_j`` (real coefficients and constant)."""
         t = self.signals[target]
         ks = [(c * self.signals[s].scale / t.scale, s) for c, s in terms if c != 0.0]
@@ -102,10 +104,13 @@ class Program:
         q = [(quantize(k, shift), s) for k, s in ks]
         q = [(k, s) for k, s in q if k != 0]
         acc = sum(abs(k) * self.signals[s].int_bound for k, s in q) + abs(quantize(kc, shift))
+        if carry and shift:
+            acc += 1 << (shift - 1)
         if acc >= ACC_LIMIT:
             raise UserError(f"statement {self.leg}.{target}: accumulator bound {acc:.3g} "
                             "exceeds 2^62")
-        self.stmts.append(Stmt(target, q, shift, quantize(kc, shift), clamp, acc_bound=acc))
+        self.stmts.append(Stmt(target, q, shift, quantize(kc, shift), clamp, acc_bound=acc,
+                               carry=carry and shift > 0))
 
     def mul(self, target: str, a: str, b: str, coef: float, unit: str, doc: str = "") -> None:
         """Append ``target = coef * a * b`` (coef > 0); the target's scale follows the shift."""
@@ -118,17 +123,68 @@ class Program:
         self.stmts.append(Stmt(target, [], shift, kind="mul", operands=(a, b), acc_bound=prod))
 
 
-def l1_gain(M: np.ndarray, G: np.ndarray, tol: float = 1e-12, max_iter: int = 5_000_000) -> np.ndarray:
-    """sum_k |M^k G| (elementwise), until the tail term is below ``tol`` of the sum."""
+def l1_gain(M: np.ndarray, G: np.ndarray, exact_steps: int = 4096, tol: float = 1e-12) -> np.ndarray:
+    """An upper bound on sum_k |M^k G| (elementwise).
+
+    The first ``exact_steps`` terms are summed exactly; after that the sum is doubled
+    with S_2N <= S_N + |M^N| S_N (each further block is M^N times an earlier one), until
+    |M^N| is below ``tol``: a valid, slightly conservative bound in a few dozen products.
+    """
     P = G.copy()
     total = np.abs(P)
-    for _ in range(max_iter):
+    Mn = np.eye(M.shape[0])
+    for _ in range(exact_steps - 1):
         P = M @ P
-        a = np.abs(P)
-        total += a
-        if a.max() < tol * total.max():
+        total += np.abs(P)
+    Mn = np.linalg.matrix_power(M, exact_steps)
+    for _ in range(64):
+        if np.abs(Mn).max() < tol:
             return total
+        total = total + np.abs(Mn) @ total
+        Mn = Mn @ Mn
     raise UserError("estimator error dynamics converge too slowly for a bound analysis")
+
+
+def cubic(v: float, u0: float) -> float:
+    return u0 * ((v - u0) / u0) ** 3
+
+
+def estimator_bounds(est, ks, u0, v_hi, offs, cb_lo, cb_hi):
+    """Bounds on the prediction, innovation and estimate for any ADC input sequence.
+
+    The tick is linear in its carried state z = [x (6), vm_p, v_p, v1_p, cb_p (2 each)]
+    and its inputs w = [vm, v, cb] (volts; cb, the cubic of V, enters as an independent
+    bounded input). With w = w_c + w~, |w~| <= half range, every output o satisfies
+    |o| <= |o_ss(w_c)| + sum_k |h_k| half_range, h the impulse response from w; this keeps
+    the cancellations between V_k and V_{k-1} that a per-input bound would lose.
+    """
+    def tick(z, w):
+        x, vm_p, v_p, v1_p, cb_p = z[:6], z[6:8], z[8:10], z[10:12], z[12:14]
+        vm, v, cb = w[:2], w[2:4], w[4:6]
+        v1 = np.array(ks) * v1_p + (1 - np.array(ks)) * v
+        ua = 0.5 * (v + v_p) - u0
+        u = np.r_[v, v_p, vm_p, v1 - v1_p, cb - cb_p]
+        xp = est.A @ x + est.B @ ua
+        inn = vm - est.H @ xp - est.D @ u
+        xn = xp + est.K @ inn
+        return np.r_[xn, vm, v, v1, cb], np.r_[xp, inn, xn]
+
+    nz, nw = 14, 6
+    z0, w0 = np.zeros(nz), np.zeros(nw)
+    cz, co = tick(z0, w0)
+    Az = np.column_stack([tick(e, w0)[0] - cz for e in np.eye(nz)])
+    Bz = np.column_stack([tick(z0, e)[0] - cz for e in np.eye(nw)])
+    Cz = np.column_stack([tick(e, w0)[1] - co for e in np.eye(nz)])
+    Dz = np.column_stack([tick(z0, e)[1] - co for e in np.eye(nw)])
+    lo = np.r_[[-o[0] for o in offs], [-o[1] for o in offs], cb_lo]
+    hi = np.r_[[v_hi - o[0] for o in offs], [v_hi - o[1] for o in offs], cb_hi]
+    wc, half = (lo + hi) / 2, (hi - lo) / 2
+    zss = np.linalg.solve(np.eye(nz) - Az, Bz @ wc + cz)
+    oss = Cz @ zss + Dz @ wc + co
+    # impulse response of the outputs: Dz at lag 0, then Cz Az^(k-1) Bz
+    gain = np.abs(Dz) + np.abs(Cz) @ l1_gain(Az, Bz)
+    bound = np.abs(oss) + gain @ half
+    return bound[:6], bound[6:8], bound[8:14]
 
 
 def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float) -> Program:
@@ -154,51 +210,64 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     for a, cal in enumerate(cals):
         bvm = v_hi + abs(cal.offset_vm_V)
         bv = v_hi + abs(cal.offset_v_V)
-        for nm, b in (("vm", bvm), ("vm_p", bvm), ("v", bv), ("v_p", bv), ("v1", bv), ("v1_p", bv)):
+        for nm, b in (("vm", bvm), ("vm_p", bvm), ("v", bv), ("v_p", bv), ("vlp", bv), ("vlp_p", bv)):
             p.add(f"{nm}{a}", b, "V")
         p.lin(f"vm{a}", [(adc_lsb, f"vm_raw{a}")], const=-cal.offset_vm_V)
         p.lin(f"v{a}", [(adc_lsb, f"v_raw{a}")], const=-cal.offset_v_V)
         k = math.exp(-h / cal.tau1_s)
-        p.lin(f"v1{a}", [(k, f"v1_p{a}"), (1 - k, f"v{a}")])
+        p.lin(f"vlp{a}", [(k, f"vlp_p{a}"), (1 - k, f"v{a}")])
         dmax = max(bv - u0, u0 + bv)
         p.add(f"d{a}", dmax, "V")
         p.lin(f"d{a}", [(1.0, f"v{a}")], const=-u0)
         p.mul(f"dd{a}", f"d{a}", f"d{a}", 1.0, "V^2")
         p.mul(f"cb{a}", f"dd{a}", f"d{a}", 1.0 / u0 ** 2, "V", "u0 ((V - u0)/u0)^3")
         p.signals[f"cb_p{a}"] = Signal(f"cb_p{a}", p.signals[f"cb{a}"].scale, p.signals[f"cb{a}"].bound, "V")
-        p.add(f"dv1{a}", 2 * bv, "V")
-        p.lin(f"dv1{a}", [(1.0, f"v1{a}"), (-1.0, f"v1_p{a}")])
+        p.add(f"dvlp{a}", 2 * bv, "V")
+        p.lin(f"dvlp{a}", [(1.0, f"vlp{a}"), (-1.0, f"vlp_p{a}")])
         p.add(f"dcb{a}", 2 * p.signals[f"cb{a}"].bound, "V")
         p.lin(f"dcb{a}", [(1.0, f"cb{a}"), (-1.0, f"cb_p{a}")])
         p.add(f"ua{a}", bv + u0, "V")
         p.lin(f"ua{a}", [(0.5, f"v{a}"), (0.5, f"v_p{a}")], const=-u0)
     # measurement inputs in the estimator's order
-    u_names = ["v0", "v1", "v_p0", "v_p1", "vm_p0", "vm_p1", "dv10", "dv11", "dcb0", "dcb1"]
-    u_bound = np.array([p.signals[n].bound for n in u_names])
-    y_bound = np.array([p.signals[f"vm{a}"].bound for a in range(2)])
-    ua_bound = np.array([p.signals[f"ua{a}"].bound for a in range(2)])
-    IKH = np.eye(6) - est.K @ est.H
-    M = IKH @ est.A
-    G = np.hstack([IKH @ est.B, est.K, -est.K @ est.D])
-    w_bound = np.r_[ua_bound, y_bound, u_bound]
-    xb = l1_gain(M, G) @ w_bound
+    ks = [math.exp(-h / c.tau1_s) for c in cals]
+    offs = [(c.offset_vm_V, c.offset_v_V) for c in cals]
+    cb_lo = [cubic(-offs[a][1], u0) for a in range(2)]
+    cb_hi = [cubic(v_hi - offs[a][1], u0) for a in range(2)]
+    xpb, innb, xb = estimator_bounds(est, ks, u0, v_hi, offs, cb_lo, cb_hi)
     for i in range(6):
-        p.add(f"x{i}", xb[i], "m" if i in (0, 2, 4, 5) else "m/s", "estimate")
-    xpb = np.abs(est.A) @ xb + np.abs(est.B) @ ua_bound
+        unit = "m" if i in (0, 2, 4, 5) else "m/s"
+        p.add(f"x{i}", xb[i], unit, "estimate")
     for i in range(6):
         p.add(f"xp{i}", xpb[i], p.signals[f"x{i}"].unit, "prediction")
+        # The estimate's slowest error mode is within 1e-4 of the unit circle: rounding
+        # errors would random-walk in it. Error feedback (the residual of each rounding
+        # joins the next tick's sum) makes them average out instead.
         p.lin(f"xp{i}", [(est.A[i, j], f"x{j}") for j in range(6)]
-              + [(est.B[i, a], f"ua{a}") for a in range(2)])
-    innb = y_bound + np.abs(est.H) @ xpb + np.abs(est.D) @ u_bound
+              + [(est.B[i, a], f"ua{a}") for a in range(2)], carry=True)
+    # Innovation in difference form. The measurement weights of V_k, V_{k-1} and V^m_{k-1}
+    # sum to one, so  V^m - d0 V - d1 V_p - d2 V^m_p = (V^m - V_p) - d0 (V - V_p)
+    # - d2 (V^m_p - V_p): a constant level cancels exactly in integers too (quantised
+    # weights that summed to 1 +- eps would turn the 112 V bias into a drift).
+    meas: dict[int, list[tuple[float, str]]] = {}
     for r in range(2):
-        p.add(f"inn{r}", innb[r], "V", "innovation")
-        p.lin(f"inn{r}", [(1.0, f"vm{r}")] + [(-est.H[r, j], f"xp{j}") for j in range(6)]
-              + [(-est.D[r, k], u_names[k]) for k in range(10)])
-    # the update overwrites x: compute into xn, then copy (the C and twin do the same)
+        bv = p.signals[f"v{r}"].bound + p.signals[f"vm{r}"].bound
+        for nm, a_, b_ in (("f_mv", f"vm{r}", f"v_p{r}"), ("f_pv", f"vm_p{r}", f"v_p{r}"),
+                           ("f_vv", f"v{r}", f"v_p{r}")):
+            p.add(f"{nm}{r}", bv, "V")
+            p.lin(f"{nm}{r}", [(1.0, a_), (-1.0, b_)])
+        dr = est.D[r, r::2]  # weights of V_k, V_{k-1}, V^m_{k-1}, dV1, dcb for actuator r
+        meas[r] = [(1.0, f"f_mv{r}"), (-dr[0], f"f_vv{r}"), (-dr[2], f"f_pv{r}"),
+                   (-dr[3], f"dvlp{r}"), (-dr[4], f"dcb{r}")]
+    # The update x = x_pred + K (y - H x_pred - D u) is one statement per state, so the
+    # innovation is never rounded (its provable bound is wide, its typical value small).
+    IKH = np.eye(6) - est.K @ est.H
     for i in range(6):
         p.signals[f"xn{i}"] = Signal(f"xn{i}", p.signals[f"x{i}"].scale, p.signals[f"x{i}"].bound,
-                                     p.signals[f"x{i}"].unit)
-        p.lin(f"xn{i}", [(1.0, f"xp{i}")] + [(est.K[i, r], f"inn{r}") for r in range(2)])
+                                     p.signals[f"x{i}"].unit, "estimate (updated)")
+        terms = [(IKH[i, j], f"xp{j}") for j in range(6)]
+        for r in range(2):
+            terms += [(est.K[i, r] * c, sname) for c, sname in meas[r]]
+        p.lin(f"xn{i}", terms, carry=True)
     # controller
     lo = int(math.ceil(d["drive"]["v_min_V"] / dac_lsb - 1e-9))
     hi = int(math.floor(d["drive"]["v_max_V"] / dac_lsb + 1e-9))

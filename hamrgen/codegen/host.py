@@ -1,0 +1,77 @@
+"""Build the generated core for the host and call it through ctypes."""
+
+from __future__ import annotations
+
+import ctypes
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+from hamrgen.errors import UserError
+
+N_CH = 8
+
+
+def build_host(fw_dir: Path, extra_cflags: str = "") -> Path:
+    """``make`` the shared library in a generated firmware folder; returns its path."""
+    fw_dir = Path(fw_dir)
+    cmd = ["make", "-s", "-C", str(fw_dir), "libhamr_ctrl.so"]
+    if extra_cflags:
+        cmd.append(f"CFLAGS=-O2 {extra_cflags}")
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise UserError(f"building {fw_dir} failed:\n{proc.stdout}{proc.stderr}")
+    return fw_dir / "libhamr_ctrl.so"
+
+
+class HostCore:
+    """ctypes binding of a compiled core; ``n`` independent instances stepped in lockstep."""
+
+    def __init__(self, lib_path: Path, n: int = 1):
+        self.lib = ctypes.CDLL(str(lib_path))
+        self.n = n
+        self.lib.hamr_ctrl_sizeof.restype = ctypes.c_uint32
+        self.lib.hamr_telemetry_sizeof.restype = ctypes.c_uint32
+        self.size = int(self.lib.hamr_ctrl_sizeof())
+        # uint64 elements keep every instance 8-byte aligned (the struct holds int64)
+        self.buf = (ctypes.c_uint64 * ((self.size * n + 7) // 8))()
+        self.tel_size = int(self.lib.hamr_telemetry_sizeof())
+        u16 = np.ctypeslib.ndpointer(dtype=np.uint16, flags="C_CONTIGUOUS")
+        self.lib.hamr_ctrl_step_batch.argtypes = [ctypes.c_uint32, ctypes.c_void_p, u16, u16, u16]
+        self.lib.hamr_ctrl_command.argtypes = [ctypes.c_void_p, ctypes.c_uint8, ctypes.c_uint8]
+        self.lib.hamr_ctrl_command.restype = ctypes.c_int
+        self.lib.hamr_ctrl_telemetry.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        self.lib.hamr_ctrl_init.argtypes = [ctypes.c_void_p]
+        if self.size % 8:
+            raise RuntimeError("hamr_ctrl_t size is not a multiple of 8")
+        self.init()
+
+    def ptr(self, i: int) -> int:
+        return ctypes.addressof(self.buf) + i * self.size
+
+    def init(self) -> None:
+        for i in range(self.n):
+            self.lib.hamr_ctrl_init(ctypes.c_void_p(self.ptr(i)))
+
+    def command(self, ref: int, enable: bool) -> int:
+        rc = 0
+        for i in range(self.n):
+            rc = self.lib.hamr_ctrl_command(ctypes.c_void_p(self.ptr(i)), ref, int(enable))
+        return rc
+
+    def step(self, vm: np.ndarray, v: np.ndarray) -> np.ndarray:
+        vm16 = np.ascontiguousarray(vm, dtype=np.uint16)
+        v16 = np.ascontiguousarray(v, dtype=np.uint16)
+        dac = np.empty((self.n, N_CH), np.uint16)
+        self.lib.hamr_ctrl_step_batch(self.n, ctypes.c_void_p(ctypes.addressof(self.buf)), vm16, v16, dac)
+        return dac.astype(np.int32)
+
+    def x_hat(self) -> np.ndarray:
+        """Estimates (n, 4, 6) from the telemetry call."""
+        out = np.empty((self.n, 4, 6), np.int32)
+        tel = (ctypes.c_uint8 * self.tel_size)()
+        for i in range(self.n):
+            self.lib.hamr_ctrl_telemetry(ctypes.c_void_p(self.ptr(i)), tel)
+            out[i] = np.frombuffer(bytes(tel)[:96], dtype=np.int32).reshape(4, 6)
+        return out

@@ -1,0 +1,199 @@
+"""Render a design's fixed-point core into C files through the jinja2 templates.
+
+``templates/<file>.j2`` produces ``<file>`` (acados' naming). The output folder also gets
+the hand-written firmware support from ``firmware/``. Rendering happens in a temporary
+folder that replaces the target only when everything succeeded; generation is
+deterministic (same design, same bytes).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import jinja2
+import numpy as np
+
+from hamrgen import __version__
+from hamrgen.codegen.plan import Program, build_program
+from hamrgen.design.pipeline import Design
+from hamrgen.design.references import TABLE_POINTS
+from hamrgen.errors import UserError
+
+TEMPLATES = ("hamr_ctrl.h", "hamr_ctrl.c", "hamr_tables.c")
+TABLE_BITS = int(math.log2(TABLE_POINTS))
+CARRIED_C = {"x": "t->x[{}]", "vm_p": "t->vm_p[{}]", "v_p": "t->v_p[{}]", "vlp_p": "t->vlp_p[{}]",
+             "cb_p": "t->cb_p[{}]", "vm_raw": "(int32_t)vm_raw[{}]", "v_raw": "(int32_t)v_raw[{}]",
+             "xr": "xr[{}]", "uf": "uf[{}]"}
+FIRST_TICK_C = {"vm": ("t->vm_p[{}]",), "v": ("t->v_p[{}]", "t->vlp_p[{}]"), "cb": ("t->cb_p[{}]",)}
+
+
+def _source_dir(name: str) -> Path:
+    """``templates/`` or ``firmware/``: beside the package in a checkout, else installed data."""
+    here = Path(__file__).resolve().parents[2] / name
+    if here.is_dir():
+        return here
+    from importlib import resources
+    return Path(str(resources.files(f"hamrgen.{name}")))
+
+
+def _split(name: str) -> tuple[str, str]:
+    i = len(name)
+    while i and name[i - 1].isdigit():
+        i -= 1
+    return name[:i], name[i:]
+
+
+def c_name(sig: str) -> str:
+    base, idx = _split(sig)
+    if base in CARRIED_C:
+        return CARRIED_C[base].format(idx)
+    return sig
+
+
+@dataclass
+class Core:
+    """Everything the templates and the twin need for one design."""
+
+    programs: list[Program]
+    refs: list[dict]
+    u0_counts: int
+    design_hash: str
+
+
+def design_hash(des: Design) -> str:
+    from hamrgen.design.artifact import to_document
+    text = json.dumps(to_document(des), sort_keys=True, allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def build_core(des: Design, gaits: tuple[str, ...] | None = None) -> Core:
+    """Integer programs and tables of a design (``gaits``: restrict the references)."""
+    keys = sorted(des.references)
+    if gaits:
+        missing = [g for g in gaits if not any(k.startswith(g + "-") for k in keys)]
+        if missing:
+            raise UserError(f"the design has no references for gait(s) {', '.join(missing)} "
+                            f"(it has {', '.join(keys) or 'none'}); run `hamrgen design` with them")
+        keys = [k for k in keys if k.split("-")[0] in gaits]
+    if not keys:
+        raise UserError("the design holds no references: run `hamrgen design` (not only identify)")
+    ref_bound = np.max([np.abs(des.references[k].x_ref).max(axis=(0, 1)) for k in keys], axis=0)
+    uf_bound = max(np.abs(f.cmd_V).max() for k in keys for f in des.feedforward[k])
+    progs = [build_program(des, i, ref_bound, uf_bound) for i in range(len(des.robot.legs))]
+    refs = []
+    for k in keys:
+        ref, ffs = des.references[k], des.feedforward[k]
+        xr = np.empty((4, TABLE_POINTS, 4), np.int64)
+        uf = np.empty((4, TABLE_POINTS, 2), np.int64)
+        ph = np.arange(TABLE_POINTS) / TABLE_POINTS
+        for leg, prog in enumerate(progs):
+            for i in range(4):
+                xr[leg, :, i] = np.floor(ref.x_ref[leg, :, i] / prog.signals[f"xr{i}"].scale + 0.5)
+            cmd = ffs[leg].at_phase(ph)
+            for a in range(2):
+                uf[leg, :, a] = np.floor(cmd[:, a] / prog.signals[f"uf{a}"].scale + 0.5)
+        refs.append({
+            "key": k, "cname": k.upper().replace("-", "_").replace(".", "_"),
+            "freq": f"{ref.spec.freq_Hz:g}",
+            "dphase": int(round(ref.spec.freq_Hz / des.robot.loop_hz * 2 ** 32)),
+            "offsets": [int(round(o * 2 ** 32)) % 2 ** 32 for o in ref.phase_offsets],
+            "xr": xr.tolist(), "uf": uf.tolist()})
+    return Core(progs, refs, progs[0].u0_counts, design_hash(des))  # type: ignore[attr-defined]
+
+
+def _stmt_context(prog: Program) -> dict:
+    stmts, locals_ = [], []
+    carried = set(CARRIED_C)
+    for st in prog.stmts:
+        sig = prog.signals[st.target]
+        base, idx = _split(st.target)
+        dst = c_name(st.target)
+        if base not in carried and st.target not in locals_:
+            locals_.append(st.target)
+        note = (f"{st.target} [{sig.unit}]: scale {sig.scale:.6g}/LSB, bound {sig.bound:.6g}, "
+                f"headroom {sig.headroom_bits:.2f} bit, F = {st.shift}")
+        if st.carry:
+            note += ", error feedback"
+        if st.clamp:
+            note += f", DAC limits [{st.clamp[0]}, {st.clamp[1]}]"
+        entry = {"comment": note, "kind": st.kind, "dst": dst, "shift": st.shift,
+                 "const": f"{st.const}LL", "terms": [(k, c_name(s)) for k, s in st.terms],
+                 "carry": st.carry, "clamp": st.clamp,
+                 "resid": f"r_{base}[{idx}]" if st.carry else "",
+                 "first_tick": [p.format(idx) for p in FIRST_TICK_C.get(base, ())]}
+        if st.kind == "mul":
+            entry["a"], entry["b"] = (c_name(o) for o in st.operands)
+        stmts.append(entry)
+    return {"leg": prog.leg, "stmts": stmts, "locals": locals_}
+
+
+def render(core: Core, des: Design) -> dict[str, str]:
+    """File name -> text of the generated core."""
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(_source_dir("templates"))),
+                             trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True,
+                             undefined=jinja2.StrictUndefined, autoescape=False)
+    banner = (f"Generated by hamrgen {__version__} from design {core.design_hash[:16]} "
+              f"(robot '{des.robot.name}'). Do not edit: regenerate with `hamrgen codegen`.")
+    ctx = {"banner": banner, "robot": des.robot.name, "refs": core.refs,
+           "table_points": TABLE_POINTS, "table_bits": TABLE_BITS, "u0_counts": core.u0_counts,
+           "period_us": f"{des.robot.period_s * 1e6:g}",
+           "txs": [_stmt_context(p) for p in core.programs]}
+    return {name: env.get_template(name + ".j2").render(**ctx) for name in TEMPLATES}
+
+
+def explain(core: Core) -> str:
+    """Per-signal format, bound and headroom (``hamrgen codegen --explain``)."""
+    lines = ["Rounding: acc = const + sum K x (int64); y = (acc + 2^(F-1)) >> F; error feedback "
+             "on the estimate; DAC clamp only.",
+             f"{'leg':4} {'signal':8} {'unit':5} {'bound':>12} {'scale /LSB':>12} {'headroom':>9}"]
+    for p in core.programs:
+        for s in p.signals.values():
+            lines.append(f"{p.leg:4} {s.name:8} {s.unit:5} {s.bound:12.5g} {s.scale:12.5g} "
+                         f"{s.headroom_bits:8.2f}b")
+    return "\n".join(lines)
+
+
+def write(core: Core, des: Design, out: Path) -> list[Path]:
+    """Render into a temporary folder beside ``out``, then replace ``out`` as a whole."""
+    files = render(core, des)
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not (out / "core.json").exists():
+        raise UserError(f"--out {out}: is a non-empty folder that hamrgen did not generate; "
+                        "choose a new or empty folder (a generated one is replaced as a whole)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}."))
+    try:
+        for name, text in files.items():
+            (tmp / name).write_text(text)
+        fw = _source_dir("firmware")
+        for src in sorted(fw.rglob("*")):
+            if src.is_file() and src.name != "README.md" and "__pycache__" not in src.parts:
+                dst = tmp / src.relative_to(fw)
+                dst.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(src, dst)
+        (tmp / "core.json").write_text(json.dumps(
+            {"design_sha256": core.design_hash, "generator": f"hamrgen {__version__}",
+             "refs": [r["key"] for r in core.refs]}, indent=1, sort_keys=True) + "\n")
+        os.chmod(tmp, 0o755)
+        if out.exists():
+            old = out.parent / f".{out.name}.old"
+            if old.exists():
+                shutil.rmtree(old)
+            os.replace(out, old)
+            os.replace(tmp, out)
+            shutil.rmtree(old)
+        else:
+            os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return [out / n for n in sorted(files)]

@@ -1,0 +1,141 @@
+"""Python twin of the generated firmware core: the same integers, computed with numpy.
+
+Executes each transmission's :class:`~hamrgen.codegen.plan.Program` with the arithmetic
+rule of :mod:`hamrgen.codegen.fixedpoint`, vectorised over a batch of robots. Tests compare
+it with the compiled C tick by tick.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hamrgen.codegen.fixedpoint import round_shift, to_int32
+from hamrgen.codegen.plan import Program
+
+#: Signals carried from one tick to the next, and what each is refreshed from.
+CARRIED = {"vm_p": "vm", "v_p": "v", "vlp_p": "vlp", "cb_p": "cb"}
+#: On the first tick after reset, right after computing a signal, these carried signals
+#: are set to it (the loop starts as if it had been at rest at the first sample).
+FIRST_TICK = {"vm": ("vm_p",), "v": ("v_p", "vlp_p"), "cb": ("cb_p",)}
+
+
+class TransmissionTwin:
+    """Integer state and tick of one transmission for a batch of ``n`` instances."""
+
+    def __init__(self, prog: Program, n: int = 1):
+        self.prog = prog
+        self.n = n
+        self.reset()
+
+    def reset(self) -> None:
+        self.sig: dict[str, np.ndarray] = {}
+        z = np.zeros(self.n, np.int32)
+        for i in range(6):
+            self.sig[f"x{i}"] = z.copy()
+        self.resid: dict[str, np.ndarray] = {st.target: np.zeros(self.n, np.int64)
+                                             for st in self.prog.stmts if st.carry}
+        self.first = True
+
+    def step(self, vm_raw: np.ndarray, v_raw: np.ndarray, xr: np.ndarray, uf: np.ndarray
+             ) -> np.ndarray:
+        """One tick. ``vm_raw``, ``v_raw`` (n, 2) counts; ``xr`` (n, 4), ``uf`` (n, 2) table
+        integers. Returns DAC counts (n, 2) int32."""
+        s = self.sig
+        for a in range(2):
+            s[f"vm_raw{a}"] = vm_raw[:, a].astype(np.int32)
+            s[f"v_raw{a}"] = v_raw[:, a].astype(np.int32)
+            s[f"uf{a}"] = uf[:, a].astype(np.int32)
+        for i in range(4):
+            s[f"xr{i}"] = xr[:, i].astype(np.int32)
+        for st in self.prog.stmts:
+            s[st.target] = self._eval(st)
+            if self.first and st.target[:-1] in FIRST_TICK:
+                # first tick: the previous samples are taken equal to the current ones
+                for prev in FIRST_TICK[st.target[:-1]]:
+                    s[prev + st.target[-1]] = s[st.target].copy()
+        for a in range(2):
+            for carried, src in CARRIED.items():
+                s[f"{carried}{a}"] = s[f"{src}{a}"]
+        for i in range(6):
+            s[f"x{i}"] = s[f"xn{i}"]
+        self.first = False
+        return np.stack([s["cmd0"], s["cmd1"]], axis=1)
+
+    def _eval(self, st) -> np.ndarray:
+        s = self.sig
+        if st.kind == "mul":
+            a, b = st.operands
+            acc = s[a].astype(np.int64) * s[b].astype(np.int64)
+        else:
+            acc = np.full(self.n, st.const, np.int64)
+            for k, src in st.terms:
+                acc = acc + np.int64(k) * s[src].astype(np.int64)
+        if st.carry:
+            acc = acc + self.resid[st.target]
+        out = round_shift(acc, st.shift)
+        if st.carry:
+            self.resid[st.target] = acc - (out << np.int64(st.shift))
+        if st.clamp is not None:
+            out = np.clip(out, st.clamp[0], st.clamp[1])
+        return to_int32(out)
+
+
+class CoreTwin:
+    """The whole generated core (4 transmissions, phase, references, command) in numpy,
+    for ``n`` independent instances; mirrors ``hamr_ctrl_step`` of the generated C."""
+
+    def __init__(self, core, n: int = 1):
+        self.core = core
+        self.n = n
+        self.xr_table = np.array([r["xr"] for r in core.refs], np.int64)   # (R, 4, P, 4)
+        self.uf_table = np.array([r["uf"] for r in core.refs], np.int64)   # (R, 4, P, 2)
+        self.dphase = np.array([r["dphase"] for r in core.refs], np.uint64)
+        self.offsets = np.array([r["offsets"] for r in core.refs], np.uint64)
+        self.shift = 32 - int(np.log2(self.xr_table.shape[2]))
+        self.tx = [TransmissionTwin(p, n) for p in core.programs]
+        self.init()
+
+    def init(self) -> None:
+        for t in self.tx:
+            t.reset()
+        n = self.n
+        self.phase = np.zeros(n, np.uint64)
+        self.ref = np.zeros(n, np.int64)
+        self.enabled = np.zeros(n, bool)
+        self.next_ref = np.zeros(n, np.int64)
+        self.next_enabled = np.zeros(n, bool)
+        self.xr = np.zeros((n, 4, 4), np.int64)
+
+    def command(self, ref: int, enable: bool, which=slice(None)) -> int:
+        if not 0 <= ref < len(self.core.refs):
+            return -1
+        self.next_ref[which] = ref
+        self.next_enabled[which] = bool(enable)
+        return 0
+
+    def step(self, vm: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``vm``, ``v`` (n, 8) ADC counts -> DAC counts (n, 8)."""
+        mask = np.uint64(2 ** 32 - 1)
+        nxt = (self.phase + self.dphase[self.ref]) & mask
+        boundary = (nxt < self.phase) | ~self.enabled
+        change = boundary & ((self.next_ref != self.ref) | (self.next_enabled != self.enabled))
+        self.ref = np.where(change, self.next_ref, self.ref)
+        self.enabled = np.where(change, self.next_enabled, self.enabled)
+        self.phase = np.where(change, np.uint64(0), nxt)
+        dac = np.empty((self.n, 8), np.int32)
+        rows = np.arange(self.n)
+        for leg, t in enumerate(self.tx):
+            idx = ((self.phase + self.offsets[self.ref, leg]) & mask) >> np.uint64(self.shift)
+            idx = idx.astype(np.int64)
+            xr = self.xr_table[self.ref, leg, idx]
+            uf = self.uf_table[self.ref, leg, idx]
+            self.xr[:, leg] = xr
+            out = t.step(vm[:, 2 * leg:2 * leg + 2], v[:, 2 * leg:2 * leg + 2], xr, uf)
+            dac[:, 2 * leg:2 * leg + 2] = np.where(self.enabled[:, None], out,
+                                                    self.core.u0_counts)
+        del rows
+        return dac
+
+    def x_hat(self) -> np.ndarray:
+        """Estimates (n, 4, 6) as integers."""
+        return np.stack([np.stack([t.sig[f"x{i}"] for i in range(6)], axis=1) for t in self.tx], axis=1)
