@@ -187,3 +187,20 @@ def test_codegen_cli_bad_input_leaves_the_folder_alone(des, tmp_path):
     assert "headroom" in proc.stdout and (fresh / "hamr_ctrl.c").exists()
     proc = cli("codegen", "--design", str(good), "--out", str(fresh), "--quiet")  # regenerate
     assert proc.returncode == 0 and (fresh / "core.json").exists()
+
+
+def test_cortex_m_images_run_under_qemu_with_repeatable_counts(built):
+    _, out, _ = built
+    if shutil.which("qemu-system-arm") is None or shutil.which("arm-none-eabi-gcc") is None:
+        pytest.skip("QEMU or arm-none-eabi-gcc not installed (.ci/run installs them)")
+    proc = subprocess.run(["make", "-s", "-C", str(out), "m3", "m4"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    counts = []
+    for _ in range(2):
+        proc = subprocess.run(["make", "-s", "-C", str(out), "bench"], capture_output=True, text=True,
+                              timeout=300)
+        assert proc.returncode == 0, proc.stderr
+        counts.append(re.findall(r"(cortex-m\d) ticks \d+ systick_counts \d+ instructions_per_tick (\d+)",
+                                 proc.stdout))
+    assert counts[0] == counts[1] and len(counts[0]) == 2, counts
+    assert all(1000 < int(n) < 100000 for _, n in counts[0])

@@ -224,3 +224,14 @@ def test_built_package_ships_every_module_and_the_default_robot(tmp_path):
         assert f"hamrgen/templates/{src.name}" in names, src
     for name in ("Makefile", "test_random.c"):
         assert f"hamrgen/firmware/{name}" in names
+    # an installed copy finds its own templates and firmware (not this checkout's)
+    site = tmp_path / "site"
+    zipfile.ZipFile(wheel).extractall(site)
+    code = ("from hamrgen.codegen.render import _source_dir as d; "
+            "print(d('templates')); print(d('firmware'))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=tmp_path, env={"PYTHONPATH": str(site), "PATH": "/usr/bin:/bin"})
+    assert proc.returncode == 0, proc.stderr
+    tdir, fdir = (Path(x) for x in proc.stdout.split())
+    assert tdir.is_relative_to(site) and (tdir / "hamr_ctrl.c.j2").is_file()
+    assert fdir.is_relative_to(site) and (fdir / "Makefile").is_file()

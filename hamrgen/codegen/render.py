@@ -37,10 +37,12 @@ FIRST_TICK_C = {"vm": ("t->vm_p[{}]",), "v": ("t->v_p[{}]", "t->vlp_p[{}]"), "cb
 def _source_dir(name: str) -> Path:
     """``templates/`` or ``firmware/``: beside the package in a checkout, else installed data."""
     here = Path(__file__).resolve().parents[2] / name
-    if here.is_dir():
+    if here.is_dir() and (here.parent / "pyproject.toml").is_file():
         return here
-    from importlib import resources
-    return Path(str(resources.files(f"hamrgen.{name}")))
+    installed = Path(__file__).resolve().parents[1] / name  # hamrgen/templates, hamrgen/firmware
+    if installed.is_dir():
+        return installed
+    raise UserError(f"hamrgen's {name}/ folder is missing from this installation; reinstall hamrgen")
 
 
 def _split(name: str) -> tuple[str, str]:

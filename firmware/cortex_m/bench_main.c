@@ -1,0 +1,39 @@
+/* Instruction count of one control tick on an emulated Cortex-M (see systick.h).
+   Runs the core on synthetic ADC samples and prints emulated instructions per tick. */
+#include <stdio.h>
+#include "hamr_ctrl.h"
+#include "systick.h"
+
+#ifndef BENCH_TICKS
+#define BENCH_TICKS 500u
+#endif
+
+static hamr_ctrl_t ctrl;
+static uint16_t vm[BENCH_TICKS][8], v[BENCH_TICKS][8], dac[8];
+
+int main(void)
+{
+    uint32_t k, c, t0, t1, counts;
+    uint32_t s = 1u;
+    for (k = 0; k < BENCH_TICKS; ++k) {
+        for (c = 0; c < 8u; ++c) {
+            s = s * 1664525u + 1013904223u;
+            vm[k][c] = (uint16_t)(1700u + (s >> 22));
+            v[k][c] = (uint16_t)(1700u + ((s >> 12) & 0x3FFu));
+        }
+    }
+    hamr_ctrl_init(&ctrl);
+    (void)hamr_ctrl_command(&ctrl, 0, 1);
+    hamr_ctrl_step(&ctrl, vm[0], v[0], dac);   /* warm up, enable */
+    systick_start();
+    t0 = systick_now();
+    for (k = 0; k < BENCH_TICKS; ++k) {
+        hamr_ctrl_step(&ctrl, vm[k], v[k], dac);
+    }
+    t1 = systick_now();
+    counts = (t0 - t1) & 0x00FFFFFFu;
+    printf("ticks %lu systick_counts %lu instructions_per_tick %lu dac0 %u\n",
+           (unsigned long)BENCH_TICKS, (unsigned long)counts,
+           (unsigned long)((counts * 40u / 64u) / BENCH_TICKS), (unsigned)dac[0]);
+    return 0;
+}

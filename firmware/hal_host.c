@@ -1,0 +1,40 @@
+/* hal_host.c - host HAL for software-in-the-loop: the harness sets the ADC counts and
+   reads the DAC counts around each hamr_fw_tick(). */
+#include "hamr_hal.h"
+
+static uint16_t adc_vm[8], adc_v[8], dac_out[8];
+
+void hal_host_set_adc(const uint16_t vm[8], const uint16_t v[8]);
+void hal_host_get_dac(uint16_t dac[8]);
+
+void hal_init(void)
+{
+    unsigned i;
+    for (i = 0; i < 8u; ++i) { adc_vm[i] = 0; adc_v[i] = 0; dac_out[i] = 0; }
+}
+
+void hal_adc_read(uint16_t vm[8], uint16_t v[8])
+{
+    unsigned i;
+    for (i = 0; i < 8u; ++i) { vm[i] = adc_vm[i]; v[i] = adc_v[i]; }
+}
+
+void hal_dac_write(const uint16_t dac[8])
+{
+    unsigned i;
+    for (i = 0; i < 8u; ++i) { dac_out[i] = dac[i]; }
+}
+
+void hal_wait_tick(void) {}
+
+void hal_host_set_adc(const uint16_t vm[8], const uint16_t v[8])
+{
+    unsigned i;
+    for (i = 0; i < 8u; ++i) { adc_vm[i] = vm[i]; adc_v[i] = v[i]; }
+}
+
+void hal_host_get_dac(uint16_t dac[8])
+{
+    unsigned i;
+    for (i = 0; i < 8u; ++i) { dac[i] = dac_out[i]; }
+}
