@@ -222,8 +222,9 @@ def test_built_package_ships_every_module_and_the_default_robot(tmp_path):
     assert "hamrgen/robot/data/hamr.toml" in names
     for src in REPO.joinpath("templates").glob("*.j2"):
         assert f"hamrgen/templates/{src.name}" in names, src
-    for name in ("Makefile", "test_random.c"):
-        assert f"hamrgen/firmware/{name}" in names
+    for src in REPO.joinpath("firmware").rglob("*"):
+        if src.is_file():
+            assert f"hamrgen/firmware/{src.relative_to(REPO / 'firmware')}" in names, src
     # an installed copy finds its own templates and firmware (not this checkout's)
     site = tmp_path / "site"
     zipfile.ZipFile(wheel).extractall(site)

@@ -12,8 +12,8 @@ Signals of transmission ``t`` (``a`` = 0 swing, 1 lift; ``i`` = state index):
   ``x[i]`` (estimate), ``vm_p[a]``, ``v_p[a]``, ``vlp_p[a]``, ``cb_p[a]``;
 * per tick: ``vm``, ``v`` (volts), ``vlp`` (dielectric low-pass of V), ``d``, ``dd``,
   ``cb`` (cubic of V about u_0), ``dvlp``, ``dcb``, ``f_mv``, ``f_pv``, ``f_vv`` (voltage
-  differences), ``ua`` (process input), ``xp`` (prediction), ``xn`` (update, with the
-  innovation folded in), ``e`` (reference error), ``cmd`` (DAC counts).
+  differences), ``ua`` (process input), ``xp`` (prediction), ``inn`` (innovation), ``xn`` (update),
+  ``e`` (reference error), ``cmd`` (DAC counts).
 
 Bounds: ADC counts lie in [0, 2^bits - 1] and table values are known, so every signal
 has a bound: interval arithmetic for the feed-forward parts, and for the estimate the
@@ -258,16 +258,14 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
         dr = est.D[r, r::2]  # weights of V_k, V_{k-1}, V^m_{k-1}, dV1, dcb for actuator r
         meas[r] = [(1.0, f"f_mv{r}"), (-dr[0], f"f_vv{r}"), (-dr[2], f"f_pv{r}"),
                    (-dr[3], f"dvlp{r}"), (-dr[4], f"dcb{r}")]
-    # The update x = x_pred + K (y - H x_pred - D u) is one statement per state, so the
-    # innovation is never rounded (its provable bound is wide, its typical value small).
-    IKH = np.eye(6) - est.K @ est.H
+    for r in range(2):
+        p.add(f"inn{r}", innb[r], "V", "innovation")
+        p.lin(f"inn{r}", meas[r] + [(-est.H[r, j], f"xp{j}") for j in range(6)])
     for i in range(6):
         p.signals[f"xn{i}"] = Signal(f"xn{i}", p.signals[f"x{i}"].scale, p.signals[f"x{i}"].bound,
                                      p.signals[f"x{i}"].unit, "estimate (updated)")
-        terms = [(IKH[i, j], f"xp{j}") for j in range(6)]
-        for r in range(2):
-            terms += [(est.K[i, r] * c, sname) for c, sname in meas[r]]
-        p.lin(f"xn{i}", terms, carry=True)
+        p.lin(f"xn{i}", [(1.0, f"xp{i}")] + [(est.K[i, r], f"inn{r}") for r in range(2)],
+              carry=True)
     # controller
     lo = int(math.ceil(d["drive"]["v_min_V"] / dac_lsb - 1e-9))
     hi = int(math.floor(d["drive"]["v_max_V"] / dac_lsb + 1e-9))
