@@ -47,19 +47,22 @@ static casadi_real vm[BENCH_TICKS][8], v[BENCH_TICKS][8], st[56], st2[56], ref[2
 static casadi_real w[tick_SZ_W > 0 ? tick_SZ_W : 1];
 static casadi_int iw[tick_SZ_IW > 0 ? tick_SZ_IW : 1];
 int main(void) {
-    uint32_t k, c, s = 1u, t0, t1, counts;
+    uint32_t k, c, s = 1u, t0, t1, base;
+    uint64_t counts = 0;
     const casadi_real *arg[4]; casadi_real *res[2];
     for (k = 0; k < BENCH_TICKS; ++k) for (c = 0; c < 8u; ++c) {
         s = s * 1664525u + 1013904223u;
         vm[k][c] = (casadi_real)(1700u + (s >> 22)); v[k][c] = (casadi_real)(1700u + ((s >> 12) & 0x3FFu));
     }
-    systick_start(); t0 = systick_now();
+    systick_start(); t0 = systick_now(); t1 = systick_now(); base = (t0 - t1) & 0x00FFFFFFu;
     for (k = 0; k < BENCH_TICKS; ++k) {
         arg[0] = vm[k]; arg[1] = v[k]; arg[2] = st; arg[3] = ref; res[0] = dac; res[1] = st2;
+        t0 = systick_now();
         tick(arg, res, iw, w, 0);
-        for (c = 0; c < 56u; ++c) st[c] = st2[c];
+        for (c = 0; c < 56u; ++c) st[c] = st2[c];  /* the state copy is part of the tick */
+        t1 = systick_now();
+        counts += ((t0 - t1) & 0x00FFFFFFu) - base;
     }
-    t1 = systick_now(); counts = (t0 - t1) & 0x00FFFFFFu;
     printf("ticks %lu systick_counts %lu instructions_per_tick %lu dac0 %d\n", (unsigned long)BENCH_TICKS,
            (unsigned long)counts, (unsigned long)((counts * 40u / 64u) / BENCH_TICKS), (int)dac[0]);
     return 0;

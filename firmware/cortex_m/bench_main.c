@@ -13,7 +13,8 @@ static uint16_t vm[BENCH_TICKS][8], v[BENCH_TICKS][8], dac[8];
 
 int main(void)
 {
-    uint32_t k, c, t0, t1, counts;
+    uint32_t k, c, t0, t1, base;
+    uint64_t counts = 0;
     uint32_t s = 1u;
     for (k = 0; k < BENCH_TICKS; ++k) {
         for (c = 0; c < 8u; ++c) {
@@ -26,12 +27,17 @@ int main(void)
     (void)hamr_ctrl_command(&ctrl, 0, 1);
     hamr_ctrl_step(&ctrl, vm[0], v[0], dac);   /* warm up, enable */
     systick_start();
+    /* SysTick is 24 bits: time each tick on its own (far below 2^24 counts) and sum;
+       the cost of the two reads alone is measured and taken off. */
     t0 = systick_now();
-    for (k = 0; k < BENCH_TICKS; ++k) {
-        hamr_ctrl_step(&ctrl, vm[k], v[k], dac);
-    }
     t1 = systick_now();
-    counts = (t0 - t1) & 0x00FFFFFFu;
+    base = (t0 - t1) & 0x00FFFFFFu;
+    for (k = 0; k < BENCH_TICKS; ++k) {
+        t0 = systick_now();
+        hamr_ctrl_step(&ctrl, vm[k], v[k], dac);
+        t1 = systick_now();
+        counts += ((t0 - t1) & 0x00FFFFFFu) - base;
+    }
     printf("ticks %lu systick_counts %lu instructions_per_tick %lu dac0 %u\n",
            (unsigned long)BENCH_TICKS, (unsigned long)counts,
            (unsigned long)((counts * 40u / 64u) / BENCH_TICKS), (unsigned)dac[0]);
