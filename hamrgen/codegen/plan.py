@@ -97,7 +97,10 @@ class Program:
         kmax = max([abs(k) for k, _ in ks] + [1e-300])
         mag = sum(abs(k) * self.signals[s].int_bound for k, s in ks) + abs(kc)
         shift = 0
+        unit = all(abs(abs(k) - 1.0) < 1e-12 for k, _ in ks) and kc == 0.0
         for f in range(0, 62):
+            if unit:  # exact sums and differences of equally scaled signals
+                break
             if kmax * 2.0 ** f >= INT32_MAX or mag * 2.0 ** f >= ACC_LIMIT / 2:
                 break
             shift = f
@@ -208,8 +211,9 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
         p.add(f"vm_raw{a}", adc_max, "count", "raw ADC V^m", scale=1.0)
         p.add(f"v_raw{a}", adc_max, "count", "raw ADC V", scale=1.0)
     for a, cal in enumerate(cals):
-        bvm = v_hi + abs(cal.offset_vm_V)
-        bv = v_hi + abs(cal.offset_v_V)
+        # one bound, hence one scale, for all voltages of an actuator: their differences
+        # then have unit coefficients and cost a 32-bit subtraction
+        bvm = bv = v_hi + max(abs(cal.offset_vm_V), abs(cal.offset_v_V))
         for nm, b in (("vm", bvm), ("vm_p", bvm), ("v", bv), ("v_p", bv), ("vlp", bv), ("vlp_p", bv)):
             p.add(f"{nm}{a}", b, "V")
         p.lin(f"vm{a}", [(adc_lsb, f"vm_raw{a}")], const=-cal.offset_vm_V)
@@ -222,9 +226,14 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
         p.mul(f"dd{a}", f"d{a}", f"d{a}", 1.0, "V^2")
         p.mul(f"cb{a}", f"dd{a}", f"d{a}", 1.0 / u0 ** 2, "V", "u0 ((V - u0)/u0)^3")
         p.signals[f"cb_p{a}"] = Signal(f"cb_p{a}", p.signals[f"cb{a}"].scale, p.signals[f"cb{a}"].bound, "V")
-        p.add(f"dvlp{a}", 2 * bv, "V")
+        # differences of two values in the same interval stay within its width, and that
+        # fits the voltages' own scale (so the subtraction needs no rescaling)
+        width = v_hi + abs(cal.offset_vm_V - cal.offset_v_V)
+        vs = p.signals[f"v{a}"].scale
+        p.add(f"dvlp{a}", width, "V", scale=vs)
         p.lin(f"dvlp{a}", [(1.0, f"vlp{a}"), (-1.0, f"vlp_p{a}")])
-        p.add(f"dcb{a}", 2 * p.signals[f"cb{a}"].bound, "V")
+        p.add(f"dcb{a}", 2 * p.signals[f"cb{a}"].bound / HEADROOM, "V",
+              scale=p.signals[f"cb{a}"].scale)
         p.lin(f"dcb{a}", [(1.0, f"cb{a}"), (-1.0, f"cb_p{a}")])
         p.add(f"ua{a}", bv + u0, "V")
         p.lin(f"ua{a}", [(0.5, f"v{a}"), (0.5, f"v_p{a}")], const=-u0)
@@ -250,10 +259,10 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     # weights that summed to 1 +- eps would turn the 112 V bias into a drift).
     meas: dict[int, list[tuple[float, str]]] = {}
     for r in range(2):
-        bv = p.signals[f"v{r}"].bound + p.signals[f"vm{r}"].bound
+        width = v_hi + abs(cals[r].offset_vm_V - cals[r].offset_v_V)
         for nm, a_, b_ in (("f_mv", f"vm{r}", f"v_p{r}"), ("f_pv", f"vm_p{r}", f"v_p{r}"),
                            ("f_vv", f"v{r}", f"v_p{r}")):
-            p.add(f"{nm}{r}", bv, "V")
+            p.add(f"{nm}{r}", width, "V", scale=p.signals[f"v{r}"].scale)
             p.lin(f"{nm}{r}", [(1.0, a_), (-1.0, b_)])
         dr = est.D[r, r::2]  # weights of V_k, V_{k-1}, V^m_{k-1}, dV1, dcb for actuator r
         meas[r] = [(1.0, f"f_mv{r}"), (-dr[0], f"f_vv{r}"), (-dr[2], f"f_pv{r}"),
@@ -271,8 +280,12 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     hi = int(math.floor(d["drive"]["v_max_V"] / dac_lsb + 1e-9))
     hi = min(hi, 2 ** d["drive"]["dac_bits"] - 1)
     for i in range(4):
-        p.add(f"xr{i}", ref_bounds[i], p.signals[f"x{i}"].unit, "reference table")
-        p.add(f"e{i}", ref_bounds[i] + p.signals[f"x{i}"].bound, p.signals[f"x{i}"].unit)
+        # reference and error in the estimate's scale (fits: |x_ref| << |x| bound), so the
+        # error is a plain subtraction
+        xs = p.signals[f"x{i}"].scale
+        p.add(f"xr{i}", ref_bounds[i], p.signals[f"x{i}"].unit, "reference table", scale=xs)
+        p.add(f"e{i}", (ref_bounds[i] + p.signals[f"x{i}"].bound) / HEADROOM,
+              p.signals[f"x{i}"].unit, scale=xs)
         p.lin(f"e{i}", [(1.0, f"xr{i}"), (-1.0, f"xn{i}")])
     eb = np.array([p.signals[f"e{i}"].bound for i in range(4)])
     for a in range(2):

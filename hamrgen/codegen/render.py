@@ -125,8 +125,12 @@ def _stmt_context(prog: Program) -> dict:
             note += ", error feedback"
         if st.clamp:
             note += f", DAC limits [{st.clamp[0]}, {st.clamp[1]}]"
-        entry = {"comment": note, "kind": st.kind, "dst": dst, "shift": st.shift,
+        narrow = (st.kind == "lin" and st.shift == 0 and not st.carry and st.acc_bound < 2 ** 31
+                  and all(abs(k) == 1 for k, _ in st.terms))
+        entry = {"comment": note, "kind": st.kind, "dst": dst, "shift": st.shift, "narrow": narrow,
                  "const": f"{st.const}LL", "terms": [(k, c_name(s)) for k, s in st.terms],
+                 "expr32": " ".join(("+ " if k > 0 else "- ") + c_name(s)
+                                    for k, s in st.terms).lstrip("+ "),
                  "carry": st.carry, "clamp": st.clamp,
                  "resid": f"r_{base}[{idx}]" if st.carry else "",
                  "first_tick": [p.format(idx) for p in FIRST_TICK_C.get(base, ())]}
