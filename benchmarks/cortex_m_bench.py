@@ -24,7 +24,6 @@ import tempfile
 from pathlib import Path
 
 import casadi as ca
-import numpy as np
 
 from hamrgen.codegen.render import build_core, write
 from hamrgen.design import artifact

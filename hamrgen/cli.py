@@ -132,7 +132,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 def cmd_design(args: argparse.Namespace) -> int:
     from hamrgen.design import artifact
-    from hamrgen.design.pipeline import (DesignOptions, add_reference, design,
+    from hamrgen.design.pipeline import (add_reference, design,
                                          records_from_files, simulated_records)
     from hamrgen.design.report import (figures, format_tables, identification_report,
                                        validation_report)

@@ -18,7 +18,7 @@ from hamrgen.design.calibration import features, readings_V
 from hamrgen.design.controller import design_controller
 from hamrgen.design.estimator import DesignError, design_estimator, measurement_model
 from hamrgen.design.experiments import cycle_metric, estimator_validation, run_experiment
-from hamrgen.design.pipeline import DesignOptions, design, leg_states
+from hamrgen.design.pipeline import DesignOptions, design
 from hamrgen.design.references import GaitSpec, build_reference, leg_shape
 from hamrgen.errors import UserError
 from hamrgen.ident.excitation import record_drive

@@ -205,7 +205,6 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     dac_lsb = d["drive"]["dac_full_scale_V"] / (2 ** d["drive"]["dac_bits"] - 1)
     h = des.robot.period_s
     p = Program(leg)
-    A = ("s", "l")
     v_hi = adc_max * adc_lsb
     for a in range(2):
         p.add(f"vm_raw{a}", adc_max, "count", "raw ADC V^m", scale=1.0)

@@ -123,7 +123,6 @@ class CoreTwin:
         self.enabled = np.where(change, self.next_enabled, self.enabled)
         self.phase = np.where(change, np.uint64(0), nxt)
         dac = np.empty((self.n, 8), np.int32)
-        rows = np.arange(self.n)
         for leg, t in enumerate(self.tx):
             idx = ((self.phase + self.offsets[self.ref, leg]) & mask) >> np.uint64(self.shift)
             idx = idx.astype(np.int64)
@@ -133,7 +132,6 @@ class CoreTwin:
             out = t.step(vm[:, 2 * leg:2 * leg + 2], v[:, 2 * leg:2 * leg + 2], xr, uf)
             dac[:, 2 * leg:2 * leg + 2] = np.where(self.enabled[:, None], out,
                                                     self.core.u0_counts)
-        del rows
         return dac
 
     def x_hat(self) -> np.ndarray:

@@ -52,10 +52,6 @@ def cycle_metric(a: np.ndarray, b: np.ndarray, norm: np.ndarray, t_s: np.ndarray
     return 100 * np.mean(out, axis=0)
 
 
-def _drive_u0(design: Design, n: int) -> np.ndarray:
-    return np.full((n, 1, 4, 2), design.u0_V)
-
-
 def run_experiment(design: Design, freq_Hz: float, contact: bool, gait: str | None,
                    seed: int = 11, loop=None) -> Run:
     """Estimator validation (``gait=None``) or controller validation (trot/pronk)."""

@@ -24,7 +24,6 @@ import casadi as ca
 import numpy as np
 
 from hamrgen.errors import UserError
-from hamrgen.model.params import N_PARAMS, N_STATES
 from hamrgen.model.transmission import outputs_function, tick_function
 
 CFLAGS: tuple[str, ...] = ("-O2", "-ffp-contract=off", "-fPIC", "-shared", "-std=c99")
