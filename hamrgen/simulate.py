@@ -6,27 +6,13 @@ from typing import Callable
 
 import numpy as np
 
-from hamrgen import __version__
 from hamrgen.errors import UserError
-from hamrgen.model.linearize import frequency_response
-from hamrgen.model.params import PARAM_INDEX
+from hamrgen.model.from_robot import robot_params
 from hamrgen.robot.load import Robot
+from hamrgen.ident.excitation import record_drive
 from hamrgen.trajectory import Trajectory
 
 Progress = Callable[[int, int], None]
-
-
-def drive_amplitudes_V(plant, freq_Hz: float, amplitude_m: float) -> np.ndarray:
-    """Per-channel sine amplitude (B, 8) that gives ``amplitude_m`` deflection in the
-    linearised plant at ``freq_Hz`` (the rig operator's open-loop setting)."""
-    p = plant.params
-    p[:, PARAM_INDEX["contact_on"]] = 0.0  # the operator sets the drive up in air
-    amp = np.empty(p.shape[0] * 2)
-    for i, pi in enumerate(p):
-        g = frequency_response(pi, np.array([freq_Hz]))[0]
-        amp[2 * i] = amplitude_m / abs(g[0, 0])
-        amp[2 * i + 1] = amplitude_m / abs(g[1, 1])
-    return amp.reshape(plant.batch, -1)
 
 
 def open_loop_sine(robot: Robot, freq_Hz: float, amplitude_m: float = 100e-6,
@@ -39,7 +25,7 @@ def open_loop_sine(robot: Robot, freq_Hz: float, amplitude_m: float = 100e-6,
     traces a loop. ``a`` per actuator comes from the plant's small-signal gain, so the
     nominal deflection amplitude is ``amplitude_m`` (the nonlinear plant will differ).
     """
-    from sil.plant import RobotPlant  # the simulator lives in sil/
+    from sil.experiments import small_signal_drive_V  # the simulator lives in sil/
 
     nyquist = 0.5 * robot.loop_hz
     if not 0 < freq_Hz < nyquist:
@@ -49,9 +35,8 @@ def open_loop_sine(robot: Robot, freq_Hz: float, amplitude_m: float = 100e-6,
                         "(hard stops sit near 200 um)")
     if not 0 < seconds <= 3600:
         raise UserError(f"--seconds {seconds:g}: must be in (0, 3600]")
-    plant = RobotPlant(robot, contact=contact, seed=seed, noise=noise)
-    el = plant.electronics
-    amp = drive_amplitudes_V(plant, freq_Hz, amplitude_m)
+    # the operator sets the drive up from the in-air small-signal gain
+    amp = small_signal_drive_V(robot_params(robot), freq_Hz, amplitude_m).reshape(1, 8)
     u0 = 0.5 * robot.data["drive"]["bias_V"]
     headroom = min(u0 - robot.data["drive"]["v_min_V"], robot.data["drive"]["v_max_V"] - u0)
     if amp.max() > headroom:
@@ -62,31 +47,9 @@ def open_loop_sine(robot: Robot, freq_Hz: float, amplitude_m: float = 100e-6,
     n = max(2, int(round(seconds * robot.loop_hz)))
     t = np.arange(n) / robot.loop_hz
     phase = np.tile([0.0, np.deg2rad(lift_phase_deg)], 4)
-    rec = {k: np.empty((n, 8), np.int32) for k in ("dac_counts", "adc_vm_counts", "adc_v_counts")}
-    truth = {"q_m": np.empty((n, 8)), "qdot_m_per_s": np.empty((n, 8)),
-             "leg_xz_m": np.empty((n, 4, 2)), "foot_m": np.empty((n, 4, 3)),
-             "contact_force_N": np.empty((n, 4, 3))}
-    sample = plant.reset()
-    every = max(1, n // 20)
-    for k in range(n):
-        v = u0 + amp[0] * np.sin(2 * np.pi * freq_Hz * t[k] + phase)
-        dac = el.volts_to_dac(v[None, :])
-        tr = plant.truth()
-        rec["adc_vm_counts"][k], rec["adc_v_counts"][k] = sample.vm_counts[0], sample.v_counts[0]
-        rec["dac_counts"][k] = dac[0]
-        for key in truth:
-            truth[key][k] = getattr(tr, key)[0]
-        sample = plant.step(dac)
-        if progress and (k + 1) % every == 0:
-            progress(k + 1, n)
-    meta = {
-        "robot": robot.name, "robot_toml": robot.text, "loop_hz": robot.loop_hz,
-        "dac_lsb_V": float(el.dac_lsb_V[0, 0]), "adc_lsb_V": float(el.adc_lsb_V[0, 0]),
-        "channels": list(robot.channel_names), "generator": f"hamrgen {__version__}",
-        "experiment": {
-            "kind": "open_loop_sine", "freq_Hz": freq_Hz, "amplitude_m": amplitude_m,
-            "lift_phase_deg": lift_phase_deg, "contact": contact, "seed": seed,
-            "noise": noise, "drive_amplitude_V": [float(a) for a in amp[0]],
-        },
-    }
-    return Trajectory(t_s=t, meta=meta, truth=truth, **rec)
+    drive = u0 + amp[0] * np.sin(2 * np.pi * freq_Hz * t[:, None] + phase)
+    return record_drive(robot, drive, contact=contact, seed=seed, noise=noise, progress=progress,
+                        experiment={"kind": "open_loop_sine", "freq_Hz": freq_Hz,
+                                    "amplitude_m": amplitude_m, "lift_phase_deg": lift_phase_deg,
+                                    "noise": noise,
+                                    "drive_amplitude_V": [float(a) for a in amp[0]]})

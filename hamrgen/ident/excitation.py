@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 
 from hamrgen.robot.load import Robot
@@ -33,7 +35,8 @@ def multisine(n: int, fs_Hz: float, f_lo_Hz: float, f_hi_Hz: float, n_channels: 
 
 
 def record_drive(robot: Robot, drive_V: np.ndarray, contact: bool = False, seed: int = 0,
-                 experiment: dict | None = None, noise: bool = True) -> Trajectory:
+                 experiment: dict | None = None, noise: bool = True,
+                 progress: Callable[[int, int], None] | None = None) -> Trajectory:
     """Run the simulated robot under a prescribed drive (T, 8) volts and record it.
 
     Plays the role of a rig session: DAC commands in, ADC counts out, and the ground truth
@@ -51,12 +54,15 @@ def record_drive(robot: Robot, drive_V: np.ndarray, contact: bool = False, seed:
              "leg_xz_m": np.empty((n, 4, 2)), "foot_m": np.empty((n, 4, 3)),
              "contact_force_N": np.empty((n, 4, 3))}
     s = plant.reset()
+    every = max(1, n // 20)
     for k in range(n):
         rec["adc_vm_counts"][k], rec["adc_v_counts"][k] = s.vm_counts[0], s.v_counts[0]
         tr = plant.truth()
         for key in truth:
             truth[key][k] = getattr(tr, key)[0]
         s = plant.step(dac[k:k + 1])
+        if progress and (k + 1) % every == 0:
+            progress(k + 1, n)
     meta = {"robot": robot.name, "robot_toml": robot.text, "loop_hz": robot.loop_hz,
             "dac_lsb_V": float(el.dac_lsb_V[0, 0]), "adc_lsb_V": float(el.adc_lsb_V[0, 0]),
             "channels": list(robot.channel_names), "generator": f"hamrgen {__version__}",
