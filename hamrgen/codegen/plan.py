@@ -67,6 +67,7 @@ class Stmt:
     operands: tuple[str, str] | None = None
     acc_bound: int = 0
     carry: bool = False   # error feedback: the rounding residual joins the next tick's sum
+    natural: int = 0      # the shift this leg alone would use (max for lin, min for mul)
 
 
 @dataclass
@@ -76,6 +77,8 @@ class Program:
     leg: str
     signals: dict[str, Signal] = field(default_factory=dict)
     stmts: list[Stmt] = field(default_factory=list)
+    #: shifts imposed so that every leg's statement has the same F (one shared C routine)
+    forced: dict[str, int] = field(default_factory=dict)
 
     def add(self, name: str, bound: float, unit: str, doc: str = "", scale: float | None = None) -> Signal:
         if not np.isfinite(bound):
@@ -104,6 +107,12 @@ class Program:
             if kmax * 2.0 ** f >= INT32_MAX or mag * 2.0 ** f >= ACC_LIMIT / 2:
                 break
             shift = f
+        natural = shift
+        if target in self.forced:
+            if self.forced[target] > natural:
+                raise UserError(f"statement {self.leg}.{target}: shared shift {self.forced[target]} "
+                                f"exceeds this leg's limit {natural}")
+            shift = self.forced[target]
         q = [(quantize(k, shift), s) for k, s in ks]
         q = [(k, s) for k, s in q if k != 0]
         acc = sum(abs(k) * self.signals[s].int_bound for k, s in q) + abs(quantize(kc, shift))
@@ -113,17 +122,19 @@ class Program:
             raise UserError(f"statement {self.leg}.{target}: accumulator bound {acc:.3g} "
                             "exceeds 2^62")
         self.stmts.append(Stmt(target, q, shift, quantize(kc, shift), clamp, acc_bound=acc,
-                               carry=carry and shift > 0))
+                               carry=carry and shift > 0, natural=natural))
 
     def mul(self, target: str, a: str, b: str, coef: float, unit: str, doc: str = "") -> None:
         """Append ``target = coef * a * b`` (coef > 0); the target's scale follows the shift."""
         sa, sb = self.signals[a], self.signals[b]
         prod = sa.int_bound * sb.int_bound
-        shift = max(0, math.ceil(math.log2(max(prod, 1))) - 30)
+        natural = max(0, math.ceil(math.log2(max(prod, 1))) - 30)
+        shift = max(natural, self.forced.get(target, 0))
         scale = coef * sa.scale * sb.scale * 2.0 ** shift
         bound = coef * sa.bound * sb.bound
         self.signals[target] = Signal(target, scale, bound * HEADROOM, unit, doc)
-        self.stmts.append(Stmt(target, [], shift, kind="mul", operands=(a, b), acc_bound=prod))
+        self.stmts.append(Stmt(target, [], shift, kind="mul", operands=(a, b), acc_bound=prod,
+                               natural=natural))
 
 
 def l1_gain(M: np.ndarray, G: np.ndarray, exact_steps: int = 4096, tol: float = 1e-12) -> np.ndarray:
@@ -190,7 +201,30 @@ def estimator_bounds(est, ks, u0, v_hi, offs, cb_lo, cb_hi):
     return bound[:6], bound[6:8], bound[8:14]
 
 
-def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float) -> Program:
+def build_programs(des, ref_bounds: np.ndarray, uf_bound_V: float) -> list[Program]:
+    """Programs of all transmissions with one shift per statement across the legs.
+
+    Each leg is built alone first; then every statement takes the smallest of the legs'
+    largest admissible shifts (products: the largest required shift) and the legs are
+    rebuilt with it, until the shifts settle. The coefficients stay per leg.
+    """
+    forced: dict[str, int] = {}
+    for _ in range(10):
+        progs = [build_program(des, i, ref_bounds, uf_bound_V, forced)
+                 for i in range(len(des.robot.legs))]
+        new: dict[str, int] = {}
+        for sts in zip(*(p.stmts for p in progs)):
+            t = sts[0].target
+            assert all(s.target == t for s in sts)
+            new[t] = (max if sts[0].kind == "mul" else min)(s.natural for s in sts)
+        if all(s.shift == new[s.target] for p in progs for s in p.stmts):
+            return progs
+        forced = new
+    raise UserError("fixed-point shifts did not settle across the legs")
+
+
+def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float,
+                  forced: dict[str, int] | None = None) -> Program:
     """Integer program of one transmission of design ``des`` (hamrgen.design.pipeline.Design).
 
     ``ref_bounds`` (4,) bounds |x_ref| over every table; ``uf_bound_V`` bounds |u_f|.
@@ -204,7 +238,7 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     adc_max = 2 ** d["adc"]["bits"] - 1
     dac_lsb = d["drive"]["dac_full_scale_V"] / (2 ** d["drive"]["dac_bits"] - 1)
     h = des.robot.period_s
-    p = Program(leg)
+    p = Program(leg, forced=dict(forced or {}))
     v_hi = adc_max * adc_lsb
     for a in range(2):
         p.add(f"vm_raw{a}", adc_max, "count", "raw ADC V^m", scale=1.0)

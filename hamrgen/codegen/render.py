@@ -21,7 +21,7 @@ import jinja2
 import numpy as np
 
 from hamrgen import __version__
-from hamrgen.codegen.plan import Program, build_program
+from hamrgen.codegen.plan import Program, build_programs
 from hamrgen.design.pipeline import Design
 from hamrgen.design.references import TABLE_POINTS
 from hamrgen.errors import UserError
@@ -88,7 +88,7 @@ def build_core(des: Design, gaits: tuple[str, ...] | None = None) -> Core:
         raise UserError("the design holds no references: run `hamrgen design` (not only identify)")
     ref_bound = np.max([np.abs(des.references[k].x_ref).max(axis=(0, 1)) for k in keys], axis=0)
     uf_bound = max(np.abs(f.cmd_V).max() for k in keys for f in des.feedforward[k])
-    progs = [build_program(des, i, ref_bound, uf_bound) for i in range(len(des.robot.legs))]
+    progs = build_programs(des, ref_bound, uf_bound)
     refs = []
     for k in keys:
         ref, ffs = des.references[k], des.feedforward[k]
@@ -110,34 +110,61 @@ def build_core(des: Design, gaits: tuple[str, ...] | None = None) -> Core:
     return Core(progs, refs, progs[0].u0_counts, design_hash(des))  # type: ignore[attr-defined]
 
 
-def _stmt_context(prog: Program) -> dict:
+def _shared_context(progs: list[Program]) -> dict:
+    """One routine for all transmissions: code from the common statement structure, the
+    per-leg coefficients and constants in a table (``hamr_coef[leg]``)."""
     stmts, locals_ = [], []
-    carried = set(CARRIED_C)
-    for st in prog.stmts:
-        sig = prog.signals[st.target]
-        base, idx = _split(st.target)
-        dst = c_name(st.target)
-        if base not in carried and st.target not in locals_:
-            locals_.append(st.target)
-        note = (f"{st.target} [{sig.unit}]: scale {sig.scale:.6g}/LSB, bound {sig.bound:.6g}, "
-                f"headroom {sig.headroom_bits:.2f} bit, F = {st.shift}")
-        if st.carry:
+    n_k = n_c = 0
+    coef_k: list[list[int]] = [[] for _ in progs]
+    coef_c: list[list[int]] = [[] for _ in progs]
+    for sts in zip(*(p.stmts for p in progs)):
+        st0 = sts[0]
+        base, idx = _split(st0.target)
+        dst = c_name(st0.target)
+        if base not in CARRIED_C and st0.target not in locals_:
+            locals_.append(st0.target)
+        sigs = [p.signals[st0.target] for p in progs]
+        note = (f"{st0.target} [{sigs[0].unit}]: F = {st0.shift}, bound {max(s.bound for s in sigs):.6g}, "
+                f"headroom >= {min(s.headroom_bits for s in sigs):.2f} bit")
+        if st0.carry:
             note += ", error feedback"
-        if st.clamp:
-            note += f", DAC limits [{st.clamp[0]}, {st.clamp[1]}]"
-        narrow = (st.kind == "lin" and st.shift == 0 and not st.carry and st.acc_bound < 2 ** 31
-                  and all(abs(k) == 1 for k, _ in st.terms))
-        entry = {"comment": note, "kind": st.kind, "dst": dst, "shift": st.shift, "narrow": narrow,
-                 "const": f"{st.const}LL", "terms": [(k, c_name(s)) for k, s in st.terms],
-                 "expr32": " ".join(("+ " if k > 0 else "- ") + c_name(s)
-                                    for k, s in st.terms).lstrip("+ "),
-                 "carry": st.carry, "clamp": st.clamp,
-                 "resid": f"r_{base}[{idx}]" if st.carry else "",
-                 "first_tick": [p.format(idx) for p in FIRST_TICK_C.get(base, ())]}
-        if st.kind == "mul":
-            entry["a"], entry["b"] = (c_name(o) for o in st.operands)
+        if st0.clamp:
+            note += f", DAC limits [{st0.clamp[0]}, {st0.clamp[1]}]"
+        narrow = all(st.kind == "lin" and st.shift == 0 and not st.carry and st.acc_bound < 2 ** 31
+                     and st.terms == st0.terms and all(abs(k) == 1 for k, _ in st.terms)
+                     and st.const == 0 for st in sts)
+        entry = {"comment": note, "kind": st0.kind, "dst": dst, "shift": st0.shift,
+                 "narrow": narrow, "carry": st0.carry, "clamp": st0.clamp,
+                 "resid": f"r_{base}[{idx}]" if st0.carry else "",
+                 "first_tick": [f.format(idx) for f in FIRST_TICK_C.get(base, ())]}
+        if narrow:
+            entry["expr32"] = " ".join(("+ " if k > 0 else "- ") + c_name(src)
+                                       for k, src in st0.terms).lstrip("+ ")
+        elif st0.kind == "mul":
+            entry["a"], entry["b"] = (c_name(o) for o in st0.operands)
+        else:
+            srcs: list[str] = []
+            for st in sts:
+                for _, src in st.terms:
+                    if src not in srcs:
+                        srcs.append(src)
+            slots = []
+            for src in srcs:
+                for leg, st in enumerate(sts):
+                    coef_k[leg].append(dict((s_, k) for k, s_ in st.terms).get(src, 0))
+                slots.append((n_k, c_name(src)))
+                n_k += 1
+            entry["terms"] = slots
+            if any(st.const for st in sts):
+                for leg, st in enumerate(sts):
+                    coef_c[leg].append(st.const)
+                entry["const_slot"] = n_c
+                n_c += 1
+            else:
+                entry["const_slot"] = None
         stmts.append(entry)
-    return {"leg": prog.leg, "stmts": stmts, "locals": locals_}
+    return {"stmts": stmts, "locals": locals_, "coef_k": coef_k, "coef_c": coef_c,
+            "n_k": max(n_k, 1), "n_c": max(n_c, 1), "legs": [p.leg for p in progs]}
 
 
 def render(core: Core, des: Design) -> dict[str, str]:
@@ -150,7 +177,7 @@ def render(core: Core, des: Design) -> dict[str, str]:
     ctx = {"banner": banner, "robot": des.robot.name, "refs": core.refs,
            "table_points": TABLE_POINTS, "table_bits": TABLE_BITS, "u0_counts": core.u0_counts,
            "period_us": f"{des.robot.period_s * 1e6:g}",
-           "txs": [_stmt_context(p) for p in core.programs]}
+           "tx": _shared_context(core.programs)}
     return {name: env.get_template(name + ".j2").render(**ctx) for name in TEMPLATES}
 
 
