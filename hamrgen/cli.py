@@ -132,8 +132,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 def cmd_design(args: argparse.Namespace) -> int:
     from hamrgen.design import artifact
-    from hamrgen.design.pipeline import (add_reference, design,
-                                         records_from_files, simulated_records)
+    from hamrgen.design.pipeline import (design, records_from_files, redesign,
+                                         simulated_records)
     from hamrgen.design.report import (figures, format_tables, identification_report,
                                        validation_report)
     from hamrgen.robot.load import load
@@ -158,24 +158,7 @@ def cmd_design(args: argparse.Namespace) -> int:
         if prev.robot.text == robot.text:
             if say:
                 say(f"reusing the calibration and models in {out}")
-            from dataclasses import replace
-
-            from hamrgen.design.controller import design_controller
-            from hamrgen.design.estimator import design_estimator
-            d = robot.data["drive"]
-            ests = [design_estimator(m, prev.calibration[2 * i], prev.calibration[2 * i + 1],
-                                     opts.process_noise_scale) for i, m in enumerate(prev.models)]
-            ctls = [design_controller(m, opts.k_p, opts.k_d, opts.k_u, d["v_min_V"], d["v_max_V"])
-                    for m in prev.models]
-            des = replace(prev, options=opts, estimators=ests, controllers=ctls,
-                          references={}, feedforward={})
-            from hamrgen.design.references import GaitSpec
-            for gait in opts.gaits:
-                for f in opts.freqs_Hz:
-                    spec = GaitSpec(gait, f, opts.s1, opts.s2, opts.s3)
-                    if say:
-                        say(f"reference and feed-forward {spec.key}")
-                    add_reference(des, spec)
+            des = redesign(prev, opts, progress=say)
             report["identification"] = prev_report.get("identification", {})
     if des is None:
         records = records_from_files(args.data, robot) if args.data else None
@@ -303,7 +286,12 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--quiet", action="store_true", help="no progress or summary output")
     sim.set_defaults(func=cmd_simulate)
 
-    def weights(p: argparse.ArgumentParser) -> None:
+    def design_inputs(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--robot", default=None, metavar="FILE", help=ROBOT_HELP)
+        p.add_argument("--data", action="append", metavar="FILE",
+                       help="recorded trajectory file (docs/trajectory-format.md); repeat")
+        p.add_argument("--out", required=True, metavar="DESIGN", help="design file (.json)")
+        p.add_argument("--quiet", action="store_true")
         p.add_argument("--k-p", type=float, default=None, help="LQR position weight, 1/m^2")
         p.add_argument("--k-d", type=float, default=None, help="LQR velocity weight, (s/m)^2")
         p.add_argument("--k-u", type=float, default=None, help="LQR drive weight, 1/V^2")
@@ -316,12 +304,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "5-200 Hz) or read recorded runs (--data, repeatable: a rest record and one "
                     "or two excited records with ground truth), calibrate the sensing channels "
                     "and run N4SID per transmission. Writes an identified design file.")
-    ide.add_argument("--robot", default=None, metavar="FILE", help=ROBOT_HELP)
-    ide.add_argument("--data", action="append", metavar="FILE",
-                     help="recorded trajectory file (docs/trajectory-format.md); repeat")
-    ide.add_argument("--out", required=True, metavar="DESIGN", help="design file (.json)")
-    ide.add_argument("--quiet", action="store_true")
-    weights(ide)
+    design_inputs(ide)
     ide.set_defaults(func=cmd_identify)
 
     des = sub.add_parser(
@@ -330,16 +313,11 @@ def build_parser() -> argparse.ArgumentParser:
                     "design the Kalman estimators and LQR controllers, the trot and pronk "
                     "references at 10-50 Hz and their feed-forward; with --report run the "
                     "paper's validation experiments on the float loop and save figures.")
-    des.add_argument("--robot", default=None, metavar="FILE", help=ROBOT_HELP)
-    des.add_argument("--data", action="append", metavar="FILE",
-                     help="recorded trajectory file; repeat (see identify)")
-    des.add_argument("--out", required=True, metavar="DESIGN", help="design file (.json)")
+    design_inputs(des)
     des.add_argument("--report", action="store_true",
                      help="run the validation experiments, print the table, save PNG figures")
     des.add_argument("--report-dir", default=None, metavar="DIR",
                      help="folder for the figures (default: DESIGN without .json)")
-    des.add_argument("--quiet", action="store_true")
-    weights(des)
     des.set_defaults(func=cmd_design)
 
     ref = sub.add_parser("reference", help="plot a trot, pronk or sine leg reference")

@@ -38,7 +38,7 @@ Per actuator channel:
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -72,9 +72,6 @@ class ChannelCalibration:
     resistance_50Hz_ohm: float | None  # loss); None where the fit shows no loss
     fit_percent: float         # 100 (1 - NRMSE) of the increment fit
     fit_backward_difference_percent: float  # the paper's velocity form, for comparison
-
-    def to_dict(self) -> dict[str, float]:
-        return asdict(self)
 
 
 def lowpass(v: np.ndarray, a: float) -> np.ndarray:

@@ -123,7 +123,7 @@ def design(robot: Robot, options: DesignOptions = DesignOptions(), records: Reco
     _, v_samples = readings_V(records.ident, offsets)
     v = process_input(v_samples)
     cmd = records.ident.dac_counts * float(records.ident.meta["dac_lsb_V"])
-    models, ests, ctls, ffms = [], [], [], []
+    models, ffms = [], []
     for i, leg in enumerate(robot.legs):
         say(f"identifying transmission {leg}")
         x = leg_states(records.ident, i)
@@ -132,18 +132,31 @@ def design(robot: Robot, options: DesignOptions = DesignOptions(), records: Reco
         w = x[1:] - x[:-1] @ m.A.T - (v[:-1, 2 * i:2 * i + 2] - u0) @ m.B.T
         m = TransmissionModel(leg, m.A, m.B, np.cov(w.T), u0, h)
         models.append(m)
-        ests.append(design_estimator(m, cal[2 * i], cal[2 * i + 1], options.process_noise_scale))
-        ctls.append(design_controller(m, options.k_p, options.k_d, options.k_u,
-                                      d["drive"]["v_min_V"], d["drive"]["v_max_V"]))
         ffms.append(identify_feedforward_model(m, x, v_samples[:, 2 * i:2 * i + 2],
                                                cmd[:, 2 * i:2 * i + 2]))
-    des = Design(robot, options, cal, models, ests, ctls, ffms)
+    return redesign(Design(robot, options, cal, models, [], [], ffms), options, progress)
+
+
+def redesign(des: Design, options: DesignOptions, progress: Progress | None = None) -> Design:
+    """Gains, references and feed-forward for ``options`` on ``des``'s calibration and
+    identified models (no new records: a changed gain does not re-identify)."""
+    from dataclasses import replace
+
+    say = progress or (lambda s: None)
+    d = des.robot.data["drive"]
+    cal = des.calibration
+    ests = [design_estimator(m, cal[2 * i], cal[2 * i + 1], options.process_noise_scale)
+            for i, m in enumerate(des.models)]
+    ctls = [design_controller(m, options.k_p, options.k_d, options.k_u, d["v_min_V"], d["v_max_V"])
+            for m in des.models]
+    out = replace(des, options=options, estimators=ests, controllers=ctls,
+                  references={}, feedforward={})
     for gait in options.gaits:
         for f in options.freqs_Hz:
             spec = GaitSpec(gait, f, options.s1, options.s2, options.s3)
             say(f"reference and feed-forward {spec.key}")
-            add_reference(des, spec)
-    return des
+            add_reference(out, spec)
+    return out
 
 
 def add_reference(des: Design, spec: GaitSpec) -> None:

@@ -113,6 +113,15 @@ def format_tables(ident: dict, val: dict) -> str:
     return "\n".join(lines)
 
 
+def _save(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def figures(des: Design, val: dict, outdir: str | Path) -> list[Path]:
     """E_est and E_cont vs stride frequency (paper Figs. 6, 7 analogues) and example traces."""
     import matplotlib
@@ -131,10 +140,7 @@ def figures(des: Design, val: dict, outdir: str | Path) -> list[Path]:
         a.set(title=f"E_est, {act}", xlabel="stride frequency [Hz]", ylabel="E_est [%]")
         a.grid(alpha=0.3)
         a.legend(fontsize=8)
-    fig.tight_layout()
-    paths.append(outdir / "E_est_vs_frequency.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(_save(fig, outdir / "E_est_vs_frequency.png"))
     fig, ax = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
     for a, act in zip(ax, ("swing", "lift")):
         for env in ("air", "contact"):
@@ -146,10 +152,7 @@ def figures(des: Design, val: dict, outdir: str | Path) -> list[Path]:
         a.set(title=f"E_cont, {act}", xlabel="stride frequency [Hz]", ylabel="E_cont [%]")
         a.grid(alpha=0.3)
         a.legend(fontsize=7)
-    fig.tight_layout()
-    paths.append(outdir / "E_cont_vs_frequency.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(_save(fig, outdir / "E_cont_vs_frequency.png"))
     fig, ax = plt.subplots(2, 2, figsize=(11, 6.5))
     f = 20.0 if 20.0 in des.options.freqs_Hz else des.options.freqs_Hz[0]
     for col, contact in enumerate((False, True)):
@@ -164,10 +167,7 @@ def figures(des: Design, val: dict, outdir: str | Path) -> list[Path]:
                         f"{'contact' if contact else 'air'}", xlabel="t [ms]", ylabel="q [um]")
             a.grid(alpha=0.3)
             a.legend(fontsize=8)
-    fig.tight_layout()
-    paths.append(outdir / "estimator_traces.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(_save(fig, outdir / "estimator_traces.png"))
     if des.references:
         key = next(k for k in des.references if k.startswith("trot")) if any(
             k.startswith("trot") for k in des.references) else next(iter(des.references))
@@ -183,8 +183,5 @@ def figures(des: Design, val: dict, outdir: str | Path) -> list[Path]:
                   ylabel="q [um]")
             a.grid(alpha=0.3)
             a.legend(fontsize=8)
-        fig.tight_layout()
-        paths.append(outdir / "controller_traces.png")
-        fig.savefig(paths[-1], dpi=110)
-        plt.close(fig)
+        paths.append(_save(fig, outdir / "controller_traces.png"))
     return paths

@@ -14,13 +14,13 @@ import casadi as ca
 import numpy as np
 
 from hamrgen.model.params import N_STATES, PARAM_INDEX
-from hamrgen.model.transmission import expressions
+from hamrgen.model.transmission import continuous_dynamics, expressions
 
 
 @lru_cache(maxsize=1)
 def _functions() -> tuple[ca.Function, ca.Function, ca.Function]:
     e = expressions()
-    f = ca.Function("f", [e.x, e.v_cmd, e.p], [e.xdot])
+    f = continuous_dynamics()
     a = ca.Function("A", [e.x, e.v_cmd, e.p], [ca.jacobian(e.xdot, e.x)])
     b = ca.Function("B", [e.x, e.v_cmd, e.p], [ca.jacobian(e.xdot, e.v_cmd)])
     return f, a, b

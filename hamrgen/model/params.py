@@ -81,8 +81,3 @@ def pack(values: Mapping[str, float]) -> np.ndarray:
     if extra:
         raise KeyError(f"unknown plant parameter(s): {', '.join(extra)}")
     return np.array([float(values[n]) for n in PARAM_NAMES], dtype=float)
-
-
-def unpack(p: np.ndarray) -> dict[str, float]:
-    """Inverse of :func:`pack` for a single parameter vector."""
-    return {n: float(p[i]) for i, n in enumerate(PARAM_NAMES)}

@@ -12,7 +12,7 @@ from typing import Any
 
 from hamrgen.errors import RobotError
 from hamrgen.robot.schema import (
-    ACTUATOR_NAMES, LEG_NAMES, ROBOT, Field, Table, iter_fields,
+    ACTUATOR_NAMES, LEG_NAMES, ROBOT, Field, Table,
 )
 
 EMBEDDED_ROBOTS: tuple[str, ...] = ("hamr",)
@@ -232,8 +232,3 @@ def load(robot: str | Path | None = None) -> Robot:
     except (OSError, UnicodeDecodeError) as exc:
         raise RobotError(f"{robot}: cannot read robot file: {exc}") from None
     return parse(text, str(path))
-
-
-def all_keys() -> list[str]:
-    """Every dotted leaf key of a complete description (for docs and tests)."""
-    return [k for k, _ in iter_fields()]
