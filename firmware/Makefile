@@ -1,6 +1,7 @@
 # Builds the generated core (hamr_ctrl.c, hamr_tables.c) with the hand-written firmware:
 #   make                 host shared library for software-in-the-loop (libhamr_ctrl.so)
 #   make sanitize        long random-input run under ASan/UBSan on the host
+#   make replay_san      replayer of recorded SIL input streams under ASan/UBSan
 #   make m3 m4           bare-metal benchmark images for QEMU mps2-an385 / mps2-an386
 #   make bench           run both images under QEMU and print instructions per tick
 #   make size            flash/RAM of the core (tables apart) for Cortex-M4
@@ -26,6 +27,10 @@ sanitize: $(CORE) hamr_ctrl.h test_random.c
 	    -o test_random_san $(CORE) test_random.c
 	./test_random_san
 
+replay_san: $(CORE) hamr_ctrl.h replay.c
+	$(CC) $(WARN) -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all \
+	    -o $@ $(CORE) replay.c
+
 bench_m3.elf: $(CORE) cortex_m/bench_main.c cortex_m/startup.c
 	$(ARMCC) $(WARN) -O2 $(M3) -Icortex_m -I. \
 	    -o $@ $(CORE) cortex_m/bench_main.c cortex_m/startup.c $(ARMLD)
@@ -50,6 +55,6 @@ size: hamr_ctrl_m4.o hamr_tables_m4.o
 	arm-none-eabi-size hamr_ctrl_m4.o hamr_tables_m4.o
 
 clean:
-	rm -f libhamr_ctrl.so test_random_san *.elf *.o
+	rm -f libhamr_ctrl.so test_random_san replay_san *.elf *.o
 
 .PHONY: all clean sanitize m3 m4 bench size

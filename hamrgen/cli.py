@@ -253,6 +253,68 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_build(args: argparse.Namespace) -> int:
+    import json
+
+    from hamrgen.build import run
+
+    say = _say(args.quiet)
+    out = run(args.robot, Path(args.out) if args.out else None, _design_options(args),
+              quiet=args.quiet, log=say)
+    doc = json.loads((out / "report.json").read_text())
+    c = doc["checks"]
+    if not args.quiet:
+        print((out / "report.md").read_text().split("## Identification")[0].rstrip())
+        print(f"\nwrote {out}/ (firmware/, design.json, report.json, report.md, figures) "
+              f"in {doc['build_seconds']:.0f} s")
+    if not (c["bit_exact"] and c["dac_in_range"]):
+        print("hamrgen: error: the compiled firmware did not match its Python twin in the loop "
+              f"(see {out}/report.md)", file=sys.stderr)
+        return 1
+    if not (c["within_bounds"] and c["fixed_minus_float_within_budget"]) and not args.quiet:
+        print("hamrgen: warning: some metrics are outside the paper's bounds or the fixed-float "
+              "budget (report.md, Verdict)", file=sys.stderr)
+    return 0
+
+
+def cmd_sil(args: argparse.Namespace) -> int:
+    import json
+
+    from hamrgen.codegen.host import build_host
+    from hamrgen.codegen.render import build_core, design_hash
+    from hamrgen.design import artifact
+    from sil import faults
+
+    des, _ = artifact.load(args.design)
+    fw = Path(args.firmware) if args.firmware else None
+    names = faults.parse(args.fault) if args.fault else []
+    say = _say(args.quiet)
+    core = build_core(des)
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        if fw is None:
+            from hamrgen.codegen.render import write
+            fw = Path(tmp) / "firmware"
+            write(core, des, fw)
+        else:
+            faults.check_firmware(fw, design_hash(des), args.design)
+        lib = build_host(fw)
+        if names:
+            res = faults.campaign(des, core, lib, names, fw, progress=say)
+            print(faults.format_table(res))
+            return 0 if all(r["ok"] for r in res) else 1
+        from sil.validation import difference, validate
+        from hamrgen.buildreport import checks
+        v = validate(des, core, lib, progress=say)
+        sil_doc = {"fixed": v.fixed, "float": v.float, "fixed_minus_float": difference(v.fixed, v.float),
+                   "bit_exact": v.bit_exact, "dac_in_range": v.dac_in_range}
+        print(json.dumps({"E_est": v.fixed["E_est"], "E_cont": v.fixed["E_cont"],
+                          "bit_exact": v.bit_exact, "ticks_simulated": v.ticks,
+                          "max_dq_percent_p2p": v.max_dq_percent_p2p,
+                          "checks": checks(sil_doc)}, indent=1))
+        return 0 if v.bit_exact else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="hamrgen",
@@ -286,17 +348,20 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--quiet", action="store_true", help="no progress or summary output")
     sim.set_defaults(func=cmd_simulate)
 
+    def design_options(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--k-p", type=float, default=None, help="LQR position weight, 1/m^2")
+        p.add_argument("--k-d", type=float, default=None, help="LQR velocity weight, (s/m)^2")
+        p.add_argument("--k-u", type=float, default=None, help="LQR drive weight, 1/V^2")
+        p.add_argument("--process-noise-scale", type=float, default=None,
+                       help="multiplier of the identified process noise W^p")
+
     def design_inputs(p: argparse.ArgumentParser) -> None:
         p.add_argument("--robot", default=None, metavar="FILE", help=ROBOT_HELP)
         p.add_argument("--data", action="append", metavar="FILE",
                        help="recorded trajectory file (docs/trajectory-format.md); repeat")
         p.add_argument("--out", required=True, metavar="DESIGN", help="design file (.json)")
         p.add_argument("--quiet", action="store_true")
-        p.add_argument("--k-p", type=float, default=None, help="LQR position weight, 1/m^2")
-        p.add_argument("--k-d", type=float, default=None, help="LQR velocity weight, (s/m)^2")
-        p.add_argument("--k-u", type=float, default=None, help="LQR drive weight, 1/V^2")
-        p.add_argument("--process-noise-scale", type=float, default=None,
-                       help="multiplier of the identified process noise W^p")
+        design_options(p)
 
     ide = sub.add_parser(
         "identify", help="calibrate the sensors and identify a linear model per transmission",
@@ -346,6 +411,35 @@ def build_parser() -> argparse.ArgumentParser:
     cg.add_argument("--explain", action="store_true", help="print formats, bounds, headroom")
     cg.add_argument("--quiet", action="store_true")
     cg.set_defaults(func=cmd_codegen)
+
+    bd = sub.add_parser(
+        "build", help="the main job: robot description -> validated firmware and report",
+        description="Identify, calibrate, design, generate the fixed-point C, compile it and "
+                    "validate it software-in-the-loop against the plant (fixed and float on "
+                    "the same plant and seed, every tick checked against the Python twin), "
+                    "then benchmark it on emulated Cortex-M3/M4 and write DIR/report.json, "
+                    "DIR/report.md and figures. Up-to-date stages of a previous run in DIR "
+                    "are reused; DIR changes only when the whole build succeeds.")
+    bd.add_argument("--robot", default=None, metavar="FILE", help=ROBOT_HELP)
+    bd.add_argument("--out", default=None, metavar="DIR", help="build folder (default build/<robot>)")
+    bd.add_argument("--quiet", action="store_true", help="no progress or summary output")
+    design_options(bd)
+    bd.set_defaults(func=cmd_build)
+
+    sl = sub.add_parser(
+        "sil", help="software-in-the-loop validation or fault campaign of a design's firmware",
+        description="Compile the design's fixed-point core (or the generated --firmware DIR) "
+                    "with the host HAL and close the loop with the plant. Without --fault: "
+                    "the validation experiments (fixed vs float, twin check). With --fault: "
+                    "inject faults on the firmware's interface and report recovery times.")
+    sl.add_argument("--design", required=True, metavar="DESIGN", help="design file (.json)")
+    sl.add_argument("--firmware", default=None, metavar="DIR",
+                    help="generated firmware folder of this design (default: generate one)")
+    sl.add_argument("--fault", action="append", metavar="NAME",
+                    help="fault to inject (repeat, or 'all'): " + ", ".join(
+                        __import__("sil.faults", fromlist=["FAULTS"]).FAULTS))
+    sl.add_argument("--quiet", action="store_true")
+    sl.set_defaults(func=cmd_sil)
     return ap
 
 

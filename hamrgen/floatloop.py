@@ -97,3 +97,57 @@ class FloatLoop:
             cmd += np.einsum("lij,blj->bli", m.L, x_ref - self.x_hat[..., :4])
         cmd = np.clip(cmd, m.v_min_V, m.v_max_V).reshape(self.batch, 2 * N_LEGS)
         return np.clip(np.floor(cmd / m.dac_lsb_V + 0.5), 0, m.dac_max).astype(np.int32)
+
+
+class FloatCore:
+    """The float loop behind the firmware core's interface, for ``n`` instances.
+
+    Same command, phase and table lookup as ``hamr_ctrl_step`` (the shared
+    :class:`~hamrgen.codegen.twin.Sequencer`), with the design's float references and
+    feed-forward at the table points where the core holds their integers: fixed and float
+    runs differ only by the arithmetic. ``step(vm, v)`` -> DAC counts (n, 8); u_0 while
+    disabled.
+    """
+
+    def __init__(self, des, core, n: int = 1):
+        from hamrgen.codegen.twin import Sequencer
+        from hamrgen.design.references import TABLE_POINTS
+
+        from hamrgen.codegen.render import reference_tables
+
+        tables = [reference_tables(des, r["key"]) for r in core.refs]
+        self.xr_table = np.array([t[0] for t in tables])   # (R, 4, P, 4) m, m/s
+        self.uf_table = np.array([t[1] for t in tables])   # (R, 4, P, 2) V
+        self.seq = Sequencer([r["dphase"] for r in core.refs], [r["offsets"] for r in core.refs],
+                             TABLE_POINTS, n)
+        self.loop = FloatLoop(des.loop_matrices(), n)
+        self.u0_counts = core.u0_counts
+        self.n = n
+        self.init()
+
+    def init(self) -> None:
+        self.loop.reset()
+        self.seq.init()
+        self.x_ref = np.zeros((self.n, N_LEGS, 4))
+
+    def command(self, ref: int, enable: bool, which=slice(None)) -> int:
+        return self.seq.command(ref, enable, which)
+
+    def step(self, vm_counts: np.ndarray, v_counts: np.ndarray) -> np.ndarray:
+        seq = self.seq
+        seq.advance()
+        idx = [seq.index(leg) for leg in range(N_LEGS)]
+        xr = np.stack([self.xr_table[seq.ref, leg, idx[leg]] for leg in range(N_LEGS)], axis=1)
+        uf = np.stack([self.uf_table[seq.ref, leg, idx[leg]] for leg in range(N_LEGS)], axis=1)
+        self.x_ref = xr
+        dac = self.loop.step(vm_counts, v_counts, xr, uf, feedback=True)
+        return np.where(seq.enabled[:, None], dac, self.u0_counts).astype(np.int32)
+
+    @property
+    def q_hat_m(self) -> np.ndarray:
+        """Estimated deflections (n, 8), channel order."""
+        return self.loop.x_hat[:, :, [0, 2]].reshape(self.n, 2 * N_LEGS)
+
+    @property
+    def q_ref_m(self) -> np.ndarray:
+        return self.x_ref[:, :, [0, 2]].reshape(self.n, 2 * N_LEGS)

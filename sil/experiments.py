@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from typing import Sequence
+
 import numpy as np
 
 from hamrgen.model.linearize import frequency_response
-from hamrgen.model.params import PARAM_INDEX
+from hamrgen.model.params import PARAM_INDEX, STATE_INDEX
 from sil.plant import TransmissionPlant
 
 
@@ -51,3 +53,43 @@ def sine_gains(params: np.ndarray, period_s: float, substeps: int, freq_Hz: floa
     # x after step k is the state at t_{k+1}
     amp = np.abs(fundamental(q, t[n_settle:] + period_s, freq_Hz))
     return amp / v_amp_V, amp
+
+
+def voltage_frequency_response(params: np.ndarray, period_s: float, substeps: int,
+                               periods_ticks: Sequence[int], amp_V: float = 3.0,
+                               settle_cycles: int = 6, cycles: int = 4) -> np.ndarray:
+    """Measured response of the nonlinear plant from actuator voltage V to deflection q.
+
+    For every transmission (N rows of ``params``) and every input j, drives j with
+    ``u_0 + amp_V sin`` at ``f = 1 / (P h)`` for each P in ``periods_ticks`` (the other
+    amplifier held at u_0) and divides the fundamentals: H[n, f, i, j] = Q_i / V_j, V_j the
+    voltage across actuator j (what the identified model takes as input). Shape (N, F, 2, 2).
+    """
+    n_tx = params.shape[0]
+    periods = np.asarray(periods_ticks, int)
+    rows = [(t, fi, j) for t in range(n_tx) for fi in range(len(periods)) for j in range(2)]
+    p = np.stack([params[t] for t, _, _ in rows])
+    plant = TransmissionPlant(p, period_s, substeps)
+    u0 = 0.5 * p[:, PARAM_INDEX["bias_V"]]
+    n_per = np.array([periods[fi] for _, fi, _ in rows])
+    jj = np.array([j for _, _, j in rows])
+    total = int(periods.max() * (settle_cycles + cycles))
+    k_all = np.arange(total)
+    q = np.zeros((total, len(rows), 2))
+    v = np.zeros((total, len(rows)))
+    for k in k_all:
+        drive = np.repeat(u0[:, None], 2, axis=1)
+        drive[np.arange(len(rows)), jj] += amp_V * np.sin(2 * np.pi * k / n_per)
+        x = plant.step(drive)
+        q[k] = x[:, [STATE_INDEX["q_swing_m"], STATE_INDEX["q_lift_m"]]]
+        v[k] = x[np.arange(len(rows)), np.where(jj == 0, STATE_INDEX["v_swing_V"], STATE_INDEX["v_lift_V"])]
+    out = np.empty((n_tx, len(periods), 2, 2), complex)
+    for r, (t, fi, j) in enumerate(rows):
+        m = periods[fi] * cycles
+        sel = slice(total - m, total)
+        f = 1.0 / (periods[fi] * period_s)
+        tt = (k_all[sel] + 1) * period_s   # x after step k is the state at t_{k+1}
+        qf = fundamental(q[sel, r], tt, f)
+        vf = fundamental(v[sel, r], tt, f)
+        out[t, fi, :, j] = qf / vf
+    return out

@@ -35,6 +35,23 @@ _QD = [STATE_INDEX["qdot_swing_m_per_s"], STATE_INDEX["qdot_lift_m_per_s"]]
 _VM = [STATE_INDEX["vm_swing_V"], STATE_INDEX["vm_lift_V"]]
 _V = [STATE_INDEX["v_swing_V"], STATE_INDEX["v_lift_V"]]
 _CONTACT = PARAM_INDEX["contact_on"]
+_GROUND = PARAM_INDEX["ground_offset_m"]
+
+
+@dataclass(frozen=True)
+class NativeInterface:
+    """A plant's native stepping interface (see :meth:`RobotPlant.native_interface`)."""
+
+    tick_address: int          # int tick(int n, const double *x, const double *u, const double *p, double *out)
+    x: np.ndarray              # (4 B, n_states) state, C-contiguous float64
+    x_scratch: np.ndarray      # same shape, scratch
+    params: np.ndarray         # (4 B, n_params)
+    n_states: int
+    col_vm: tuple[int, int]    # state columns of V^m, V and q per actuator (swing, lift)
+    col_v: tuple[int, int]
+    col_q: tuple[int, int]
+    electronics: Electronics
+    rng: np.random.Generator | None
 
 
 class AdcSample(NamedTuple):
@@ -165,10 +182,19 @@ class RobotPlant:
         """Plant state, shape (4 B, N_STATES) (a copy: evaluation only)."""
         return self._tp.x.copy()
 
-    def set_contact(self, contact: bool | Sequence[bool] | np.ndarray) -> None:
-        """Switch ground contact per robot (a bool, or B bools), effective from the next tick."""
+    def set_contact(self, contact: bool | Sequence[bool] | np.ndarray,
+                    ground_offset_m: float | np.ndarray | None = None) -> None:
+        """Switch ground contact per robot (a bool, or B bools), effective from the next tick.
+
+        ``ground_offset_m``: height of the surface relative to each leg tip's rest height
+        (scalar, (B,) or (B, 4); negative is lower); None keeps the current surface.
+        """
         c = np.broadcast_to(np.asarray(contact, dtype=bool).reshape(-1, 1), (self.batch, N_LEGS))
         self._tp.params[:, _CONTACT] = c.reshape(-1).astype(float)
+        if ground_offset_m is not None:
+            g = np.asarray(ground_offset_m, float)
+            g = g.reshape(-1, 1) if g.ndim == 1 else g
+            self._tp.params[:, _GROUND] = np.broadcast_to(g, (self.batch, N_LEGS)).reshape(-1)
 
     def reset(self) -> AdcSample:
         """Return every instance to rest at u_0 and restart the noise; returns the first sample."""
@@ -181,7 +207,23 @@ class RobotPlant:
         x = self._tp.x
         vm = x[:, _VM].reshape(self.batch, N_CHANNELS)
         v = x[:, _V].reshape(self.batch, N_CHANNELS)
-        return AdcSample(*self.electronics.sample(vm, v, self._rng if self.noise else None))
+        self.last_sample = AdcSample(*self.electronics.sample(vm, v, self._rng if self.noise else None))
+        return self.last_sample
+
+    def native_interface(self) -> "NativeInterface":
+        """What a native closed loop (``sil/lockstep.py``) needs to step this plant in C
+        with exactly the conversions of :meth:`step`: the batched tick, state and parameter
+        arrays (shared, updated in place), state columns, electronics, noise generator."""
+        tp = self._tp
+        return NativeInterface(
+            tick_address=tp._plant.tick_address, x=tp.x, x_scratch=tp._buf, params=tp.params,
+            n_states=tp.x.shape[1], col_vm=tuple(_VM), col_v=tuple(_V), col_q=tuple(_Q),
+            electronics=self.electronics, rng=self._rng if self.noise else None)
+
+    def advance_native(self, n_ticks: int, vm_counts: np.ndarray, v_counts: np.ndarray) -> None:
+        """Book ``n_ticks`` stepped natively, ending at this ADC sample."""
+        self._tick += n_ticks
+        self.last_sample = AdcSample(vm_counts.astype(np.int32), v_counts.astype(np.int32))
 
     def step(self, dac_counts: np.ndarray) -> AdcSample:
         """Hold ``dac_counts`` (B, 8) integers over one tick; return the ADC sample at its end."""

@@ -217,7 +217,7 @@ def test_built_package_ships_every_module_and_the_default_robot(tmp_path):
     names = set(zipfile.ZipFile(wheel).namelist())
     for src in REPO.joinpath("hamrgen").rglob("*.py"):
         assert str(src.relative_to(REPO)) in names, src
-    for src in REPO.joinpath("sil").rglob("*.py"):
+    for src in [*REPO.joinpath("sil").rglob("*.py"), *REPO.joinpath("sil").glob("*.c")]:
         assert str(src.relative_to(REPO)) in names, src
     assert "hamrgen/robot/data/hamr.toml" in names
     for src in REPO.joinpath("templates").glob("*.j2"):

@@ -54,11 +54,25 @@ class HostCore:
         for i in range(self.n):
             self.lib.hamr_ctrl_init(ctypes.c_void_p(self.ptr(i)))
 
-    def command(self, ref: int, enable: bool) -> int:
+    def command(self, ref: int, enable: bool, which=None) -> int:
+        """``hamr_ctrl_command`` on the instances ``which`` (indices; default all)."""
         rc = 0
-        for i in range(self.n):
-            rc = self.lib.hamr_ctrl_command(ctypes.c_void_p(self.ptr(i)), ref, int(enable))
+        for i in (range(self.n) if which is None else np.atleast_1d(which)):
+            rc = self.lib.hamr_ctrl_command(ctypes.c_void_p(self.ptr(int(i))), ref, int(enable))
         return rc
+
+    @property
+    def step_address(self) -> int:
+        """Address of ``hamr_ctrl_step_batch`` (for native loops, sil/lockstep.c)."""
+        return ctypes.cast(self.lib.hamr_ctrl_step_batch, ctypes.c_void_p).value
+
+    @property
+    def telemetry_address(self) -> int:
+        return ctypes.cast(self.lib.hamr_ctrl_telemetry, ctypes.c_void_p).value
+
+    @property
+    def buffer_address(self) -> int:
+        return ctypes.addressof(self.buf)
 
     def step(self, vm: np.ndarray, v: np.ndarray) -> np.ndarray:
         vm16 = np.ascontiguousarray(vm, dtype=np.uint16)
@@ -67,11 +81,28 @@ class HostCore:
         self.lib.hamr_ctrl_step_batch(self.n, ctypes.c_void_p(ctypes.addressof(self.buf)), vm16, v16, dac)
         return dac.astype(np.int32)
 
-    def x_hat(self) -> np.ndarray:
-        """Estimates (n, 4, 6) from the telemetry call."""
-        out = np.empty((self.n, 4, 6), np.int32)
+    def telemetry(self) -> np.ndarray:
+        """Raw ``hamr_telemetry_t`` of every instance, (n, tel_size) bytes."""
+        out = np.empty((self.n, self.tel_size), np.uint8)
         tel = (ctypes.c_uint8 * self.tel_size)()
         for i in range(self.n):
             self.lib.hamr_ctrl_telemetry(ctypes.c_void_p(self.ptr(i)), tel)
-            out[i] = np.frombuffer(bytes(tel)[:96], dtype=np.int32).reshape(4, 6)
+            out[i] = np.frombuffer(bytes(tel), np.uint8)
         return out
+
+    def x_hat(self) -> np.ndarray:
+        """Estimates (n, 4, 6) from the telemetry call."""
+        return parse_telemetry(self.telemetry())["x_hat"]
+
+
+def parse_telemetry(raw: np.ndarray) -> dict[str, np.ndarray]:
+    """Fields of raw ``hamr_telemetry_t`` records (..., tel_size) bytes (layout of
+    templates/hamr_ctrl.h.j2: int32 x_hat[4][6], int32 x_ref[4][4], uint32 phase,
+    uint8 ref, uint8 enabled)."""
+    raw = np.ascontiguousarray(raw)
+    lead = raw.shape[:-1]
+    words = raw[..., :164].view(np.int32)
+    return {"x_hat": words[..., :24].reshape(*lead, 4, 6),
+            "x_ref": words[..., 24:40].reshape(*lead, 4, 4),
+            "phase": raw[..., 160:164].view(np.uint32)[..., 0],
+            "ref": raw[..., 164], "enabled": raw[..., 165]}

@@ -75,6 +75,26 @@ def design_hash(des: Design) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def reference_tables(des: Design, key: str) -> tuple[np.ndarray, np.ndarray]:
+    """Float reference (4, TABLE_POINTS, 4) and feed-forward (4, TABLE_POINTS, 2) tables of
+    reference ``key``, as the core looks them up.
+
+    The core reads entry ``floor(phase * TABLE_POINTS)``. Entry i holds the values of the
+    first tick whose phase falls in it, ``ceil(i N / TABLE_POINTS) / N`` with N ticks per
+    stride, so that every tick gets its own reference and feed-forward sample, not the
+    previous tick's (for N > TABLE_POINTS later ticks in an entry see up to 1/TABLE_POINTS
+    of a stride of lag).
+    """
+    ref, ffs = des.references[key], des.feedforward[key]
+    n = ffs[0].cmd_V.shape[0]
+    ph = np.mod(np.ceil(np.arange(TABLE_POINTS) * n / TABLE_POINTS - 1e-9) / n, 1.0)
+    grid = np.arange(TABLE_POINTS + 1) / TABLE_POINTS
+    xr = np.stack([np.stack([np.interp(ph, grid, np.r_[ref.x_ref[leg, :, j], ref.x_ref[leg, 0, j]])
+                             for j in range(4)], axis=1) for leg in range(4)])
+    uf = np.stack([f.at_phase(ph) for f in ffs])
+    return xr, uf
+
+
 def build_core(des: Design, gaits: tuple[str, ...] | None = None) -> Core:
     """Integer programs and tables of a design (``gaits``: restrict the references)."""
     keys = sorted(des.references)
@@ -91,16 +111,15 @@ def build_core(des: Design, gaits: tuple[str, ...] | None = None) -> Core:
     progs = build_programs(des, ref_bound, uf_bound)
     refs = []
     for k in keys:
-        ref, ffs = des.references[k], des.feedforward[k]
+        ref = des.references[k]
+        xr_m, uf_V = reference_tables(des, k)
         xr = np.empty((4, TABLE_POINTS, 4), np.int64)
         uf = np.empty((4, TABLE_POINTS, 2), np.int64)
-        ph = np.arange(TABLE_POINTS) / TABLE_POINTS
         for leg, prog in enumerate(progs):
             for i in range(4):
-                xr[leg, :, i] = np.floor(ref.x_ref[leg, :, i] / prog.signals[f"xr{i}"].scale + 0.5)
-            cmd = ffs[leg].at_phase(ph)
+                xr[leg, :, i] = np.floor(xr_m[leg, :, i] / prog.signals[f"xr{i}"].scale + 0.5)
             for a in range(2):
-                uf[leg, :, a] = np.floor(cmd[:, a] / prog.signals[f"uf{a}"].scale + 0.5)
+                uf[leg, :, a] = np.floor(uf_V[leg, :, a] / prog.signals[f"uf{a}"].scale + 0.5)
         refs.append({
             "key": k, "cname": k.upper().replace("-", "_").replace(".", "_"),
             "freq": f"{ref.spec.freq_Hz:g}",

@@ -80,6 +80,49 @@ class TransmissionTwin:
         return to_int32(out)
 
 
+class Sequencer:
+    """The core's reference sequencing (``hamr_ctrl_step``'s phase, command and table
+    index logic) for ``n`` instances: shared by the twin and the float core."""
+
+    def __init__(self, dphase: np.ndarray, offsets: np.ndarray, table_points: int, n: int):
+        self.dphase = np.asarray(dphase, np.uint64)       # (R,)
+        self.offsets = np.asarray(offsets, np.uint64)     # (R, 4)
+        self.shift = np.uint64(32 - int(np.log2(table_points)))
+        self.n_refs = len(self.dphase)
+        self.n = n
+        self.init()
+
+    def init(self) -> None:
+        n = self.n
+        self.phase = np.zeros(n, np.uint64)
+        self.ref = np.zeros(n, np.int64)
+        self.enabled = np.zeros(n, bool)
+        self.next_ref = np.zeros(n, np.int64)
+        self.next_enabled = np.zeros(n, bool)
+
+    def command(self, ref: int, enable: bool, which=slice(None)) -> int:
+        if not 0 <= ref < self.n_refs:
+            return -1
+        self.next_ref[which] = ref
+        self.next_enabled[which] = bool(enable)
+        return 0
+
+    def advance(self) -> None:
+        """The start of a tick: advance the phase, apply a waiting command at a boundary."""
+        mask = np.uint64(2 ** 32 - 1)
+        nxt = (self.phase + self.dphase[self.ref]) & mask
+        boundary = (nxt < self.phase) | ~self.enabled
+        change = boundary & ((self.next_ref != self.ref) | (self.next_enabled != self.enabled))
+        self.ref = np.where(change, self.next_ref, self.ref)
+        self.enabled = np.where(change, self.next_enabled, self.enabled)
+        self.phase = np.where(change, np.uint64(0), nxt)
+
+    def index(self, leg: int) -> np.ndarray:
+        """Table index of ``leg`` at the current phase, (n,) int64."""
+        mask = np.uint64(2 ** 32 - 1)
+        return (((self.phase + self.offsets[self.ref, leg]) & mask) >> self.shift).astype(np.int64)
+
+
 class CoreTwin:
     """The whole generated core (4 transmissions, phase, references, command) in numpy,
     for ``n`` independent instances; mirrors ``hamr_ctrl_step`` of the generated C."""
@@ -89,48 +132,32 @@ class CoreTwin:
         self.n = n
         self.xr_table = np.array([r["xr"] for r in core.refs], np.int64)   # (R, 4, P, 4)
         self.uf_table = np.array([r["uf"] for r in core.refs], np.int64)   # (R, 4, P, 2)
-        self.dphase = np.array([r["dphase"] for r in core.refs], np.uint64)
-        self.offsets = np.array([r["offsets"] for r in core.refs], np.uint64)
-        self.shift = 32 - int(np.log2(self.xr_table.shape[2]))
+        self.seq = Sequencer([r["dphase"] for r in core.refs], [r["offsets"] for r in core.refs],
+                             self.xr_table.shape[2], n)
         self.tx = [TransmissionTwin(p, n) for p in core.programs]
         self.init()
 
     def init(self) -> None:
         for t in self.tx:
             t.reset()
-        n = self.n
-        self.phase = np.zeros(n, np.uint64)
-        self.ref = np.zeros(n, np.int64)
-        self.enabled = np.zeros(n, bool)
-        self.next_ref = np.zeros(n, np.int64)
-        self.next_enabled = np.zeros(n, bool)
-        self.xr = np.zeros((n, 4, 4), np.int64)
+        self.seq.init()
+        self.xr = np.zeros((self.n, 4, 4), np.int64)
 
     def command(self, ref: int, enable: bool, which=slice(None)) -> int:
-        if not 0 <= ref < len(self.core.refs):
-            return -1
-        self.next_ref[which] = ref
-        self.next_enabled[which] = bool(enable)
-        return 0
+        return self.seq.command(ref, enable, which)
 
     def step(self, vm: np.ndarray, v: np.ndarray) -> np.ndarray:
         """``vm``, ``v`` (n, 8) ADC counts -> DAC counts (n, 8)."""
-        mask = np.uint64(2 ** 32 - 1)
-        nxt = (self.phase + self.dphase[self.ref]) & mask
-        boundary = (nxt < self.phase) | ~self.enabled
-        change = boundary & ((self.next_ref != self.ref) | (self.next_enabled != self.enabled))
-        self.ref = np.where(change, self.next_ref, self.ref)
-        self.enabled = np.where(change, self.next_enabled, self.enabled)
-        self.phase = np.where(change, np.uint64(0), nxt)
+        seq = self.seq
+        seq.advance()
         dac = np.empty((self.n, 8), np.int32)
         for leg, t in enumerate(self.tx):
-            idx = ((self.phase + self.offsets[self.ref, leg]) & mask) >> np.uint64(self.shift)
-            idx = idx.astype(np.int64)
-            xr = self.xr_table[self.ref, leg, idx]
-            uf = self.uf_table[self.ref, leg, idx]
+            idx = seq.index(leg)
+            xr = self.xr_table[seq.ref, leg, idx]
+            uf = self.uf_table[seq.ref, leg, idx]
             self.xr[:, leg] = xr
             out = t.step(vm[:, 2 * leg:2 * leg + 2], v[:, 2 * leg:2 * leg + 2], xr, uf)
-            dac[:, 2 * leg:2 * leg + 2] = np.where(self.enabled[:, None], out,
+            dac[:, 2 * leg:2 * leg + 2] = np.where(seq.enabled[:, None], out,
                                                     self.core.u0_counts)
         return dac
 

@@ -27,6 +27,10 @@ from hamrgen.floatloop import FloatLoop
 SETTLE_CYCLES = 5
 MEASURE_CYCLES = 15
 SINE_AMPLITUDE_M = 150e-6
+#: Controller validation with contact: the surface sits this fraction of each leg tip's
+#: vertical reference stroke above its lowest point (the feet are on the ground for the
+#: bottom of every stride, as when the robot runs on a surface).
+STANCE_DEPTH_FRACTION = 0.10
 
 
 @dataclass
@@ -83,6 +87,8 @@ def run_experiment(design: Design, freq_Hz: float, contact: bool, gait: str | No
                        axis=1)[:, None]
         q_ref = x_ref[:, 0][:, :, [0, 2]].reshape(n, 8)
         feedback = True
+        if contact:
+            plant.set_contact(True, stance_ground_offset_m(ref)[None])
     s = plant.reset()
     q = np.empty((n, 8))
     q_hat = np.empty((n, 8))
@@ -94,6 +100,21 @@ def run_experiment(design: Design, freq_Hz: float, contact: bool, gait: str | No
         dac[k] = d[0]
         s = plant.step(d)
     return Run(t, q, q_hat, q_ref, dac, freq_Hz)
+
+
+def stance_ground_offset_m(ref) -> np.ndarray:
+    """Surface height (4,) for controller validation with contact, relative to each leg
+    tip's rest height: ``STANCE_DEPTH_FRACTION`` of the vertical reference stroke above
+    the lowest reference point.
+
+    The paper validates the controller with contact on a running robot, whose body rides
+    at the height where the feet carry it at the bottom of their stroke. A surface at the
+    rest height (the estimator experiments' single-leg setup) would instead ask the leg
+    tip to go the reference's full depth (1.7 mm for the pronk) into the ground
+    (docs/design.md, "Contact experiments").
+    """
+    lz = ref.leg_xz_m[:, :, 1]
+    return lz.min(axis=1) + STANCE_DEPTH_FRACTION * np.ptp(lz, axis=1)
 
 
 def channel_pair(values: np.ndarray) -> dict[str, float]:

@@ -69,20 +69,22 @@ def _source(fns: list[ca.Function]) -> str:
     return text + "".join(_batch_loop(fn) for fn in fns)
 
 
-def _compile(src: str, out: Path) -> None:
+def compile_shared(src: str, out: Path, what: str = "the plant", libs: tuple[str, ...] = ()
+                   ) -> None:
+    """Compile C source ``src`` into the shared library ``out`` (atomically replaced)."""
     cc = os.environ.get("CC", "cc")
     if shutil.which(cc) is None:
-        raise UserError(f"no C compiler '{cc}' on PATH: the plant simulation compiles its "
-                        "model once; install gcc (apt-get install gcc) or set CC")
+        raise UserError(f"no C compiler '{cc}' on PATH: the simulation compiles {what} "
+                        "once; install gcc (apt-get install gcc) or set CC")
     out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
-        c_file = Path(tmp, "plant.c")
+        c_file = Path(tmp, "src.c")
         c_file.write_text(src)
         so_tmp = Path(tmp, out.name)
-        proc = subprocess.run([cc, *CFLAGS, "-o", str(so_tmp), str(c_file)],
+        proc = subprocess.run([cc, *CFLAGS, "-o", str(so_tmp), str(c_file), *libs],
                               capture_output=True, text=True)
         if proc.returncode != 0:
-            raise RuntimeError(f"compiling the plant failed:\n{proc.stderr[-4000:]}")
+            raise RuntimeError(f"compiling {what} failed:\n{proc.stderr[-4000:]}")
         os.replace(so_tmp, out)  # atomic: concurrent processes never see a partial file
 
 
@@ -101,10 +103,13 @@ class CompiledPlant:
         key = hashlib.sha256((src + " ".join(CFLAGS)).encode()).hexdigest()[:16]
         so = cache_dir() / f"hamr_plant_{key}.so"
         if not so.exists():
-            _compile(src, so)
+            compile_shared(src, so)
         self._lib = ctypes.CDLL(str(so))
         dbl = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
         self._tick = self._lib.hamr_plant_tick_batch
+        #: address of ``int tick_batch(int n, const double *x, const double *u,
+        #: const double *p, double *out)`` for native loops (sil/lockstep.c)
+        self.tick_address = ctypes.cast(self._tick, ctypes.c_void_p).value
         self._tick.argtypes = [ctypes.c_int, dbl, dbl, dbl, dbl]
         self._tick.restype = ctypes.c_int
         self._outs = self._lib.hamr_plant_outputs_batch

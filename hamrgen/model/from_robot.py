@@ -62,6 +62,7 @@ def transmission_params(robot: Robot, leg: str, contact: bool = False) -> np.nda
         "friction_mu": c["friction_coefficient"],
         "slip_v_m_per_s": c["slip_velocity_m_per_s"],
         "contact_on": 1.0 if contact else 0.0,
+        "ground_offset_m": 0.0,
     }
     for act in ACTUATOR_NAMES:
         for key, name in _ACTUATOR_KEYS.items():

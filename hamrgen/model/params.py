@@ -30,6 +30,7 @@ TRANSMISSION_PARAMS: tuple[str, ...] = (
     "amp_tau_s",                          # amplifier first-order time constant
     "ground_k_N_per_m", "ground_b_Ns_per_m", "friction_mu", "slip_v_m_per_s",
     "contact_on",                         # 0 or 1
+    "ground_offset_m",                    # ground height relative to the leg tip's rest height
 )
 
 #: Per-actuator parameters (prefixed ``swing_`` / ``lift_``).

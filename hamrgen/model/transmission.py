@@ -166,11 +166,11 @@ def expressions() -> Expressions:
     e_flex = ca.sum1(k_ang * (0.5 * ang * ang + 0.25 * kap_ang * ang ** 4))
     p_flex = ca.sum1(b_ang * ang_dot * ang_dot)
 
-    # Ground contact at the rest height of the leg tip.
+    # Ground contact: a flat surface at the leg tip's rest height plus ground_offset_m.
     J = ca.jacobian(foot, q)
     vel = J @ qd
-    z_rest = _par(p, "foot_z_m")
-    pen = z_rest - foot[2]
+    z_ground = _par(p, "foot_z_m") + _par(p, "ground_offset_m")
+    pen = z_ground - foot[2]
     pen_dot = -vel[2]
     on = _par(p, "contact_on")
     f_n = on * ca.if_else(pen > 0, ca.fmax(_par(p, "ground_k_N_per_m") * pen
@@ -191,7 +191,7 @@ def expressions() -> Expressions:
     xdot = ca.vertcat(qd[0], qdd[0], qd[1], qdd[1],
                       acts[0]["dvm"], acts[0]["dv"], acts[0]["dv1"],
                       acts[1]["dvm"], acts[1]["dv"], acts[1]["dv1"])
-    leg_xz = ca.vertcat(foot[0] - _par(p, "foot_x_m"), foot[2] - z_rest)
+    leg_xz = ca.vertcat(foot[0] - _par(p, "foot_x_m"), foot[2] - _par(p, "foot_z_m"))
     return Expressions(
         x=x, v_cmd=v_cmd, p=p, xdot=xdot, foot_m=foot, foot_jac=J,
         contact_force_N=f_contact, leg_xz_m=leg_xz,

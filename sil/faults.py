@@ -1,0 +1,223 @@
+"""Fault campaigns in software-in-the-loop: faults on the firmware's interface.
+
+Each fault runs a trot at 30 Hz in air (contact switching: with the stance surface) twice
+from the same seed, once nominal and once with the fault between ``FAULT_START_CYCLES`` and
+its end, both with the compiled core in the loop (:mod:`sil.lockstep`). Reported per fault:
+
+* whether every DAC count stayed within the core's limits;
+* whether the twin reproduced every DAC count of the faulted run (bit-exact);
+* whether the sanitizer build (ASan + UBSan, ``make replay_san``) replaying the faulted
+  run's exact input stream stays clean and gives the same DAC counts;
+* the recovery time: from the end of the fault until the true tracking error, RMS over a
+  sliding window of one stride as a fraction of the reference's peak-to-peak (worst
+  channel), stays within ``RECOVERY_BAND`` of the nominal run's at the same tick, to the end.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from hamrgen.codegen.host import HostCore
+from hamrgen.codegen.twin import CoreTwin
+from hamrgen.errors import UserError
+from sil.lockstep import Lockstep
+from hamrgen.codegen.host import parse_telemetry
+from sil.validation import Scales, Trial, make_plant, ref_index
+
+FAULT_START_CYCLES = 8
+AFTER_CYCLES = 12
+FREQ_HZ = 30.0
+RECOVERY_BAND = 0.01   # one percentage point of E_track
+
+
+@dataclass(frozen=True)
+class Fault:
+    what: str
+    ticks: int = 50            # duration (20 ms at 2.5 kHz)
+
+
+FAULTS: dict[str, Fault] = {
+    "adc-stuck": Fault("ADC V^m of FL.swing frozen at its last reading for 20 ms"),
+    "adc-rail-low": Fault("ADC V^m of FL.swing reads 0 for 20 ms"),
+    "adc-rail-high": Fault("ADC V of FL.lift reads full scale for 20 ms"),
+    "dropped-ticks": Fault("the firmware misses 10 consecutive ticks (DAC holds)", ticks=10),
+    "noise-burst": Fault("ADC noise x20 on every channel for 20 ms"),
+    "contact-toggle": Fault("ground contact switched on/off every 10 ms for 100 ms", ticks=250),
+}
+
+
+def parse(names: list[str]) -> list[str]:
+    out: list[str] = []
+    for n in names:
+        for part in n.split(","):
+            part = part.strip()
+            if part == "all":
+                out += [f for f in FAULTS if f not in out]
+            elif part in FAULTS:
+                if part not in out:
+                    out.append(part)
+            else:
+                raise UserError(f"--fault {part}: no such fault; choose from "
+                                f"{', '.join(FAULTS)} or all")
+    return out
+
+
+def check_firmware(fw: Path, design_sha256: str, design_path) -> None:
+    """``fw`` must be a generated firmware folder of this design."""
+    meta_path = Path(fw) / "core.json"
+    if not Path(fw).is_dir():
+        raise UserError(f"--firmware {fw}: no such folder")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, ValueError):
+        raise UserError(f"--firmware {fw}: not a generated firmware folder (no readable "
+                        "core.json); generate one with `hamrgen codegen`") from None
+    if meta.get("design_sha256") != design_sha256:
+        raise UserError(f"--firmware {fw}: generated from another design "
+                        f"({str(meta.get('design_sha256'))[:16]}, not {design_sha256[:16]} of "
+                        f"{design_path}); regenerate it with `hamrgen codegen --design {design_path}`")
+
+
+def _run(des, core, lib, name: str | None, seed: int = 5, like: str | None = None):
+    """A faulted run of ``name``, or (``name`` None) the nominal run as long as ``like``'s."""
+    toggling = (name or like) == "contact-toggle"
+    trial = Trial(FREQ_HZ, toggling, "trot")
+    plant = make_plant(des, [trial], seed)
+    if toggling:
+        plant.set_contact(False)   # the surface of the trot, but off until the fault
+    host = HostCore(lib, 1)
+    ref = ref_index(core, "trot", FREQ_HZ)
+    host.command(ref, True)
+    plant.reset()
+    loop = Lockstep(plant, host)
+    n0 = int(round(FAULT_START_CYCLES / FREQ_HZ * des.robot.loop_hz))
+    n2 = int(round(AFTER_CYCLES / FREQ_HZ * des.robot.loop_hz))
+    segs = [loop.run(n0)]
+    # the nominal run has no fault window: it continues straight on
+    n1 = FAULTS[name or like].ticks
+    last = plant.last_sample
+    if name is None:
+        segs.append(loop.run(n1))
+    elif name == "adc-stuck":
+        st = -np.ones((1, 8), np.int32)
+        st[0, 0] = last.vm_counts[0, 0]
+        segs.append(loop.run(n1, stuck_vm=st))
+    elif name == "adc-rail-low":
+        st = -np.ones((1, 8), np.int32)
+        st[0, 0] = 0
+        segs.append(loop.run(n1, stuck_vm=st))
+    elif name == "adc-rail-high":
+        st = -np.ones((1, 8), np.int32)
+        st[0, 1] = int(plant.electronics.adc_max[0, 0])
+        segs.append(loop.run(n1, stuck_v=st))
+    elif name == "dropped-ticks":
+        segs.append(loop.run(n1, drop=True))
+    elif name == "noise-burst":
+        segs.append(loop.run(n1, noise_gain=20.0))
+    elif name == "contact-toggle":
+        for k in range(0, n1, 25):
+            plant.set_contact(bool((k // 25) % 2 == 0))
+            segs.append(loop.run(min(25, n1 - k)))
+        plant.set_contact(False)
+    segs.append(loop.run(n2))
+    cat = lambda a: np.concatenate([getattr(s, a) for s in segs if len(s.q_m)])  # noqa: E731
+    dropped = np.concatenate([np.full(len(s.q_m), s.dropped) for s in segs])
+    q_ref = Scales.of(core).q_ref(parse_telemetry(cat("telemetry")[:, 0])["x_ref"])
+    return {"q": cat("q_m")[:, 0], "q_ref": q_ref, "vm": cat("vm_counts")[:, 0], "v": cat("v_counts")[:, 0],
+            "fw": cat("fw_dac")[:, 0], "dropped": dropped, "ref": ref, "n0": n0, "n1": n1,
+            "stride_ticks": int(round(des.robot.loop_hz / FREQ_HZ))}
+
+
+def _window_error(r) -> np.ndarray:
+    """Per tick: RMS of q - q_ref over the following stride / ptp(q_ref), worst channel;
+    the last stride's ticks hold the value of the last full window."""
+    n = r["stride_ticks"]
+    e2 = (r["q"] - r["q_ref"]) ** 2
+    c = np.cumsum(np.r_[np.zeros((1, 8)), e2], axis=0)
+    rms = np.sqrt((c[n:] - c[:-n]) / n)
+    ptp = np.ptp(r["q_ref"][:n], axis=0)
+    w = np.max(rms / ptp, axis=1)
+    return np.r_[w, np.full(len(e2) - len(w), w[-1])]
+
+
+def _twin_matches(core, r) -> bool:
+    twin = CoreTwin(core, 1)
+    twin.command(r["ref"], True)
+    for k in range(len(r["q"])):
+        if r["dropped"][k]:
+            continue
+        d = twin.step(r["vm"][k][None].astype(np.int32), r["v"][k][None].astype(np.int32))
+        if not np.array_equal(d[0], r["fw"][k]):
+            return False
+    return True
+
+
+def _sanitizer_replay(fw: Path, r) -> tuple[bool, str]:
+    proc = subprocess.run(["make", "-s", "-C", str(fw), "replay_san"], capture_output=True, text=True)
+    if proc.returncode != 0:
+        return False, "sanitizer build failed: " + proc.stderr[-500:]
+    recs = bytearray()
+    for k in range(len(r["q"])):
+        op = 1 if r["dropped"][k] else (2 if k == 0 else 0)
+        recs += bytes([op, r["ref"], 1, 0]) + r["vm"][k].astype("<u2").tobytes() + r["v"][k].astype("<u2").tobytes()
+    proc = subprocess.run([str(Path(fw) / "replay_san")], input=bytes(recs), capture_output=True,
+                          env={"ASAN_OPTIONS": "detect_leaks=0", "PATH": "/usr/bin:/bin"})
+    if proc.returncode != 0:
+        return False, proc.stderr.decode(errors="replace")[-500:]
+    dac = np.frombuffer(proc.stdout, "<u2").reshape(-1, 8)
+    if not np.array_equal(dac, r["fw"][~r["dropped"]]):
+        return False, "sanitizer build's DAC counts differ from the SIL run"
+    return True, ""
+
+
+def campaign(des, core, lib, names: list[str], fw: Path,
+             progress: Callable[[str], None] | None = None) -> list[dict]:
+    """Run each fault (see the module docstring); one result dict per fault."""
+    clamps = [st.clamp for p in core.programs for st in p.stmts if st.clamp]
+    lo = min(min(c[0] for c in clamps), core.u0_counts)
+    hi = max(max(c[1] for c in clamps), core.u0_counts)
+    h = des.robot.period_s
+    out = []
+    for name in names:
+        if progress:
+            progress(f"fault {name}: {FAULTS[name].what}")
+        nom, flt = _run(des, core, lib, None, like=name), _run(des, core, lib, name)
+        end = flt["n0"] + flt["n1"]
+        e_nom, e_flt = _window_error(nom), _window_error(flt)
+        excess = e_flt - e_nom
+        outside = np.nonzero(excess[end:] > RECOVERY_BAND)[0]
+        recovered = len(outside) == 0 or outside[-1] < len(excess[end:]) - 1
+        rec_ms = 0.0 if len(outside) == 0 else (outside[-1] + 1) * h * 1e3
+        peak = float(100 * e_flt[flt["n0"]:].max())
+        in_range = bool(np.all((flt["fw"] >= lo) & (flt["fw"] <= hi)))
+        twin_ok = _twin_matches(core, flt)
+        san_ok, san_msg = _sanitizer_replay(fw, flt)
+        out.append({"fault": name, "what": FAULTS[name].what, "duration_ms": flt["n1"] * h * 1e3,
+                    "peak_error_percent": peak,
+                    "nominal_error_percent": float(100 * e_nom[end:].max()),
+                    "recovery_ms": float(rec_ms) if recovered else None,
+                    "dac_in_range": in_range, "bit_exact": twin_ok, "sanitizer_clean": san_ok,
+                    "sanitizer_message": san_msg,
+                    "ok": bool(recovered and in_range and twin_ok and san_ok)})
+    return out
+
+
+def format_table(res: list[dict]) -> str:
+    lines = [f"{'fault':15} {'dur ms':>7} {'peak err %':>10} {'nominal %':>9} {'recovery ms':>12} {'DAC ok':>7} "
+             f"{'twin':>5} {'ASan/UBSan':>10}"]
+    for r in res:
+        rec = "never" if r["recovery_ms"] is None else f"{r['recovery_ms']:.1f}"
+        lines.append(f"{r['fault']:15} {r['duration_ms']:7.1f} {r['peak_error_percent']:10.2f} "
+                     f"{r['nominal_error_percent']:9.2f} "
+                     f"{rec:>12} {str(r['dac_in_range']):>7} {str(r['bit_exact']):>5} "
+                     f"{'clean' if r['sanitizer_clean'] else 'FAIL':>10}")
+    lines.append(f"error: RMS(q - q_ref) over one stride / ptp(q_ref), worst channel, trot "
+                 f"{FREQ_HZ:g} Hz; recovery: until it stays within {100 * RECOVERY_BAND:g} "
+                 "percentage point of the nominal run's")
+    return "\n".join(lines)

@@ -1,0 +1,288 @@
+"""The paper's experiments in software-in-the-loop: compiled fixed-point core against the
+float loop, on the same plant and noise seed.
+
+For every trial (estimator validation with the open-loop sine, or controller validation
+with a trot/pronk reference; in air or with contact; 10-50 Hz) three loops run:
+
+* **fixed**: the compiled core closed with the plant natively (:mod:`sil.lockstep`);
+* **twin check**: the Python twin and a float *shadow* fed exactly the ADC counts the
+  firmware read, tick by tick: the twin must reproduce every DAC count and every telemetry
+  word (``bit_exact``); the shadow gives the estimate's fixed-minus-float error;
+* **float**: the float loop (:class:`hamrgen.floatloop.FloatCore`) closed with its own
+  plant of the same robots and noise seed.
+
+Metrics are those of :mod:`hamrgen.design.experiments` (15 cycles after 5), worst leg per
+actuator kind, in percent; trials of one frequency run as one batch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from hamrgen.codegen.host import HostCore, parse_telemetry
+from hamrgen.codegen.twin import CoreTwin
+from hamrgen.design.experiments import (MEASURE_CYCLES, SETTLE_CYCLES, SINE_AMPLITUDE_M,
+                                        channel_pair, cycle_metric, stance_ground_offset_m)
+from hamrgen.floatloop import FloatCore
+from sil.experiments import small_signal_drive_V
+from sil.lockstep import Lockstep
+from sil.plant import RobotPlant
+
+N_CH = 8
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One experiment: ``gait`` None is estimator validation (open-loop sine, L = 0)."""
+
+    freq_Hz: float
+    contact: bool
+    gait: str | None
+
+    @property
+    def label(self) -> str:
+        return f"{self.gait or 'estimator'} {self.freq_Hz:g} Hz {'contact' if self.contact else 'air'}"
+
+
+@dataclass
+class TrialResult:
+    trial: Trial
+    t_s: np.ndarray
+    q: dict[str, np.ndarray]        # 'fixed', 'float': true deflections (T, 8)
+    q_hat: dict[str, np.ndarray]
+    q_ref: dict[str, np.ndarray]
+    dq_shadow_m: np.ndarray         # fixed minus float estimate on the same ADC input (T, 8)
+    mismatches: int                 # ticks where the twin differed from the C
+    dac_in_range: bool
+
+
+@dataclass
+class Scales:
+    """Integer-to-metre scales of the core's estimate and reference, per leg."""
+
+    x: np.ndarray    # (4, 6)
+    xr: np.ndarray   # (4, 4)
+
+    @classmethod
+    def of(cls, core) -> "Scales":
+        return cls(np.array([[p.signals[f"x{j}"].scale for j in range(6)] for p in core.programs]),
+                   np.array([[p.signals[f"xr{j}"].scale for j in range(4)] for p in core.programs]))
+
+    def q_hat(self, x_hat: np.ndarray) -> np.ndarray:
+        """(..., 4, 6) integers -> (..., 8) metres."""
+        return (x_hat * self.x)[..., [0, 2]].reshape(*x_hat.shape[:-2], N_CH)
+
+    def q_ref(self, x_ref: np.ndarray) -> np.ndarray:
+        return (x_ref * self.xr)[..., [0, 2]].reshape(*x_ref.shape[:-2], N_CH)
+
+
+def trial_ticks(freq_Hz: float, loop_hz: float) -> int:
+    return int(np.ceil((SETTLE_CYCLES + MEASURE_CYCLES) / freq_Hz * loop_hz)) + 1
+
+
+def ref_index(core, gait: str, freq_Hz: float) -> int:
+    keys = [r["key"] for r in core.refs]
+    key = f"{gait}-{freq_Hz:g}Hz"
+    if key not in keys:
+        from hamrgen.errors import UserError
+        raise UserError(f"the firmware has no reference {key} (it has {', '.join(keys)}); "
+                        "regenerate it from a design with that gait and frequency")
+    return keys.index(key)
+
+
+def make_plant(des, trials: list[Trial], seed: int) -> RobotPlant:
+    """Plants of a batch: contact per trial; controller trials with contact get the
+    stance surface of their reference (``stance_ground_offset_m``)."""
+    plant = RobotPlant([des.robot] * len(trials), contact=[t.contact for t in trials], seed=seed)
+    ground = np.zeros((len(trials), 4))
+    for b, t in enumerate(trials):
+        if t.contact and t.gait:
+            ground[b] = stance_ground_offset_m(des.references[f"{t.gait}-{t.freq_Hz:g}Hz"])
+    plant.set_contact([t.contact for t in trials], ground)
+    return plant
+
+
+def open_loop_drive(plant: RobotPlant, trials: list[Trial], n: int, u0_V: float) -> np.ndarray:
+    """DAC override (n, B, 8): the estimator trials' sine (lift leading by 90 deg), -1 for
+    controller trials (the firmware drives)."""
+    out = -np.ones((n, len(trials), N_CH), np.int32)
+    t = np.arange(n) * plant.period_s
+    params = plant.params
+    e = plant.electronics
+    for b, tr in enumerate(trials):
+        if tr.gait is not None:
+            continue
+        amp = small_signal_drive_V(params[4 * b:4 * b + 4], tr.freq_Hz, SINE_AMPLITUDE_M).reshape(N_CH)
+        u = u0_V + amp * np.sin(2 * np.pi * tr.freq_Hz * t[:, None] + np.tile([0.0, np.pi / 2], 4))
+        u = np.clip(u, e.v_min_V[b], e.v_max_V[b])
+        out[:, b] = np.clip(np.floor(u / e.dac_lsb_V[b] + 0.5), 0, e.dac_max[b])
+    return out
+
+
+def _command_all(loop, core, trials: list[Trial]) -> None:
+    for b, t in enumerate(trials):
+        if t.gait is not None:
+            loop.command(ref_index(core, t.gait, t.freq_Hz), True, which=[b])
+
+
+def run_batch(des, core, lib_path, trials: list[Trial], seed: int = 11) -> list[TrialResult]:
+    """Fixed (native SIL), twin check and float runs of trials sharing one frequency."""
+    freqs = {t.freq_Hz for t in trials}
+    if len(freqs) != 1:
+        raise ValueError("one batch holds trials of one frequency")
+    (f,) = freqs
+    B = len(trials)
+    n = trial_ticks(f, des.robot.loop_hz)
+    scales = Scales.of(core)
+
+    # fixed: compiled core in the native loop
+    plant = make_plant(des, trials, seed)
+    drive = open_loop_drive(plant, trials, n, des.u0_V)
+    host = HostCore(lib_path, B)
+    _command_all(host, core, trials)
+    plant.reset()
+    seg = Lockstep(plant, host).run(n, dac_override=drive)
+    tel = parse_telemetry(seg.telemetry)
+    q_hat_fixed = scales.q_hat(tel["x_hat"])
+    q_ref_fixed = scales.q_ref(tel["x_ref"])
+
+    # twin and float shadow on the very ADC counts the firmware read
+    twin, shadow = CoreTwin(core, B), FloatCore(des, core, B)
+    _command_all(twin, core, trials)
+    _command_all(shadow, core, trials)
+    mismatch = np.zeros(B, int)
+    dq = np.empty((n, B, N_CH))
+    for k in range(n):
+        vm, v = seg.vm_counts[k].astype(np.int32), seg.v_counts[k].astype(np.int32)
+        d = twin.step(vm, v)
+        bad = ~np.all(d == seg.fw_dac[k], axis=1)
+        bad |= ~np.all(twin.x_hat() == tel["x_hat"][k], axis=(1, 2))
+        bad |= ~np.all(twin.xr == tel["x_ref"][k], axis=(1, 2))
+        mismatch += bad
+        shadow.step(vm, v)
+        dq[k] = q_hat_fixed[k] - shadow.q_hat_m
+    clamps = [st.clamp for p in core.programs for st in p.stmts if st.clamp]
+    lo, hi = min(c[0] for c in clamps), max(c[1] for c in clamps)
+    in_range = bool(np.all((seg.fw_dac >= min(lo, core.u0_counts))
+                           & (seg.fw_dac <= max(hi, core.u0_counts))))
+
+    # float loop on its own plant, same robots and seed
+    plant_f = make_plant(des, trials, seed)
+    fc = FloatCore(des, core, B)
+    _command_all(fc, core, trials)
+    s = plant_f.reset()
+    q_f, qh_f, qr_f = (np.empty((n, B, N_CH)) for _ in range(3))
+    for k in range(n):
+        q_f[k] = plant_f.truth().q_m
+        d = fc.step(s.vm_counts, s.v_counts)
+        qh_f[k], qr_f[k] = fc.q_hat_m, fc.q_ref_m
+        s = plant_f.step(np.where(drive[k] >= 0, drive[k], d))
+
+    t_s = np.arange(n) * plant.period_s
+    out = []
+    for b, tr in enumerate(trials):
+        out.append(TrialResult(
+            tr, t_s, {"fixed": seg.q_m[:, b], "float": q_f[:, b]},
+            {"fixed": q_hat_fixed[:, b], "float": qh_f[:, b]},
+            {"fixed": q_ref_fixed[:, b], "float": qr_f[:, b]},
+            dq[:, b], int(mismatch[b]), in_range))
+    return out
+
+
+def trial_metrics(r: TrialResult) -> dict:
+    """Per-channel (8,) E_est (estimator trials) or E_cont and E_track (controller trials),
+    fixed and float, percent."""
+    f = r.trial.freq_Hz
+    out: dict = {}
+    for kind in ("fixed", "float"):
+        q, qh, qr = r.q[kind], r.q_hat[kind], r.q_ref[kind]
+        if r.trial.gait is None:
+            out[kind] = {"E_est": cycle_metric(qh, q, q, r.t_s, f)}
+        else:
+            out[kind] = {"E_cont": cycle_metric(qh, qr, qr, r.t_s, f),
+                         "E_track": cycle_metric(q, qr, qr, r.t_s, f)}
+    return out
+
+
+def max_dq_percent(r: TrialResult) -> float:
+    """Largest |fixed - float| estimate on the same input over the measured cycles, percent
+    of the true deflection's peak-to-peak, worst channel."""
+    f = r.trial.freq_Hz
+    sel = r.t_s >= SETTLE_CYCLES / f
+    ptp = np.ptp(r.q["fixed"][sel], axis=0)
+    return float(100 * np.max(np.abs(r.dq_shadow_m[sel]).max(axis=0) / ptp))
+
+
+@dataclass
+class Validation:
+    """Results of :func:`validate` (trees keyed like report.json)."""
+
+    fixed: dict = field(default_factory=dict)
+    float: dict = field(default_factory=dict)
+    ticks: int = 0
+    mismatched_ticks: int = 0
+    dac_in_range: bool = True
+    max_dq_percent_p2p: float = 0.0
+    traces: dict = field(default_factory=dict)
+
+    @property
+    def bit_exact(self) -> bool:
+        return self.mismatched_ticks == 0 and self.ticks > 0
+
+
+def _put(tree: dict, path: tuple, value) -> None:
+    for p in path[:-1]:
+        tree = tree.setdefault(p, {})
+    tree[path[-1]] = value
+
+
+#: Independent noise realisations per experiment (the paper averages its metrics over
+#: cycles of several transmissions and robots). The estimate's slow position error is a
+#: random walk of signal-dependent ADC quantisation, so one 15-cycle trial's E_cont moves
+#: by ~1 percentage point when a single DAC count differs; averaging replicas measures the
+#: loop, not one realisation.
+REPLICAS = 8
+
+
+def validate(des, core, lib_path, freqs_Hz=None, gaits=None, seed: int = 11,
+             replicas: int = REPLICAS, progress: Callable[[str], None] | None = None) -> Validation:
+    """Every experiment of the float pipeline, in SIL and float (see the module docstring):
+    per channel the mean over ``replicas`` noise realisations, then the worst leg."""
+    freqs = tuple(freqs_Hz or des.options.freqs_Hz)
+    gaits = tuple(gaits or des.options.gaits)
+    res = Validation()
+    for f in freqs:
+        conditions = [Trial(f, c, g) for g in (None, *gaits) for c in (False, True)]
+        trials = [t for t in conditions for _ in range(replicas)]
+        if progress:
+            progress(f"SIL {f:g} Hz: {len(conditions)} experiments x {replicas} noise "
+                     f"realisations in lockstep (fixed, twin check, float)")
+        results = run_batch(des, core, lib_path, trials, seed)
+        for i, cond in enumerate(conditions):
+            group = results[i * replicas:(i + 1) * replicas]
+            ms = [trial_metrics(r) for r in group]
+            env = "contact" if cond.contact else "air"
+            for kind in ("fixed", "float"):
+                tree = res.fixed if kind == "fixed" else res.float
+                for name in ms[0][kind]:
+                    mean = np.mean([m[kind][name] for m in ms], axis=0)
+                    path = (name, env) + ((cond.gait,) if cond.gait else ()) + (f"{f:g}",)
+                    _put(tree, path, channel_pair(mean))
+            for r in group:
+                res.ticks += len(r.t_s)
+                res.mismatched_ticks += r.mismatches
+                res.dac_in_range &= r.dac_in_range
+                res.max_dq_percent_p2p = max(res.max_dq_percent_p2p, max_dq_percent(r))
+            if f == freqs[len(freqs) // 2] and cond.contact:
+                res.traces[cond.gait or "estimator"] = group[0]
+    return res
+
+
+def difference(fixed: dict, flt: dict) -> dict:
+    """fixed - float, leaf by leaf (percentage points)."""
+    if isinstance(fixed, dict):
+        return {k: difference(fixed[k], flt[k]) for k in fixed}
+    return float(fixed - flt)

@@ -1,0 +1,190 @@
+"""Software-in-the-loop: native lockstep = Python stepping, bit-exact closed loop, faults,
+`hamrgen build` and `hamrgen sil` (including bad input and a different robot)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hamrgen.codegen.host import HostCore, build_host, parse_telemetry
+from hamrgen.codegen.render import build_core, write
+from hamrgen.design import artifact
+from hamrgen.design.pipeline import DesignOptions, design
+from hamrgen.robot.load import load
+from sil import faults
+from sil.lockstep import Lockstep
+from sil.plant import RobotPlant
+from sil.validation import Trial, run_batch
+
+REPO = Path(__file__).resolve().parents[1]
+VARIANT = REPO / "tests" / "data" / "hamr_variant.toml"
+
+
+@pytest.fixture(scope="module")
+def des():
+    return design(load(), DesignOptions(freqs_Hz=(30.0, 50.0), gaits=("trot", "pronk")))
+
+
+@pytest.fixture(scope="module")
+def built(des, tmp_path_factory):
+    out = tmp_path_factory.mktemp("sil") / "firmware"
+    core = build_core(des)
+    write(core, des, out)
+    return core, out, build_host(out)
+
+
+def test_native_lockstep_equals_python_stepping(des, built):
+    """Same seed: the native loop's ADC reads, DAC counts, truth and telemetry equal the
+    plant stepped from Python with the core called per tick, across segment boundaries."""
+    core, _, lib = built
+    B, T = 3, 400
+    contact = [False, True, True]
+
+    def fresh():
+        p = RobotPlant(des.robot, batch=B, contact=contact, seed=5)
+        h = HostCore(lib, B)
+        h.command(1, True, which=[0, 2])
+        return p, h
+
+    p, h = fresh()
+    s = p.reset()
+    ref = []
+    for _ in range(T):
+        q = p.truth().q_m.copy()
+        d = h.step(s.vm_counts, s.v_counts)
+        ref.append((s.vm_counts.copy(), d, q, parse_telemetry(h.telemetry())["x_hat"]))
+        s = p.step(d)
+    p, h = fresh()
+    p.reset()
+    loop = Lockstep(p, h)
+    segs = [loop.run(150), loop.run(T - 150)]
+    vm = np.concatenate([g.vm_counts for g in segs])
+    fw = np.concatenate([g.fw_dac for g in segs])
+    q = np.concatenate([g.q_m for g in segs])
+    xh = parse_telemetry(np.concatenate([g.telemetry for g in segs]))["x_hat"]
+    for k in range(T):
+        assert np.array_equal(ref[k][0], vm[k]) and np.array_equal(ref[k][1], fw[k]), k
+        assert np.array_equal(ref[k][2], q[k]) and np.array_equal(ref[k][3], xh[k]), k
+    assert p.tick == T
+
+
+def test_closed_loop_c_and_twin_agree_on_every_tick_and_a_wrong_twin_is_caught(des, built):
+    core, _, lib = built
+    trials = [Trial(50.0, False, None), Trial(50.0, True, "trot"), Trial(50.0, True, "pronk")]
+    res = run_batch(des, core, lib, trials, seed=3)
+    assert [r.mismatches for r in res] == [0, 0, 0]
+    assert all(r.dac_in_range for r in res)
+    # fixed and float estimates on the same input stay within 0.5 % of peak-to-peak
+    for r in res:
+        assert np.abs(r.dq_shadow_m).max() / np.ptp(r.q["fixed"], axis=0).min() < 5e-3
+    # one estimator coefficient off by 1 % in the twin: the check must notice
+    progs = list(core.programs)
+    p0 = progs[0]
+    i = next(i for i, st in enumerate(p0.stmts) if st.kind == "lin" and st.terms and st.target.startswith("xn"))
+    st = p0.stmts[i]
+    k0 = st.terms[0][0]
+    bad = replace(st, terms=[(k0 + max(1, abs(k0) // 100), st.terms[0][1])] + list(st.terms[1:]))
+    progs[0] = replace(p0, stmts=p0.stmts[:i] + [bad] + p0.stmts[i + 1:])
+    wrong = run_batch(des, replace(core, programs=progs), lib, trials[1:2], seed=3)
+    assert wrong[0].mismatches > 0
+
+
+def test_faults_keep_the_dac_in_range_and_the_sanitizer_build_clean(des, built):
+    core, fw, lib = built
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc needed for the sanitizer build")
+    res = faults.campaign(des, core, lib, ["adc-rail-high", "dropped-ticks", "contact-toggle"], fw)
+    for r in res:
+        assert r["dac_in_range"] and r["bit_exact"] and r["sanitizer_clean"], r
+        assert r["peak_error_percent"] > r["nominal_error_percent"], r  # the fault did bite
+    assert next(r for r in res if r["fault"] == "contact-toggle")["recovery_ms"] is not None
+
+
+def cli(*args, cwd=REPO):
+    return subprocess.run([sys.executable, "-m", "hamrgen", *args], capture_output=True,
+                          text=True, cwd=cwd)
+
+
+def snapshot(folder: Path) -> dict:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_sil_cli_bad_input(des, built, tmp_path):
+    core, fw, _ = built
+    d = tmp_path / "d.json"
+    artifact.save(des, d)
+    other = replace(des, options=replace(des.options, k_p=des.options.k_p * 2))
+    from hamrgen.design.pipeline import redesign
+    d2 = tmp_path / "d2.json"
+    artifact.save(redesign(other, other.options), d2)
+    corrupt = tmp_path / "c.json"
+    corrupt.write_text(d.read_text()[:3000])
+    before = snapshot(fw)
+    cases = [(("--design", str(tmp_path / "missing.json")), "missing.json"),
+             (("--design", str(corrupt)), "not a readable"),
+             (("--design", str(d2), "--firmware", str(fw)), "generated from another design"),
+             (("--design", str(d), "--firmware", str(tmp_path)), "not a generated firmware folder"),
+             (("--design", str(d), "--firmware", str(fw), "--fault", "cosmic-ray"), "no such fault")]
+    for args, words in cases:
+        proc = cli("sil", *args)
+        assert proc.returncode == 2 and words in proc.stderr and "Traceback" not in proc.stderr, (args, proc.stderr)
+    assert snapshot(fw) == before
+
+
+def test_build_bad_input_leaves_the_folder_as_it_was(tmp_path, write_robot, hamr_text):
+    out = tmp_path / "b"
+    out.mkdir()
+    (out / "mine.txt").write_text("keep")
+    proc = cli("build", "--out", str(out))
+    assert proc.returncode == 2 and "did not write" in proc.stderr
+    assert snapshot(out) == {"mine.txt": b"keep"}
+    out2 = tmp_path / "b2"
+    bad = write_robot(hamr_text.replace("[loop]", "[loop\n", 1))
+    for args in (("--robot", str(bad)), ("--robot", str(tmp_path / "none.toml")),
+                 ("--robot", str(VARIANT), "--k-p", "-1")):
+        proc = cli("build", *args, "--out", str(out2))
+        assert proc.returncode == 2 and "Traceback" not in proc.stderr and proc.stderr.strip(), proc.stderr
+        assert not out2.exists()
+
+
+def test_a_different_robot_builds_and_validates(tmp_path):
+    """Lift actuators 40 % stiffer, legs +-20 % apart: the whole build, no code change; then
+    a corrupt design.json in the build folder is a clear error and leaves it unchanged."""
+    out = tmp_path / "variant"
+    proc = cli("build", "--robot", str(VARIANT), "--out", str(out), "--quiet")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    doc = json.loads((out / "report.json").read_text())
+    assert doc["robot"] == "hamr-variant" and doc["bit_exact"] is True
+    assert doc["ticks_simulated"] > 100000
+    for env in ("air", "contact"):
+        for f in ("10", "20", "30", "40", "50"):
+            for side in ("swing", "lift"):
+                assert 0 < doc["E_est"][env][f][side] < 100
+                assert abs(doc["E_est"][env][f][side] - doc["float"]["E_est"][env][f][side]) < 1.0
+                for g in ("trot", "pronk"):
+                    assert 0 < doc["E_cont"][env][g][f][side] < 100
+    for name in ("report.md", "frequency_response.png", "estimator_traces.png",
+                 "E_est_vs_frequency.png", "E_cont_vs_frequency.png", "firmware/hamr_ctrl.c",
+                 "firmware/Makefile", "design.json"):
+        assert (out / name).is_file(), name
+    # the generated firmware folder builds on its own
+    proc = subprocess.run(["make", "-s", "-C", str(out / "firmware"), "clean", "all"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    # a second run reuses every stage
+    proc = cli("build", "--robot", str(VARIANT), "--out", str(out), "--quiet")
+    doc2 = json.loads((out / "report.json").read_text())
+    assert proc.returncode == 0 and all(s["status"] == "reused" for k, s in doc2["stages"].items()
+                                        if k in ("design", "codegen", "sil", "bench")), doc2["stages"]
+    (out / "design.json").write_text("{ not json")
+    before = snapshot(out)
+    proc = cli("build", "--robot", str(VARIANT), "--out", str(out), "--quiet")
+    assert proc.returncode == 2 and "design.json" in proc.stderr and "Traceback" not in proc.stderr
+    assert snapshot(out) == before
