@@ -152,6 +152,7 @@ def stage_sil(des, core, lib: Path, paths: BuildPaths, say, replicas: int) -> tu
            "ticks_simulated": v.ticks, "mismatched_ticks": v.mismatched_ticks,
            "bit_exact": v.bit_exact, "dac_in_range": v.dac_in_range,
            "max_dq_percent_p2p": v.max_dq_percent_p2p, "replicas": replicas,
+           "gated_ticks": v.gated_ticks,
            "seconds": round(time.perf_counter() - t0, 1)}
     arrays = {}
     for name, r in v.traces.items():

@@ -55,7 +55,8 @@ def report_document(des, core, ident: dict, sil: dict, bench: dict, how: dict) -
                            "difference_pp": sil["fixed_minus_float"]},
         "bit_exact": bool(sil["bit_exact"]), "ticks_simulated": int(sil["ticks_simulated"]),
         "sil": {"replicas": sil["replicas"], "mismatched_ticks": sil["mismatched_ticks"],
-                "dac_in_range": sil["dac_in_range"], "seconds": sil.get("seconds")},
+                "dac_in_range": sil["dac_in_range"], "seconds": sil.get("seconds"),
+                "gated_ticks": sil.get("gated_ticks")},
         "firmware": {"flash_bytes": bench.get("flash_bytes"), "ram_bytes": bench.get("ram_bytes"),
                      "flash_tables_bytes": bench.get("flash_tables_bytes"),
                      "flash_code_bytes": bench.get("flash_code_bytes"),
@@ -101,7 +102,8 @@ def markdown(doc: dict, figures: list[str], how: dict) -> str:
              f"* largest |fixed - float| metric difference: {c['max_abs_fixed_minus_float_pp']:.2f} "
              f"percentage points (budget {FIXED_FLOAT_BUDGET_PP:g}); estimate fixed vs float on the "
              f"same input: {doc['fixed_vs_float']['max_dq_percent_p2p']:.3f} % of peak-to-peak",
-             f"* DAC outputs within limits: {c['dac_in_range']}", "",
+             f"* DAC outputs within limits: {c['dac_in_range']}; ticks on which the innovation "
+             f"gate held a transmission in the nominal experiments: {doc['sil']['gated_ticks']}", "",
              "## Estimator and controller (SIL, fixed-point C in the loop)", "",
              f"Percent, swing / lift, worst leg; mean over {doc['sil']['replicas']} noise realisations "
              "of the paper's 15-cycle metric; in brackets fixed minus float (same plant and seed).", ""]

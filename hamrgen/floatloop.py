@@ -38,17 +38,19 @@ class LoopMatrices:
     dac_lsb_V: float
     dac_max: int
     diel_a: np.ndarray       # (8,) dielectric low-pass pole exp(-h / tau_1) per channel
+    gate_V: float = np.inf   # innovation gate: beyond it on either channel, no update
 
     @classmethod
     def build(cls, est: list[Estimator], ctl: list[Controller], offset_vm_V, offset_v_V,
-              adc_lsb_V: float, dac_lsb_V: float, dac_max: int, diel_a) -> "LoopMatrices":
+              adc_lsb_V: float, dac_lsb_V: float, dac_max: int, diel_a,
+              gate_V: float = np.inf) -> "LoopMatrices":
         st = lambda f: np.stack([f(e) for e in est])  # noqa: E731
         return cls(A=st(lambda e: e.A), B=st(lambda e: e.B), H=st(lambda e: e.H),
                    D=st(lambda e: e.D), K=st(lambda e: e.K), L=np.stack([c.L for c in ctl]),
                    u0_V=est[0].u0_V, v_min_V=ctl[0].v_min_V, v_max_V=ctl[0].v_max_V,
                    offset_vm_V=np.asarray(offset_vm_V, float), offset_v_V=np.asarray(offset_v_V, float),
                    adc_lsb_V=adc_lsb_V, dac_lsb_V=dac_lsb_V, dac_max=dac_max,
-                   diel_a=np.asarray(diel_a, float))
+                   diel_a=np.asarray(diel_a, float), gate_V=float(gate_V))
 
 
 class FloatLoop:
@@ -89,7 +91,10 @@ class FloatLoop:
         x_pred = (np.einsum("lij,blj->bli", m.A, self.x_hat)
                   + np.einsum("lij,blj->bli", m.B, 0.5 * (self._v_prev + v) - m.u0_V))
         innov = vm - np.einsum("lij,blj->bli", m.H, x_pred) - np.einsum("lij,blj->bli", m.D, u)
-        self.x_hat = x_pred + np.einsum("lij,blj->bli", m.K, innov)
+        self.innovation_V = innov   # (B, 4, 2), for diagnostics
+        self.gated = np.any(np.abs(innov) > m.gate_V, axis=2)   # (B, 4)
+        gated_innov = np.where(self.gated[..., None], 0.0, innov)
+        self.x_hat = x_pred + np.einsum("lij,blj->bli", m.K, gated_innov)
         self._vm_prev, self._v_prev = vm, v
         self._v1, self._cb_prev = v1, cb
         cmd = u_f_V.copy()

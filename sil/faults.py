@@ -5,9 +5,10 @@ from the same seed, once nominal and once with the fault between ``FAULT_START_C
 its end, both with the compiled core in the loop (:mod:`sil.lockstep`). Reported per fault:
 
 * whether every DAC count stayed within the core's limits;
-* whether the twin reproduced every DAC count of the faulted run (bit-exact);
-* whether the sanitizer build (ASan + UBSan, ``make replay_san``) replaying the faulted
-  run's exact input stream stays clean and gives the same DAC counts;
+* whether the twin reproduced every DAC count of the faulted run (bit-exact) and whether
+  the sanitizer build (ASan + UBSan, ``make replay_san``) replaying the faulted run's exact
+  input stream stays clean and gives the same DAC counts, both up to ``CHECK_SECONDS``
+  after the fault;
 * the recovery time: from the end of the fault until the true tracking error, RMS over a
   sliding window of one stride as a fraction of the reference's peak-to-peak (worst
   channel), stays within ``RECOVERY_BAND`` of the nominal run's at the same tick, to the end.
@@ -31,7 +32,8 @@ from hamrgen.codegen.host import parse_telemetry
 from sil.validation import Scales, Trial, make_plant, ref_index
 
 FAULT_START_CYCLES = 8
-AFTER_CYCLES = 12
+AFTER_SECONDS = 60.0     # the estimate's slowest error mode has a time constant of ~20 s
+CHECK_SECONDS = 2.0      # twin and sanitizer checks: up to this long after the fault
 FREQ_HZ = 30.0
 RECOVERY_BAND = 0.01   # one percentage point of E_track
 
@@ -97,7 +99,7 @@ def _run(des, core, lib, name: str | None, seed: int = 5, like: str | None = Non
     plant.reset()
     loop = Lockstep(plant, host)
     n0 = int(round(FAULT_START_CYCLES / FREQ_HZ * des.robot.loop_hz))
-    n2 = int(round(AFTER_CYCLES / FREQ_HZ * des.robot.loop_hz))
+    n2 = int(round(AFTER_SECONDS * des.robot.loop_hz))
     segs = [loop.run(n0)]
     # the nominal run has no fault window: it continues straight on
     n1 = FAULTS[name or like].ticks
@@ -146,10 +148,14 @@ def _window_error(r) -> np.ndarray:
     return np.r_[w, np.full(len(e2) - len(w), w[-1])]
 
 
-def _twin_matches(core, r) -> bool:
+def _checked_ticks(r, loop_hz: float) -> int:
+    return min(len(r["q"]), r["n0"] + r["n1"] + int(CHECK_SECONDS * loop_hz))
+
+
+def _twin_matches(core, r, n: int) -> bool:
     twin = CoreTwin(core, 1)
     twin.command(r["ref"], True)
-    for k in range(len(r["q"])):
+    for k in range(n):
         if r["dropped"][k]:
             continue
         d = twin.step(r["vm"][k][None].astype(np.int32), r["v"][k][None].astype(np.int32))
@@ -158,12 +164,12 @@ def _twin_matches(core, r) -> bool:
     return True
 
 
-def _sanitizer_replay(fw: Path, r) -> tuple[bool, str]:
+def _sanitizer_replay(fw: Path, r, n: int) -> tuple[bool, str]:
     proc = subprocess.run(["make", "-s", "-C", str(fw), "replay_san"], capture_output=True, text=True)
     if proc.returncode != 0:
         return False, "sanitizer build failed: " + proc.stderr[-500:]
     recs = bytearray()
-    for k in range(len(r["q"])):
+    for k in range(n):
         op = 1 if r["dropped"][k] else (2 if k == 0 else 0)
         recs += bytes([op, r["ref"], 1, 0]) + r["vm"][k].astype("<u2").tobytes() + r["v"][k].astype("<u2").tobytes()
     proc = subprocess.run([str(Path(fw) / "replay_san")], input=bytes(recs), capture_output=True,
@@ -171,7 +177,7 @@ def _sanitizer_replay(fw: Path, r) -> tuple[bool, str]:
     if proc.returncode != 0:
         return False, proc.stderr.decode(errors="replace")[-500:]
     dac = np.frombuffer(proc.stdout, "<u2").reshape(-1, 8)
-    if not np.array_equal(dac, r["fw"][~r["dropped"]]):
+    if not np.array_equal(dac, r["fw"][:n][~r["dropped"][:n]]):
         return False, "sanitizer build's DAC counts differ from the SIL run"
     return True, ""
 
@@ -194,13 +200,15 @@ def campaign(des, core, lib, names: list[str], fw: Path,
         outside = np.nonzero(excess[end:] > RECOVERY_BAND)[0]
         recovered = len(outside) == 0 or outside[-1] < len(excess[end:]) - 1
         rec_ms = 0.0 if len(outside) == 0 else (outside[-1] + 1) * h * 1e3
-        peak = float(100 * e_flt[flt["n0"]:].max())
+        span = slice(flt["n0"], end + int(des.robot.loop_hz))   # the fault and 1 s after
+        peak = float(100 * e_flt[span].max())
         in_range = bool(np.all((flt["fw"] >= lo) & (flt["fw"] <= hi)))
-        twin_ok = _twin_matches(core, flt)
-        san_ok, san_msg = _sanitizer_replay(fw, flt)
+        n_check = _checked_ticks(flt, des.robot.loop_hz)
+        twin_ok = _twin_matches(core, flt, n_check)
+        san_ok, san_msg = _sanitizer_replay(fw, flt, n_check)
         out.append({"fault": name, "what": FAULTS[name].what, "duration_ms": flt["n1"] * h * 1e3,
                     "peak_error_percent": peak,
-                    "nominal_error_percent": float(100 * e_nom[end:].max()),
+                    "nominal_error_percent": float(100 * e_nom[span].max()),
                     "recovery_ms": float(rec_ms) if recovered else None,
                     "dac_in_range": in_range, "bit_exact": twin_ok, "sanitizer_clean": san_ok,
                     "sanitizer_message": san_msg,
@@ -209,10 +217,11 @@ def campaign(des, core, lib, names: list[str], fw: Path,
 
 
 def format_table(res: list[dict]) -> str:
-    lines = [f"{'fault':15} {'dur ms':>7} {'peak err %':>10} {'nominal %':>9} {'recovery ms':>12} {'DAC ok':>7} "
+    lines = [f"{'fault':15} {'dur ms':>7} {'peak err %':>10} {'nominal %':>9} {'recovery s':>12} {'DAC ok':>7} "
              f"{'twin':>5} {'ASan/UBSan':>10}"]
     for r in res:
-        rec = "never" if r["recovery_ms"] is None else f"{r['recovery_ms']:.1f}"
+        rec = (f"> {AFTER_SECONDS:g}" if r["recovery_ms"] is None
+               else f"{r['recovery_ms'] / 1e3:.3f}")
         lines.append(f"{r['fault']:15} {r['duration_ms']:7.1f} {r['peak_error_percent']:10.2f} "
                      f"{r['nominal_error_percent']:9.2f} "
                      f"{rec:>12} {str(r['dac_in_range']):>7} {str(r['bit_exact']):>5} "

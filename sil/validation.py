@@ -57,6 +57,7 @@ class TrialResult:
     dq_shadow_m: np.ndarray         # fixed minus float estimate on the same ADC input (T, 8)
     mismatches: int                 # ticks where the twin differed from the C
     dac_in_range: bool
+    gated_ticks: int = 0            # ticks where the innovation gate held a transmission
 
 
 @dataclass
@@ -154,6 +155,7 @@ def run_batch(des, core, lib_path, trials: list[Trial], seed: int = 11) -> list[
     _command_all(twin, core, trials)
     _command_all(shadow, core, trials)
     mismatch = np.zeros(B, int)
+    gated = np.zeros(B, int)
     dq = np.empty((n, B, N_CH))
     for k in range(n):
         vm, v = seg.vm_counts[k].astype(np.int32), seg.v_counts[k].astype(np.int32)
@@ -163,6 +165,7 @@ def run_batch(des, core, lib_path, trials: list[Trial], seed: int = 11) -> list[
         bad |= ~np.all(twin.xr == tel["x_ref"][k], axis=(1, 2))
         mismatch += bad
         shadow.step(vm, v)
+        gated += shadow.loop.gated.any(axis=1)
         dq[k] = q_hat_fixed[k] - shadow.q_hat_m
     clamps = [st.clamp for p in core.programs for st in p.stmts if st.clamp]
     lo, hi = min(c[0] for c in clamps), max(c[1] for c in clamps)
@@ -188,7 +191,7 @@ def run_batch(des, core, lib_path, trials: list[Trial], seed: int = 11) -> list[
             tr, t_s, {"fixed": seg.q_m[:, b], "float": q_f[:, b]},
             {"fixed": q_hat_fixed[:, b], "float": qh_f[:, b]},
             {"fixed": q_ref_fixed[:, b], "float": qr_f[:, b]},
-            dq[:, b], int(mismatch[b]), in_range))
+            dq[:, b], int(mismatch[b]), in_range, int(gated[b])))
     return out
 
 
@@ -226,6 +229,7 @@ class Validation:
     mismatched_ticks: int = 0
     dac_in_range: bool = True
     max_dq_percent_p2p: float = 0.0
+    gated_ticks: int = 0
     traces: dict = field(default_factory=dict)
 
     @property
@@ -274,6 +278,7 @@ def validate(des, core, lib_path, freqs_Hz=None, gaits=None, seed: int = 11,
             for r in group:
                 res.ticks += len(r.t_s)
                 res.mismatched_ticks += r.mismatches
+                res.gated_ticks += r.gated_ticks
                 res.dac_in_range &= r.dac_in_range
                 res.max_dq_percent_p2p = max(res.max_dq_percent_p2p, max_dq_percent(r))
             if f == freqs[len(freqs) // 2] and cond.contact:

@@ -12,7 +12,8 @@ Signals of transmission ``t`` (``a`` = 0 swing, 1 lift; ``i`` = state index):
   ``x[i]`` (estimate), ``vm_p[a]``, ``v_p[a]``, ``vlp_p[a]``, ``cb_p[a]``;
 * per tick: ``vm``, ``v`` (volts), ``vlp`` (dielectric low-pass of V), ``d``, ``dd``,
   ``cb`` (cubic of V about u_0), ``dvlp``, ``dcb``, ``f_mv``, ``f_pv``, ``f_vv`` (voltage
-  differences), ``ua`` (process input), ``xp`` (prediction), ``inn`` (innovation), ``xn`` (update),
+  differences), ``ua`` (process input), ``xp`` (prediction), ``inn`` (innovation), ``ing``
+  (gated innovation), ``xn`` (update),
   ``e`` (reference error), ``cmd`` (DAC counts).
 
 Bounds: ADC counts lie in [0, 2^bits - 1] and table values are known, so every signal
@@ -56,6 +57,8 @@ class Stmt:
     """``target = round_shift(const + sum K_j src_j, shift)``, optionally clamped.
 
     ``kind == "mul"``: ``target = round_shift(src_0 * src_1, shift)`` (terms ignored).
+    ``kind == "gate"``: ``target = src_0`` if every ``|g| <= T`` for ``(g, T)`` in ``gate``,
+    else 0 (the innovation gate; integers, no rounding).
     """
 
     target: str
@@ -68,6 +71,7 @@ class Stmt:
     acc_bound: int = 0
     carry: bool = False   # error feedback: the rounding residual joins the next tick's sum
     natural: int = 0      # the shift this leg alone would use (max for lin, min for mul)
+    gate: tuple[tuple[str, int], ...] = ()
 
 
 @dataclass
@@ -137,6 +141,16 @@ class Program:
                                natural=natural))
 
 
+    def gate(self, target: str, src: str, limits: list[tuple[str, float]], unit: str,
+             doc: str = "") -> None:
+        """Append ``target = src if all |g| <= T else 0`` (T in the units of g)."""
+        s = self.signals[src]
+        self.signals[target] = Signal(target, s.scale, s.bound, unit, doc)
+        g = tuple((name, int(math.floor(t / self.signals[name].scale))) for name, t in limits)
+        self.stmts.append(Stmt(target, [], 0, kind="gate", operands=(src, src), gate=g,
+                               acc_bound=s.int_bound))
+
+
 def l1_gain(M: np.ndarray, G: np.ndarray, exact_steps: int = 4096, tol: float = 1e-12) -> np.ndarray:
     """An upper bound on sum_k |M^k G| (elementwise).
 
@@ -163,35 +177,37 @@ def cubic(v: float, u0: float) -> float:
     return u0 * ((v - u0) / u0) ** 3
 
 
-def estimator_bounds(est, ks, u0, v_hi, offs, cb_lo, cb_hi):
+def estimator_bounds(est, ks, u0, v_hi, offs, cb_lo, cb_hi, gate_V):
     """Bounds on the prediction, innovation and estimate for any ADC input sequence.
 
     The tick is linear in its carried state z = [x (6), vm_p, v_p, v1_p, cb_p (2 each)]
-    and its inputs w = [vm, v, cb] (volts; cb, the cubic of V, enters as an independent
-    bounded input). With w = w_c + w~, |w~| <= half range, every output o satisfies
+    and its inputs w = [vm, v, cb, g] (volts; cb, the cubic of V, enters as an independent
+    bounded input; g, the gated innovation that corrects the estimate, is either the
+    innovation within +-gate_V or 0, so it too is an independent input within +-gate_V,
+    whatever the switching). With w = w_c + w~, |w~| <= half range, every output o satisfies
     |o| <= |o_ss(w_c)| + sum_k |h_k| half_range, h the impulse response from w; this keeps
     the cancellations between V_k and V_{k-1} that a per-input bound would lose.
     """
     def tick(z, w):
         x, vm_p, v_p, v1_p, cb_p = z[:6], z[6:8], z[8:10], z[10:12], z[12:14]
-        vm, v, cb = w[:2], w[2:4], w[4:6]
+        vm, v, cb, g = w[:2], w[2:4], w[4:6], w[6:8]
         v1 = np.array(ks) * v1_p + (1 - np.array(ks)) * v
         ua = 0.5 * (v + v_p) - u0
         u = np.r_[v, v_p, vm_p, v1 - v1_p, cb - cb_p]
         xp = est.A @ x + est.B @ ua
         inn = vm - est.H @ xp - est.D @ u
-        xn = xp + est.K @ inn
+        xn = xp + est.K @ g
         return np.r_[xn, vm, v, v1, cb], np.r_[xp, inn, xn]
 
-    nz, nw = 14, 6
+    nz, nw = 14, 8
     z0, w0 = np.zeros(nz), np.zeros(nw)
     cz, co = tick(z0, w0)
     Az = np.column_stack([tick(e, w0)[0] - cz for e in np.eye(nz)])
     Bz = np.column_stack([tick(z0, e)[0] - cz for e in np.eye(nw)])
     Cz = np.column_stack([tick(e, w0)[1] - co for e in np.eye(nz)])
     Dz = np.column_stack([tick(z0, e)[1] - co for e in np.eye(nw)])
-    lo = np.r_[[-o[0] for o in offs], [-o[1] for o in offs], cb_lo]
-    hi = np.r_[[v_hi - o[0] for o in offs], [v_hi - o[1] for o in offs], cb_hi]
+    lo = np.r_[[-o[0] for o in offs], [-o[1] for o in offs], cb_lo, [-gate_V] * 2]
+    hi = np.r_[[v_hi - o[0] for o in offs], [v_hi - o[1] for o in offs], cb_hi, [gate_V] * 2]
     wc, half = (lo + hi) / 2, (hi - lo) / 2
     zss = np.linalg.solve(np.eye(nz) - Az, Bz @ wc + cz)
     oss = Cz @ zss + Dz @ wc + co
@@ -275,7 +291,8 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     offs = [(c.offset_vm_V, c.offset_v_V) for c in cals]
     cb_lo = [cubic(-offs[a][1], u0) for a in range(2)]
     cb_hi = [cubic(v_hi - offs[a][1], u0) for a in range(2)]
-    xpb, innb, xb = estimator_bounds(est, ks, u0, v_hi, offs, cb_lo, cb_hi)
+    gate_V = des.options.innovation_gate_V
+    xpb, innb, xb = estimator_bounds(est, ks, u0, v_hi, offs, cb_lo, cb_hi, gate_V)
     for i in range(6):
         unit = "m" if i in (0, 2, 4, 5) else "m/s"
         p.add(f"x{i}", xb[i], unit, "estimate")
@@ -303,10 +320,15 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     for r in range(2):
         p.add(f"inn{r}", innb[r], "V", "innovation")
         p.lin(f"inn{r}", meas[r] + [(-est.H[r, j], f"xp{j}") for j in range(6)])
+    # Innovation gate: a sample whose innovation exceeds gate_V on either channel (a stuck
+    # or railed ADC, a glitch) does not correct the estimate; the tick runs on the model.
+    for r in range(2):
+        p.gate(f"ing{r}", f"inn{r}", [(f"inn{q}", gate_V) for q in range(2)], "V",
+               "gated innovation")
     for i in range(6):
         p.signals[f"xn{i}"] = Signal(f"xn{i}", p.signals[f"x{i}"].scale, p.signals[f"x{i}"].bound,
                                      p.signals[f"x{i}"].unit, "estimate (updated)")
-        p.lin(f"xn{i}", [(1.0, f"xp{i}")] + [(est.K[i, r], f"inn{r}") for r in range(2)],
+        p.lin(f"xn{i}", [(1.0, f"xp{i}")] + [(est.K[i, r], f"ing{r}") for r in range(2)],
               carry=True)
     # controller
     lo = int(math.ceil(d["drive"]["v_min_V"] / dac_lsb - 1e-9))

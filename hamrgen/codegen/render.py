@@ -144,6 +144,8 @@ def _shared_context(progs: list[Program]) -> dict:
             locals_.append(st0.target)
         sigs = [p.signals[st0.target] for p in progs]
         note = (f"{st0.target} [{sigs[0].unit}]: F = {st0.shift}, bound {max(s.bound for s in sigs):.6g}, "
+                if st0.kind != "gate" else
+                f"{st0.target} [{sigs[0].unit}]: {st0.operands[0]}, or 0 beyond the innovation gate, "
                 f"headroom >= {min(s.headroom_bits for s in sigs):.2f} bit")
         if st0.carry:
             note += ", error feedback"
@@ -156,7 +158,15 @@ def _shared_context(progs: list[Program]) -> dict:
                  "narrow": narrow, "carry": st0.carry, "clamp": st0.clamp,
                  "resid": f"r_{base}[{idx}]" if st0.carry else "",
                  "first_tick": [f.format(idx) for f in FIRST_TICK_C.get(base, ())]}
-        if narrow:
+        if st0.kind == "gate":
+            entry["src"] = c_name(st0.operands[0])
+            entry["gate_terms"] = []
+            for j, (g, _) in enumerate(st0.gate):
+                for leg, st in enumerate(sts):
+                    coef_k[leg].append(st.gate[j][1])
+                entry["gate_terms"].append((n_k, c_name(g)))
+                n_k += 1
+        elif narrow:
             entry["expr32"] = " ".join(("+ " if k > 0 else "- ") + c_name(src)
                                        for k, src in st0.terms).lstrip("+ ")
         elif st0.kind == "mul":
@@ -203,7 +213,8 @@ def render(core: Core, des: Design) -> dict[str, str]:
 def explain(core: Core) -> str:
     """Per-signal format, bound and headroom (``hamrgen codegen --explain``)."""
     lines = ["Rounding: acc = const + sum K x (int64); y = (acc + 2^(F-1)) >> F; error feedback "
-             "on the estimate; DAC clamp only.",
+             "on the estimate; DAC clamp only. Innovation gate: beyond the limit on either "
+             "channel the estimate is not corrected.",
              f"{'leg':4} {'signal':8} {'unit':5} {'bound':>12} {'scale /LSB':>12} {'headroom':>9}"]
     for p in core.programs:
         for s in p.signals.values():

@@ -63,6 +63,11 @@ class TransmissionTwin:
 
     def _eval(self, st) -> np.ndarray:
         s = self.sig
+        if st.kind == "gate":
+            ok = np.ones(self.n, bool)
+            for g, t in st.gate:
+                ok &= np.abs(s[g].astype(np.int64)) <= t
+            return np.where(ok, s[st.operands[0]], 0).astype(np.int32)
         if st.kind == "mul":
             a, b = st.operands
             acc = s[a].astype(np.int64) * s[b].astype(np.int64)

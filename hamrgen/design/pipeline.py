@@ -36,6 +36,7 @@ class DesignOptions:
     k_d: float = 1e3           # LQR weight on velocity error, (s/m)^2
     k_u: float = 1.0           # LQR weight on drive, 1/V^2
     process_noise_scale: float = 1e8  # see docs/design.md: trades drift in air against contact
+    innovation_gate_V: float = 30.0   # innovations beyond this skip the update (docs/design.md)
     ident_seconds: float = 4.0
     seed: int = 1
     gaits: tuple[str, ...] = ("trot", "pronk")
@@ -76,7 +77,8 @@ class Design:
             adc_lsb_V=d["adc"]["full_scale_V"] / (2 ** d["adc"]["bits"] - 1),
             dac_lsb_V=d["drive"]["dac_full_scale_V"] / (2 ** d["drive"]["dac_bits"] - 1),
             dac_max=2 ** d["drive"]["dac_bits"] - 1,
-            diel_a=[np.exp(-self.robot.period_s / c.tau1_s) for c in self.calibration])
+            diel_a=[np.exp(-self.robot.period_s / c.tau1_s) for c in self.calibration],
+            gate_V=self.options.innovation_gate_V)
 
 
 def simulated_records(robot: Robot, options: DesignOptions) -> Records:
