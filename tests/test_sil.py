@@ -100,11 +100,17 @@ def test_faults_keep_the_dac_in_range_and_the_sanitizer_build_clean(des, built):
     core, fw, lib = built
     if shutil.which("gcc") is None:
         pytest.skip("gcc needed for the sanitizer build")
-    res = faults.campaign(des, core, lib, ["adc-rail-high", "dropped-ticks", "contact-toggle"], fw)
-    for r in res:
+    res = {r["fault"]: r for r in faults.campaign(
+        des, core, lib, ["adc-rail-high", "adc-rail-low", "dropped-ticks", "contact-toggle"], fw)}
+    for name, r in res.items():
         assert r["dac_in_range"] and r["bit_exact"] and r["sanitizer_clean"], r
-        assert r["peak_error_percent"] > r["nominal_error_percent"], r  # the fault did bite
-    assert next(r for r in res if r["fault"] == "contact-toggle")["recovery_ms"] is not None
+        assert r["recovery_ms"] is not None, r
+        if name != "adc-rail-low":
+            assert r["peak_error_percent"] > r["nominal_error_percent"], r  # the fault did bite
+    # the innovation gate keeps a V^m channel at 0 counts out of the estimate entirely
+    # (without the gate the tracking error reaches 64 %)
+    r = res["adc-rail-low"]
+    assert r["peak_error_percent"] < r["nominal_error_percent"] + 1.0 and r["recovery_ms"] == 0.0, r
 
 
 def cli(*args, cwd=REPO):
