@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import shutil
 import subprocess
 import tempfile
@@ -117,12 +116,12 @@ def stage_design(robot, options, paths: BuildPaths, say) -> tuple[object, dict, 
 
 
 def stage_codegen(des, paths: BuildPaths, say):
-    from hamrgen.codegen.render import build_core, write
+    from hamrgen.codegen.render import build_core, sources_hash, write
 
     core = build_core(des)
     meta = _read_json(paths.firmware / "core.json") or {}
     if (meta.get("design_sha256") == core.design_hash
-            and meta.get("generator") == f"hamrgen {__version__}"
+            and meta.get("sources_sha256") == sources_hash()
             and (paths.firmware / "hamr_ctrl.c").exists()):
         say("codegen: up to date (firmware/)")
         return core, "reused"
@@ -132,7 +131,9 @@ def stage_codegen(des, paths: BuildPaths, say):
 
 
 def _sil_key(core, replicas: int) -> dict:
-    return {"design_sha256": core.design_hash, "generator": f"hamrgen {__version__}",
+    from hamrgen.codegen.render import sources_hash
+
+    return {"design_sha256": core.design_hash, "sources_sha256": sources_hash(),
             "replicas": replicas, "seed": SIL_SEED}
 
 
@@ -173,13 +174,17 @@ def _tool(name: str) -> bool:
     return shutil.which(name) is not None
 
 
-def stage_bench(core, paths: BuildPaths, say) -> tuple[dict, str]:
+def stage_bench(des, core, paths: BuildPaths, say) -> tuple[dict, str]:
     """Cortex-M instructions per tick (QEMU) and flash/RAM (arm-none-eabi-size)."""
     prev = _read_json(paths.bench)
-    if prev and prev.get("design_sha256") == core.design_hash:
+    from hamrgen.codegen.render import sources_hash
+
+    if (prev and prev.get("design_sha256") == core.design_hash and prev.get("rows")
+            and prev.get("sources_sha256") == sources_hash()):
         say("benchmarks: up to date (bench.json)")
         return prev, "reused"
-    doc: dict = {"design_sha256": core.design_hash, "instructions_per_tick": {},
+    doc: dict = {"design_sha256": core.design_hash, "sources_sha256": sources_hash(),
+                 "instructions_per_tick": {},
                  "flash_bytes": None, "ram_bytes": None, "notes": []}
     fw = paths.firmware
     if not _tool("arm-none-eabi-gcc"):
@@ -207,14 +212,18 @@ def stage_bench(core, paths: BuildPaths, say) -> tuple[dict, str]:
     if not _tool("qemu-system-arm"):
         doc["notes"].append("qemu-system-arm not installed: no instruction counts")
     else:
-        say("benchmarks: Cortex-M3 and M4 images under QEMU (instructions per tick)")
-        proc = subprocess.run(["make", "-s", "-C", str(fw), "bench"], capture_output=True,
-                              text=True, timeout=600)
-        if proc.returncode != 0:
-            raise UserError(f"the Cortex-M benchmark failed:\n{proc.stdout}{proc.stderr}")
-        for cpu, n in re.findall(r"(cortex-m\d) ticks \d+ systick_counts \d+ "
-                                 r"instructions_per_tick (\d+)", proc.stdout):
-            doc["instructions_per_tick"][cpu] = int(n)
+        from hamrgen.codegen.cortexm import benchmark
+
+        say("benchmarks: fixed-point core and CasADi float/double C of the same tick on "
+            "Cortex-M3 and M4 under QEMU")
+        try:
+            rows = benchmark(des, fw)
+        except (RuntimeError, subprocess.TimeoutExpired) as exc:
+            raise UserError(f"the Cortex-M benchmark failed: {exc}") from None
+        doc["rows"] = rows
+        for r in rows:
+            if r["name"] == "hamrgen fixed-point":
+                doc["instructions_per_tick"][r["target"]] = r["instructions_per_tick"]
     _write_json(paths.bench, doc)
     return doc, "ran"
 
@@ -255,7 +264,7 @@ def run(robot_arg: str | None, out: Path | None, options=None, quiet: bool = Fal
         say("compile: host library (make)")
         lib = timed("compile", build_host, paths.firmware)
         sil_doc, how["sil"] = timed("sil", stage_sil, des, core, lib, paths, say, replicas)
-        bench, how["bench"] = timed("bench", stage_bench, core, paths, say)
+        bench, how["bench"] = timed("bench", stage_bench, des, core, paths, say)
         say("report: report.json, report.md, figures")
         timed("report", write_report, des, core, ident, sil_doc, bench, paths, how)
         doc = json.loads((stage / "report.json").read_text())

@@ -62,7 +62,8 @@ def report_document(des, core, ident: dict, sil: dict, bench: dict, how: dict) -
                      "flash_code_bytes": bench.get("flash_code_bytes"),
                      "instructions_per_tick": {c: bench.get("instructions_per_tick", {}).get(c)
                                                for c in ("cortex-m4", "cortex-m3")},
-                     "references": [r["key"] for r in core.refs], "notes": bench.get("notes", [])},
+                     "references": [r["key"] for r in core.refs], "notes": bench.get("notes", []),
+                     "benchmark_rows": bench.get("rows", [])},
         "identification": ident,
         "checks": checks(sil),
     }
@@ -124,6 +125,20 @@ def markdown(doc: dict, figures: list[str], how: dict) -> str:
               f"| RAM (static) | {fw['ram_bytes']} B |",
               f"| instructions per tick, Cortex-M4 (QEMU -icount) | {ipt.get('cortex-m4')} |",
               f"| instructions per tick, Cortex-M3 (QEMU -icount) | {ipt.get('cortex-m3')} |"]
+    rows = doc["firmware"].get("benchmark_rows") or []
+    if rows:
+        get = {(r["name"].split(" (")[0], r["target"]): r["instructions_per_tick"] for r in rows}
+        lines += ["", "One control tick (all 8 actuators) against CasADi-generated C of the same "
+                  "float computation, emulated instructions (QEMU `-icount shift=6`, not cycles):", "",
+                  "| implementation | target | instructions / tick | flash B (tables apart) | RAM B |",
+                  "|---|---|---|---|---|"]
+        for r in rows:
+            lines.append(f"| {r['name']} | {r['target']} | {r['instructions_per_tick']} | "
+                         f"{r['flash_bytes']} | {r['ram_bytes']} |")
+        lines += ["", f"Cortex-M3: CasADi float (soft-float) / hamrgen = "
+                  f"{get[('CasADi float', 'cortex-m3')] / get[('hamrgen fixed-point', 'cortex-m3')]:.1f}x; "
+                  f"Cortex-M4: hamrgen / CasADi float (hard-float) = "
+                  f"{get[('hamrgen fixed-point', 'cortex-m4')] / get[('CasADi float', 'cortex-m4')]:.2f}."]
     for note in fw["notes"]:
         lines.append(f"\nNote: {note}")
     lines += ["", "## Identification", "", "| leg | modes (Hz / damping) |", "|---|---|"]

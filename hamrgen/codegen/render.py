@@ -69,6 +69,18 @@ class Core:
     design_hash: str
 
 
+def sources_hash() -> str:
+    """Hash of the templates and hand-written firmware files this installation renders
+    from: with the design hash it identifies a generated folder's contents."""
+    h = hashlib.sha256(__version__.encode())
+    for name in ("templates", "firmware"):
+        root = _source_dir(name)
+        for f in sorted(root.rglob("*")):
+            if f.is_file() and "__pycache__" not in f.parts:
+                h.update(str(f.relative_to(root)).encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
+
+
 def design_hash(des: Design) -> str:
     from hamrgen.design.artifact import to_document
     text = json.dumps(to_document(des), sort_keys=True, allow_nan=False)
@@ -136,6 +148,7 @@ def _shared_context(progs: list[Program]) -> dict:
     n_k = n_c = 0
     coef_k: list[list[int]] = [[] for _ in progs]
     coef_c: list[list[int]] = [[] for _ in progs]
+    last_gate = None
     for sts in zip(*(p.stmts for p in progs)):
         st0 = sts[0]
         base, idx = _split(st0.target)
@@ -160,12 +173,18 @@ def _shared_context(progs: list[Program]) -> dict:
                  "first_tick": [f.format(idx) for f in FIRST_TICK_C.get(base, ())]}
         if st0.kind == "gate":
             entry["src"] = c_name(st0.operands[0])
-            entry["gate_terms"] = []
-            for j, (g, _) in enumerate(st0.gate):
-                for leg, st in enumerate(sts):
-                    coef_k[leg].append(st.gate[j][1])
-                entry["gate_terms"].append((n_k, c_name(g)))
-                n_k += 1
+            same = (last_gate is not None and [g for g, _ in st0.gate] == last_gate[0]
+                    and all(st.gate == prev for st, prev in zip(sts, last_gate[1])))
+            entry["gate_terms"] = None if same else []
+            if not same:  # one test per transmission and tick, shared by its gated signals
+                for j, (g, _) in enumerate(st0.gate):
+                    for leg, st in enumerate(sts):
+                        coef_k[leg].append(st.gate[j][1])
+                    entry["gate_terms"].append((n_k, c_name(g)))
+                    n_k += 1
+                last_gate = ([g for g, _ in st0.gate], [st.gate for st in sts])
+                if "gate_ok" not in locals_:
+                    locals_.append("gate_ok")
         elif narrow:
             entry["expr32"] = " ".join(("+ " if k > 0 else "- ") + c_name(src)
                                        for k, src in st0.terms).lstrip("+ ")
@@ -245,6 +264,7 @@ def write(core: Core, des: Design, out: Path) -> list[Path]:
                 shutil.copyfile(src, dst)
         (tmp / "core.json").write_text(json.dumps(
             {"design_sha256": core.design_hash, "generator": f"hamrgen {__version__}",
+             "sources_sha256": sources_hash(),
              "refs": [r["key"] for r in core.refs]}, indent=1, sort_keys=True) + "\n")
         os.chmod(tmp, 0o755)
         if out.exists():

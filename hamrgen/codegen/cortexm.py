@@ -1,0 +1,173 @@
+"""Emulated Cortex-M cost of one control tick: hamrgen's fixed-point core against
+CasADi-generated floating-point C of the same per-tick computation.
+
+:func:`benchmark` builds, for a design and its generated firmware folder:
+
+1. the fixed-point core's benchmark images for Cortex-M3 (mps2-an385) and Cortex-M4
+   (mps2-an386);
+2. the float loop's tick (sensor features, estimator update with the innovation gate,
+   control law, DAC rounding and clamping, for all 4 transmissions) as one CasADi function
+   with the same matrices, code-generated in single and double precision, for the
+   hard-float Cortex-M4F and the soft-float Cortex-M3;
+
+runs each under QEMU (``-icount shift=6``, SysTick timing of every tick, method in
+shared/reference/emulated-cortex-m.md: these are instruction counts, not cycles) and sizes
+the objects with ``arm-none-eabi-size`` (the core's tables apart). Used by
+``hamrgen build`` and ``benchmarks/cortex_m_bench.py``.
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+QFLAGS = ["-nographic", "-semihosting-config", "enable=on,target=native", "-icount", "shift=6,sleep=off"]
+TARGETS = {"cortex-m3": (["-mcpu=cortex-m3", "-mthumb", "-mfloat-abi=soft"], "mps2-an385"),
+           "cortex-m4": (["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"], "mps2-an386")}
+
+CASADI_MAIN = r"""
+#include <stdio.h>
+#include <stdint.h>
+#include "systick.h"
+#include "tick.h"
+#ifndef BENCH_TICKS
+#define BENCH_TICKS 500u
+#endif
+static casadi_real vm[BENCH_TICKS][8], v[BENCH_TICKS][8], st[56], st2[56], ref[24], dac[8];
+static casadi_real w[tick_SZ_W > 0 ? tick_SZ_W : 1];
+static casadi_int iw[tick_SZ_IW > 0 ? tick_SZ_IW : 1];
+int main(void) {
+    uint32_t k, c, s = 1u, t0, t1, base;
+    uint64_t counts = 0;
+    const casadi_real *arg[4]; casadi_real *res[2];
+    for (k = 0; k < BENCH_TICKS; ++k) for (c = 0; c < 8u; ++c) {
+        s = s * 1664525u + 1013904223u;
+        vm[k][c] = (casadi_real)(1700u + (s >> 22)); v[k][c] = (casadi_real)(1700u + ((s >> 12) & 0x3FFu));
+    }
+    systick_start(); t0 = systick_now(); t1 = systick_now(); base = (t0 - t1) & 0x00FFFFFFu;
+    for (k = 0; k < BENCH_TICKS; ++k) {
+        arg[0] = vm[k]; arg[1] = v[k]; arg[2] = st; arg[3] = ref; res[0] = dac; res[1] = st2;
+        t0 = systick_now();
+        tick(arg, res, iw, w, 0);
+        for (c = 0; c < 56u; ++c) st[c] = st2[c];  /* the state copy is part of the tick */
+        t1 = systick_now();
+        counts += ((t0 - t1) & 0x00FFFFFFu) - base;
+    }
+    printf("ticks %lu systick_counts %lu instructions_per_tick %lu dac0 %d\n", (unsigned long)BENCH_TICKS,
+           (unsigned long)counts, (unsigned long)((counts * 40u / 64u) / BENCH_TICKS), (int)dac[0]);
+    return 0;
+}
+"""
+
+
+def casadi_tick(des) -> ca.Function:
+    """The float loop's tick for all transmissions as one CasADi function (same matrices)."""
+    m = des.loop_matrices()
+    vm_c, v_c = ca.SX.sym("vm", 8), ca.SX.sym("v", 8)
+    st = ca.SX.sym("state", 56)   # per leg: x 6, vm_p 2, v_p 2, vlp_p 2, cb_p 2
+    ref = ca.SX.sym("ref", 24)    # per leg: x_ref 4, u_f 2
+    u0 = m.u0_V
+    dac, new = [], []
+    for leg in range(4):
+        s = st[14 * leg:14 * (leg + 1)]
+        x, vm_p, v_p, vlp_p, cb_p = s[0:6], s[6:8], s[8:10], s[10:12], s[12:14]
+        vm = vm_c[2 * leg:2 * leg + 2] * m.adc_lsb_V - m.offset_vm_V[2 * leg:2 * leg + 2]
+        v = v_c[2 * leg:2 * leg + 2] * m.adc_lsb_V - m.offset_v_V[2 * leg:2 * leg + 2]
+        a = m.diel_a[2 * leg:2 * leg + 2]
+        vlp = a * vlp_p + (1 - a) * v
+        cb = u0 * ((v - u0) / u0) ** 3
+        u = ca.vertcat(v, v_p, vm_p, vlp - vlp_p, cb - cb_p)
+        xp = ca.mtimes(ca.DM(m.A[leg]), x) + ca.mtimes(ca.DM(m.B[leg]), 0.5 * (v + v_p) - u0)
+        inn = vm - ca.mtimes(ca.DM(m.H[leg]), xp) - ca.mtimes(ca.DM(m.D[leg]), u)
+        ok = ca.logic_and(ca.fabs(inn[0]) <= m.gate_V, ca.fabs(inn[1]) <= m.gate_V)
+        xn = xp + ca.mtimes(ca.DM(m.K[leg]), ca.if_else(ok, inn, ca.DM.zeros(2)))
+        r = ref[6 * leg:6 * (leg + 1)]
+        cmd = r[4:6] + ca.mtimes(ca.DM(m.L[leg]), r[0:4] - xn[0:4])
+        cmd = ca.fmin(ca.fmax(cmd, m.v_min_V), m.v_max_V)
+        dac.append(ca.floor(cmd / m.dac_lsb_V + 0.5))
+        new.append(ca.vertcat(xn, vm, v, vlp, cb))
+    return ca.Function("tick", [vm_c, v_c, st, ref], [ca.vertcat(*dac), ca.vertcat(*new)])
+
+
+def run(cmd: list[str], **kw) -> str:
+    proc = subprocess.run(cmd, capture_output=True, text=True, **kw)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stdout}{proc.stderr}")
+    return proc.stdout
+
+
+def qemu(elf: Path, board: str) -> int:
+    out = run(["qemu-system-arm", "-M", board, *QFLAGS, "-kernel", str(elf)], timeout=300)
+    return int(re.search(r"instructions_per_tick (\d+)", out).group(1))
+
+
+def size(objs: list[Path]) -> tuple[int, int]:
+    out = run(["arm-none-eabi-size", *map(str, objs)])
+    flash = ram = 0
+    for line in out.splitlines()[1:]:
+        text, data, bss = (int(x) for x in line.split()[:3])
+        flash += text + data
+        ram += data + bss
+    return flash, ram
+
+
+
+
+def benchmark(des, fw: Path, ticks: int = 500) -> list[dict]:
+    """Rows {name, target, instructions_per_tick, flash_bytes, ram_bytes, tables_bytes}."""
+    fw = Path(fw)
+    rows: list[dict] = []
+    bt = f"-DBENCH_TICKS={ticks}u"
+    warn = "-std=c99 -Wall -Wextra -Wconversion -Wsign-conversion -Wshadow -pedantic -Werror".split()
+    ld = ["-T", str(fw / "cortex_m/link.ld"), "--specs=rdimon.specs", "-lc", "-lrdimon", "-lm"]
+    with tempfile.TemporaryDirectory(prefix="hamr-bench-") as tmp:
+        work = Path(tmp)
+        for tgt, (flags, board) in TARGETS.items():
+            elf = work / f"core_{tgt}.elf"
+            run(["arm-none-eabi-gcc", *warn, "-O2", *flags, bt, f"-I{fw}", f"-I{fw}/cortex_m", "-o", str(elf),
+                 str(fw / "hamr_ctrl.c"), str(fw / "hamr_tables.c"), str(fw / "cortex_m/bench_main.c"),
+                 str(fw / "cortex_m/startup.c"), *ld])
+            core_o, tab_o = work / f"ctrl_{tgt}.o", work / f"tab_{tgt}.o"
+            run(["arm-none-eabi-gcc", *warn, "-O2", *flags, "-c", "-o", str(core_o), str(fw / "hamr_ctrl.c")])
+            run(["arm-none-eabi-gcc", *warn, "-O2", *flags, "-c", "-o", str(tab_o), str(fw / "hamr_tables.c")])
+            fl, ram = size([core_o])
+            rows.append({"name": "hamrgen fixed-point", "target": tgt, "instructions_per_tick": qemu(elf, board),
+                         "flash_bytes": fl, "ram_bytes": ram, "tables_bytes": size([tab_o])[0]})
+        fn = casadi_tick(des)
+        for prec in ("float", "double"):
+            d = work / f"casadi_{prec}"
+            d.mkdir()
+            cg = ca.CodeGenerator("tick.c", {"casadi_real": prec, "with_header": True, "casadi_int": "int"})
+            cg.add(fn)
+            cg.generate(str(d) + "/")
+            (d / "main.c").write_text(CASADI_MAIN)
+            for tgt, (flags, board) in TARGETS.items():
+                elf = d / f"{tgt}.elf"
+                run(["arm-none-eabi-gcc", "-O2", *flags, bt, f"-I{d}", f"-I{fw}/cortex_m", "-o", str(elf),
+                     str(d / "tick.c"), str(d / "main.c"), str(fw / "cortex_m/startup.c"), *ld])
+                obj = d / f"{tgt}.o"
+                run(["arm-none-eabi-gcc", "-O2", *flags, "-c", "-o", str(obj), str(d / "tick.c")])
+                fpu = "hard-float M4F" if tgt == "cortex-m4" else "soft-float"
+                fl, ram = size([obj])
+                rows.append({"name": f"CasADi {prec} ({fpu})", "target": tgt,
+                             "instructions_per_tick": qemu(elf, board), "flash_bytes": fl,
+                             "ram_bytes": ram, "tables_bytes": 0})
+    return rows
+
+
+def format_rows(rows: list[dict], ticks: int = 500) -> str:
+    lines = [f"# one control tick, all 8 actuators; {ticks} ticks per measurement; "
+             "emulated instructions (QEMU -icount shift=6), not cycles",
+             f"{'implementation':34} {'target':10} {'instr/tick':>10} {'flash B':>8} {'RAM B':>7} {'tables B':>9}"]
+    for r in rows:
+        lines.append(f"{r['name']:34} {r['target']:10} {r['instructions_per_tick']:10d} "
+                     f"{r['flash_bytes']:8d} {r['ram_bytes']:7d} {r['tables_bytes']:9d}")
+    get = {(r["name"].split(" (")[0], r["target"]): r["instructions_per_tick"] for r in rows}
+    m3, m4 = get[("hamrgen fixed-point", "cortex-m3")], get[("hamrgen fixed-point", "cortex-m4")]
+    lines.append(f"# Cortex-M3: CasADi float (soft-float) / hamrgen = {get[('CasADi float', 'cortex-m3')] / m3:.1f}x")
+    lines.append(f"# Cortex-M4: hamrgen / CasADi float (hard-float M4F) = {m4 / get[('CasADi float', 'cortex-m4')]:.2f}")
+    return "\n".join(lines)
