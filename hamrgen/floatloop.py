@@ -39,18 +39,22 @@ class LoopMatrices:
     dac_max: int
     diel_a: np.ndarray       # (8,) dielectric low-pass pole exp(-h / tau_1) per channel
     gate_V: float = np.inf   # innovation gate: beyond it on either channel, no update
+    K_recovery: np.ndarray | None = None   # (4, 6, 2) gain for recovery_ticks after a gated tick
+    recovery_ticks: int = 0
 
     @classmethod
     def build(cls, est: list[Estimator], ctl: list[Controller], offset_vm_V, offset_v_V,
               adc_lsb_V: float, dac_lsb_V: float, dac_max: int, diel_a,
-              gate_V: float = np.inf) -> "LoopMatrices":
+              gate_V: float = np.inf, K_recovery=None, recovery_ticks: int = 0) -> "LoopMatrices":
         st = lambda f: np.stack([f(e) for e in est])  # noqa: E731
         return cls(A=st(lambda e: e.A), B=st(lambda e: e.B), H=st(lambda e: e.H),
                    D=st(lambda e: e.D), K=st(lambda e: e.K), L=np.stack([c.L for c in ctl]),
                    u0_V=est[0].u0_V, v_min_V=ctl[0].v_min_V, v_max_V=ctl[0].v_max_V,
                    offset_vm_V=np.asarray(offset_vm_V, float), offset_v_V=np.asarray(offset_v_V, float),
                    adc_lsb_V=adc_lsb_V, dac_lsb_V=dac_lsb_V, dac_max=dac_max,
-                   diel_a=np.asarray(diel_a, float), gate_V=float(gate_V))
+                   diel_a=np.asarray(diel_a, float), gate_V=float(gate_V),
+                   K_recovery=None if K_recovery is None else np.asarray(K_recovery, float),
+                   recovery_ticks=int(recovery_ticks))
 
 
 class FloatLoop:
@@ -69,6 +73,7 @@ class FloatLoop:
         self._v_prev = np.zeros((b, N_LEGS, 2))
         self._v1 = np.zeros((b, N_LEGS, 2))                  # dielectric low-pass of V
         self._cb_prev = np.zeros((b, N_LEGS, 2))
+        self._recovery_left = np.zeros((b, N_LEGS), int)   # ticks of recovery gain left
 
     def step(self, vm_counts: np.ndarray, v_counts: np.ndarray, x_ref: np.ndarray,
              u_f_V: np.ndarray, feedback: bool = True) -> np.ndarray:
@@ -94,7 +99,13 @@ class FloatLoop:
         self.innovation_V = innov   # (B, 4, 2), for diagnostics
         self.gated = np.any(np.abs(innov) > m.gate_V, axis=2)   # (B, 4)
         gated_innov = np.where(self.gated[..., None], 0.0, innov)
-        self.x_hat = x_pred + np.einsum("lij,blj->bli", m.K, gated_innov)
+        x_new = x_pred + np.einsum("lij,blj->bli", m.K, gated_innov)
+        if m.K_recovery is not None:
+            x_rec = x_pred + np.einsum("lij,blj->bli", m.K_recovery, gated_innov)
+            x_new = np.where((self._recovery_left > 0)[..., None], x_rec, x_new)
+            self._recovery_left = np.where(self.gated, m.recovery_ticks,
+                                           np.maximum(self._recovery_left - 1, 0))
+        self.x_hat = x_new
         self._vm_prev, self._v_prev = vm, v
         self._v1, self._cb_prev = v1, cb
         cmd = u_f_V.copy()

@@ -37,7 +37,7 @@ CASADI_MAIN = r"""
 #ifndef BENCH_TICKS
 #define BENCH_TICKS 500u
 #endif
-static casadi_real vm[BENCH_TICKS][8], v[BENCH_TICKS][8], st[56], st2[56], ref[24], dac[8];
+static casadi_real vm[BENCH_TICKS][8], v[BENCH_TICKS][8], st[60], st2[60], ref[24], dac[8];
 static casadi_real w[tick_SZ_W > 0 ? tick_SZ_W : 1];
 static casadi_int iw[tick_SZ_IW > 0 ? tick_SZ_IW : 1];
 int main(void) {
@@ -53,7 +53,7 @@ int main(void) {
         arg[0] = vm[k]; arg[1] = v[k]; arg[2] = st; arg[3] = ref; res[0] = dac; res[1] = st2;
         t0 = systick_now();
         tick(arg, res, iw, w, 0);
-        for (c = 0; c < 56u; ++c) st[c] = st2[c];  /* the state copy is part of the tick */
+        for (c = 0; c < 60u; ++c) st[c] = st2[c];  /* the state copy is part of the tick */
         t1 = systick_now();
         counts += ((t0 - t1) & 0x00FFFFFFu) - base;
     }
@@ -68,13 +68,13 @@ def casadi_tick(des) -> ca.Function:
     """The float loop's tick for all transmissions as one CasADi function (same matrices)."""
     m = des.loop_matrices()
     vm_c, v_c = ca.SX.sym("vm", 8), ca.SX.sym("v", 8)
-    st = ca.SX.sym("state", 56)   # per leg: x 6, vm_p 2, v_p 2, vlp_p 2, cb_p 2
+    st = ca.SX.sym("state", 60)   # per leg: x 6, vm_p 2, v_p 2, vlp_p 2, cb_p 2, recovery 1
     ref = ca.SX.sym("ref", 24)    # per leg: x_ref 4, u_f 2
     u0 = m.u0_V
     dac, new = [], []
     for leg in range(4):
-        s = st[14 * leg:14 * (leg + 1)]
-        x, vm_p, v_p, vlp_p, cb_p = s[0:6], s[6:8], s[8:10], s[10:12], s[12:14]
+        s = st[15 * leg:15 * (leg + 1)]
+        x, vm_p, v_p, vlp_p, cb_p, rec_p = s[0:6], s[6:8], s[8:10], s[10:12], s[12:14], s[14]
         vm = vm_c[2 * leg:2 * leg + 2] * m.adc_lsb_V - m.offset_vm_V[2 * leg:2 * leg + 2]
         v = v_c[2 * leg:2 * leg + 2] * m.adc_lsb_V - m.offset_v_V[2 * leg:2 * leg + 2]
         a = m.diel_a[2 * leg:2 * leg + 2]
@@ -84,12 +84,15 @@ def casadi_tick(des) -> ca.Function:
         xp = ca.mtimes(ca.DM(m.A[leg]), x) + ca.mtimes(ca.DM(m.B[leg]), 0.5 * (v + v_p) - u0)
         inn = vm - ca.mtimes(ca.DM(m.H[leg]), xp) - ca.mtimes(ca.DM(m.D[leg]), u)
         ok = ca.logic_and(ca.fabs(inn[0]) <= m.gate_V, ca.fabs(inn[1]) <= m.gate_V)
-        xn = xp + ca.mtimes(ca.DM(m.K[leg]), ca.if_else(ok, inn, ca.DM.zeros(2)))
+        g = ca.if_else(ok, inn, ca.DM.zeros(2))
+        xn = ca.if_else(rec_p > 0, xp + ca.mtimes(ca.DM(m.K_recovery[leg]), g),
+                        xp + ca.mtimes(ca.DM(m.K[leg]), g))
+        rec = ca.if_else(ok, ca.fmax(rec_p - 1, 0), m.recovery_ticks)
         r = ref[6 * leg:6 * (leg + 1)]
         cmd = r[4:6] + ca.mtimes(ca.DM(m.L[leg]), r[0:4] - xn[0:4])
         cmd = ca.fmin(ca.fmax(cmd, m.v_min_V), m.v_max_V)
         dac.append(ca.floor(cmd / m.dac_lsb_V + 0.5))
-        new.append(ca.vertcat(xn, vm, v, vlp, cb))
+        new.append(ca.vertcat(xn, vm, v, vlp, cb, rec))
     return ca.Function("tick", [vm_c, v_c, st, ref], [ca.vertcat(*dac), ca.vertcat(*new)])
 
 

@@ -12,8 +12,9 @@ Signals of transmission ``t`` (``a`` = 0 swing, 1 lift; ``i`` = state index):
   ``x[i]`` (estimate), ``vm_p[a]``, ``v_p[a]``, ``vlp_p[a]``, ``cb_p[a]``;
 * per tick: ``vm``, ``v`` (volts), ``vlp`` (dielectric low-pass of V), ``d``, ``dd``,
   ``cb`` (cubic of V about u_0), ``dvlp``, ``dcb``, ``f_mv``, ``f_pv``, ``f_vv`` (voltage
-  differences), ``ua`` (process input), ``xp`` (prediction), ``inn`` (innovation), ``ing``
-  (gated innovation), ``xn`` (update),
+  differences), ``ua`` (process input), ``xp`` (prediction), ``inn`` (innovation), ``gok``
+  (gate open), ``ing`` (gated innovation), ``rec`` (recovery ticks left, carried as
+  ``rec_p``), ``xa``/``xb`` (update with the nominal/recovery gain), ``xn`` (update),
   ``e`` (reference error), ``cmd`` (DAC counts).
 
 Bounds: ADC counts lie in [0, 2^bits - 1] and table values are known, so every signal
@@ -57,8 +58,10 @@ class Stmt:
     """``target = round_shift(const + sum K_j src_j, shift)``, optionally clamped.
 
     ``kind == "mul"``: ``target = round_shift(src_0 * src_1, shift)`` (terms ignored).
-    ``kind == "gate"``: ``target = src_0`` if every ``|g| <= T`` for ``(g, T)`` in ``gate``,
-    else 0 (the innovation gate; integers, no rounding).
+    ``kind == "flag"``: ``target = 1`` if every ``|g| <= T`` for ``(g, T)`` in ``gate``,
+    else 0 (the innovation gate). ``kind == "pick"``: ``target = src_1 if src_0 != 0 else
+    src_2`` (``src_2`` None: 0). ``kind == "count"``: ``target = (src_1 > 0 ? src_1 - 1 : 0)
+    if src_0 != 0 else const`` (the recovery countdown). No rounding in these.
     """
 
     target: str
@@ -67,7 +70,7 @@ class Stmt:
     const: int = 0
     clamp: tuple[int, int] | None = None
     kind: str = "lin"
-    operands: tuple[str, str] | None = None
+    operands: tuple | None = None
     acc_bound: int = 0
     carry: bool = False   # error feedback: the rounding residual joins the next tick's sum
     natural: int = 0      # the shift this leg alone would use (max for lin, min for mul)
@@ -141,14 +144,27 @@ class Program:
                                natural=natural))
 
 
-    def gate(self, target: str, src: str, limits: list[tuple[str, float]], unit: str,
-             doc: str = "") -> None:
-        """Append ``target = src if all |g| <= T else 0`` (T in the units of g)."""
-        s = self.signals[src]
-        self.signals[target] = Signal(target, s.scale, s.bound, unit, doc)
+    def flag(self, target: str, limits: list[tuple[str, float]], doc: str = "") -> None:
+        """Append ``target = 1 if all |g| <= T else 0`` (T in the units of g)."""
+        self.signals[target] = Signal(target, 1.0, 1.0, "1", doc)
         g = tuple((name, int(math.floor(t / self.signals[name].scale))) for name, t in limits)
-        self.stmts.append(Stmt(target, [], 0, kind="gate", operands=(src, src), gate=g,
-                               acc_bound=s.int_bound))
+        self.stmts.append(Stmt(target, [], 0, kind="flag", gate=g, acc_bound=1))
+
+    def pick(self, target: str, cond: str, a: str, b: str | None) -> None:
+        """Append ``target = a if cond != 0 else b`` (b None: 0); a, b share the target's scale."""
+        t = self.signals[target]
+        for src in (a, b):
+            if src is not None and self.signals[src].scale != t.scale:
+                raise AssertionError(f"{self.leg}.{target}: {src} has another scale")
+        self.stmts.append(Stmt(target, [], 0, kind="pick", operands=(cond, a, b),
+                               acc_bound=t.int_bound))
+
+    def count(self, target: str, cond: str, prev: str, reload: int, doc: str = "") -> None:
+        """Append ``target = (prev > 0 ? prev - 1 : 0) if cond != 0 else reload``."""
+        self.signals[target] = Signal(target, 1.0, float(reload), "tick", doc)
+        self.signals[prev] = Signal(prev, 1.0, float(reload), "tick", doc + " (previous tick)")
+        self.stmts.append(Stmt(target, [], 0, const=reload, kind="count", operands=(cond, prev),
+                               acc_bound=reload))
 
 
 def l1_gain(M: np.ndarray, G: np.ndarray, exact_steps: int = 4096, tol: float = 1e-12) -> np.ndarray:
@@ -177,37 +193,39 @@ def cubic(v: float, u0: float) -> float:
     return u0 * ((v - u0) / u0) ** 3
 
 
-def estimator_bounds(est, ks, u0, v_hi, offs, cb_lo, cb_hi, gate_V):
+def estimator_bounds(est, ks, u0, v_hi, offs, cb_lo, cb_hi, gate_V, K_recovery=None):
     """Bounds on the prediction, innovation and estimate for any ADC input sequence.
 
     The tick is linear in its carried state z = [x (6), vm_p, v_p, v1_p, cb_p (2 each)]
     and its inputs w = [vm, v, cb, g] (volts; cb, the cubic of V, enters as an independent
-    bounded input; g, the gated innovation that corrects the estimate, is either the
-    innovation within +-gate_V or 0, so it too is an independent input within +-gate_V,
-    whatever the switching). With w = w_c + w~, |w~| <= half range, every output o satisfies
+    bounded input; the correction c = K g of the gated innovation g, which is either the
+    innovation within +-gate_V or 0, with K the nominal or the recovery gain, is an
+    independent input within +-max(|K|, |K_r|) gate_V, whatever the switching). With w = w_c + w~, |w~| <= half range, every output o satisfies
     |o| <= |o_ss(w_c)| + sum_k |h_k| half_range, h the impulse response from w; this keeps
     the cancellations between V_k and V_{k-1} that a per-input bound would lose.
     """
     def tick(z, w):
         x, vm_p, v_p, v1_p, cb_p = z[:6], z[6:8], z[8:10], z[10:12], z[12:14]
-        vm, v, cb, g = w[:2], w[2:4], w[4:6], w[6:8]
+        vm, v, cb, c = w[:2], w[2:4], w[4:6], w[6:12]
         v1 = np.array(ks) * v1_p + (1 - np.array(ks)) * v
         ua = 0.5 * (v + v_p) - u0
         u = np.r_[v, v_p, vm_p, v1 - v1_p, cb - cb_p]
         xp = est.A @ x + est.B @ ua
         inn = vm - est.H @ xp - est.D @ u
-        xn = xp + est.K @ g
+        xn = xp + c
         return np.r_[xn, vm, v, v1, cb], np.r_[xp, inn, xn]
 
-    nz, nw = 14, 8
+    nz, nw = 14, 12
+    kmax = np.abs(est.K) if K_recovery is None else np.maximum(np.abs(est.K), np.abs(K_recovery))
+    c_hi = kmax @ np.full(2, gate_V)
     z0, w0 = np.zeros(nz), np.zeros(nw)
     cz, co = tick(z0, w0)
     Az = np.column_stack([tick(e, w0)[0] - cz for e in np.eye(nz)])
     Bz = np.column_stack([tick(z0, e)[0] - cz for e in np.eye(nw)])
     Cz = np.column_stack([tick(e, w0)[1] - co for e in np.eye(nz)])
     Dz = np.column_stack([tick(z0, e)[1] - co for e in np.eye(nw)])
-    lo = np.r_[[-o[0] for o in offs], [-o[1] for o in offs], cb_lo, [-gate_V] * 2]
-    hi = np.r_[[v_hi - o[0] for o in offs], [v_hi - o[1] for o in offs], cb_hi, [gate_V] * 2]
+    lo = np.r_[[-o[0] for o in offs], [-o[1] for o in offs], cb_lo, -c_hi]
+    hi = np.r_[[v_hi - o[0] for o in offs], [v_hi - o[1] for o in offs], cb_hi, c_hi]
     wc, half = (lo + hi) / 2, (hi - lo) / 2
     zss = np.linalg.solve(np.eye(nz) - Az, Bz @ wc + cz)
     oss = Cz @ zss + Dz @ wc + co
@@ -292,10 +310,13 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     cb_lo = [cubic(-offs[a][1], u0) for a in range(2)]
     cb_hi = [cubic(v_hi - offs[a][1], u0) for a in range(2)]
     gate_V = des.options.innovation_gate_V
-    xpb, innb, xb = estimator_bounds(est, ks, u0, v_hi, offs, cb_lo, cb_hi, gate_V)
+    k_rec = des.recovery_gains()[leg_index]
+    xpb, innb, xb = estimator_bounds(est, ks, u0, v_hi, offs, cb_lo, cb_hi, gate_V, k_rec)
+    # both candidate updates share the estimate's scale (the pick copies integers)
+    xcand = np.maximum(np.abs(est.K), np.abs(k_rec)) @ np.full(2, gate_V) + xpb
     for i in range(6):
         unit = "m" if i in (0, 2, 4, 5) else "m/s"
-        p.add(f"x{i}", xb[i], unit, "estimate")
+        p.add(f"x{i}", max(xb[i], xcand[i]), unit, "estimate")
     for i in range(6):
         p.add(f"xp{i}", xpb[i], p.signals[f"x{i}"].unit, "prediction")
         # The estimate's slowest error mode is within 1e-4 of the unit circle: rounding
@@ -322,14 +343,22 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
         p.lin(f"inn{r}", meas[r] + [(-est.H[r, j], f"xp{j}") for j in range(6)])
     # Innovation gate: a sample whose innovation exceeds gate_V on either channel (a stuck
     # or railed ADC, a glitch) does not correct the estimate; the tick runs on the model.
+    # For recovery_s after the last gated tick the update uses the recovery gain, whose
+    # error dynamics settle in milliseconds (the nominal filter's slowest mode: ~20 s).
+    p.flag("gok0", [(f"inn{q}", gate_V) for q in range(2)], "innovation within the gate")
     for r in range(2):
-        p.gate(f"ing{r}", f"inn{r}", [(f"inn{q}", gate_V) for q in range(2)], "V",
-               "gated innovation")
+        p.signals[f"ing{r}"] = Signal(f"ing{r}", p.signals[f"inn{r}"].scale, p.signals[f"inn{r}"].bound,
+                                      "V", "gated innovation")
+        p.pick(f"ing{r}", "gok0", f"inn{r}", None)
+    p.count("rec0", "gok0", "rec_p0", des.recovery_ticks, "recovery ticks left")
     for i in range(6):
-        p.signals[f"xn{i}"] = Signal(f"xn{i}", p.signals[f"x{i}"].scale, p.signals[f"x{i}"].bound,
-                                     p.signals[f"x{i}"].unit, "estimate (updated)")
-        p.lin(f"xn{i}", [(1.0, f"xp{i}")] + [(est.K[i, r], f"ing{r}") for r in range(2)],
-              carry=True)
+        xs = p.signals[f"x{i}"]
+        for nm, gain, doc in (("xa", est.K, "update, nominal gain"), ("xb", k_rec, "update, recovery gain")):
+            p.signals[f"{nm}{i}"] = Signal(f"{nm}{i}", xs.scale, xs.bound, xs.unit, doc)
+            p.lin(f"{nm}{i}", [(1.0, f"xp{i}")] + [(gain[i, r], f"ing{r}") for r in range(2)],
+                  carry=True)
+        p.signals[f"xn{i}"] = Signal(f"xn{i}", xs.scale, xs.bound, xs.unit, "estimate (updated)")
+        p.pick(f"xn{i}", "rec_p0", f"xb{i}", f"xa{i}")
     # controller
     lo = int(math.ceil(d["drive"]["v_min_V"] / dac_lsb - 1e-9))
     hi = int(math.floor(d["drive"]["v_max_V"] / dac_lsb + 1e-9))

@@ -28,7 +28,7 @@ from hamrgen.errors import UserError
 
 TEMPLATES = ("hamr_ctrl.h", "hamr_ctrl.c", "hamr_tables.c")
 TABLE_BITS = int(math.log2(TABLE_POINTS))
-CARRIED_C = {"x": "t->x[{}]", "vm_p": "t->vm_p[{}]", "v_p": "t->v_p[{}]", "vlp_p": "t->vlp_p[{}]",
+CARRIED_C = {"x": "t->x[{}]", "rec_p": "t->rec_p[{}]", "vm_p": "t->vm_p[{}]", "v_p": "t->v_p[{}]", "vlp_p": "t->vlp_p[{}]",
              "cb_p": "t->cb_p[{}]", "vm_raw": "(int32_t)vm_raw[{}]", "v_raw": "(int32_t)v_raw[{}]",
              "xr": "xr[{}]", "uf": "uf[{}]"}
 FIRST_TICK_C = {"vm": ("t->vm_p[{}]",), "v": ("t->v_p[{}]", "t->vlp_p[{}]"), "cb": ("t->cb_p[{}]",)}
@@ -148,7 +148,6 @@ def _shared_context(progs: list[Program]) -> dict:
     n_k = n_c = 0
     coef_k: list[list[int]] = [[] for _ in progs]
     coef_c: list[list[int]] = [[] for _ in progs]
-    last_gate = None
     for sts in zip(*(p.stmts for p in progs)):
         st0 = sts[0]
         base, idx = _split(st0.target)
@@ -157,8 +156,8 @@ def _shared_context(progs: list[Program]) -> dict:
             locals_.append(st0.target)
         sigs = [p.signals[st0.target] for p in progs]
         note = (f"{st0.target} [{sigs[0].unit}]: F = {st0.shift}, bound {max(s.bound for s in sigs):.6g}, "
-                if st0.kind != "gate" else
-                f"{st0.target} [{sigs[0].unit}]: {st0.operands[0]}, or 0 beyond the innovation gate, "
+                if st0.kind == "lin" or st0.kind == "mul" else
+                f"{st0.target} [{sigs[0].unit}]: {sigs[0].doc}, "
                 f"headroom >= {min(s.headroom_bits for s in sigs):.2f} bit")
         if st0.carry:
             note += ", error feedback"
@@ -171,20 +170,21 @@ def _shared_context(progs: list[Program]) -> dict:
                  "narrow": narrow, "carry": st0.carry, "clamp": st0.clamp,
                  "resid": f"r_{base}[{idx}]" if st0.carry else "",
                  "first_tick": [f.format(idx) for f in FIRST_TICK_C.get(base, ())]}
-        if st0.kind == "gate":
-            entry["src"] = c_name(st0.operands[0])
-            same = (last_gate is not None and [g for g, _ in st0.gate] == last_gate[0]
-                    and all(st.gate == prev for st, prev in zip(sts, last_gate[1])))
-            entry["gate_terms"] = None if same else []
-            if not same:  # one test per transmission and tick, shared by its gated signals
-                for j, (g, _) in enumerate(st0.gate):
-                    for leg, st in enumerate(sts):
-                        coef_k[leg].append(st.gate[j][1])
-                    entry["gate_terms"].append((n_k, c_name(g)))
-                    n_k += 1
-                last_gate = ([g for g, _ in st0.gate], [st.gate for st in sts])
-                if "gate_ok" not in locals_:
-                    locals_.append("gate_ok")
+        if st0.kind == "flag":
+            entry["gate_terms"] = []
+            for j, (g, _) in enumerate(st0.gate):
+                for leg, st in enumerate(sts):
+                    coef_k[leg].append(st.gate[j][1])
+                entry["gate_terms"].append((n_k, c_name(g)))
+                n_k += 1
+        elif st0.kind == "pick":
+            cond, a, b = st0.operands
+            entry["cond"], entry["a"] = c_name(cond), c_name(a)
+            entry["b"] = "0" if b is None else c_name(b)
+        elif st0.kind == "count":
+            assert len({st.const for st in sts}) == 1
+            entry["cond"], entry["prev"] = (c_name(o) for o in st0.operands)
+            entry["reload"] = st0.const
         elif narrow:
             entry["expr32"] = " ".join(("+ " if k > 0 else "- ") + c_name(src)
                                        for k, src in st0.terms).lstrip("+ ")

@@ -32,6 +32,7 @@ class TransmissionTwin:
         z = np.zeros(self.n, np.int32)
         for i in range(6):
             self.sig[f"x{i}"] = z.copy()
+        self.sig["rec_p0"] = z.copy()
         self.resid: dict[str, np.ndarray] = {st.target: np.zeros(self.n, np.int64)
                                              for st in self.prog.stmts if st.carry}
         self.first = True
@@ -58,16 +59,25 @@ class TransmissionTwin:
                 s[f"{carried}{a}"] = s[f"{src}{a}"]
         for i in range(6):
             s[f"x{i}"] = s[f"xn{i}"]
+        s["rec_p0"] = s["rec0"]
         self.first = False
         return np.stack([s["cmd0"], s["cmd1"]], axis=1)
 
     def _eval(self, st) -> np.ndarray:
         s = self.sig
-        if st.kind == "gate":
+        if st.kind == "flag":
             ok = np.ones(self.n, bool)
             for g, t in st.gate:
                 ok &= np.abs(s[g].astype(np.int64)) <= t
-            return np.where(ok, s[st.operands[0]], 0).astype(np.int32)
+            return ok.astype(np.int32)
+        if st.kind == "pick":
+            cond, a, b = st.operands
+            other = 0 if b is None else s[b]
+            return np.where(s[cond] != 0, s[a], other).astype(np.int32)
+        if st.kind == "count":
+            cond, prev = st.operands
+            down = np.maximum(s[prev] - 1, 0)
+            return np.where(s[cond] != 0, down, st.const).astype(np.int32)
         if st.kind == "mul":
             a, b = st.operands
             acc = s[a].astype(np.int64) * s[b].astype(np.int64)

@@ -37,6 +37,8 @@ class DesignOptions:
     k_u: float = 1.0           # LQR weight on drive, 1/V^2
     process_noise_scale: float = 1e8  # see docs/design.md: trades drift in air against contact
     innovation_gate_V: float = 30.0   # innovations beyond this skip the update (docs/design.md)
+    recovery_process_noise_scale: float = 1.0  # gain after a gated tick: trusts the model
+    recovery_s: float = 0.2           # how long after the last gated tick it is used
     ident_seconds: float = 4.0
     seed: int = 1
     gaits: tuple[str, ...] = ("trot", "pronk")
@@ -69,6 +71,21 @@ class Design:
     def u0_V(self) -> float:
         return 0.5 * self.robot.data["drive"]["bias_V"]
 
+    def recovery_gains(self) -> np.ndarray:
+        """Kalman gains (4, 6, 2) of the recovery filter: the same models and calibration
+        with process-noise scale ``recovery_process_noise_scale`` (the DARE again, so
+        nothing extra is stored). Used for ``recovery_s`` after the innovation gate closed:
+        its error dynamics settle in milliseconds, where the nominal filter's slowest
+        error mode takes ~20 s (docs/design.md, section 4)."""
+        cal = self.calibration
+        return np.stack([design_estimator(m, cal[2 * i], cal[2 * i + 1],
+                                          self.options.recovery_process_noise_scale).K
+                         for i, m in enumerate(self.models)])
+
+    @property
+    def recovery_ticks(self) -> int:
+        return int(round(self.options.recovery_s * self.robot.loop_hz))
+
     def loop_matrices(self) -> LoopMatrices:
         d = self.robot.data
         return LoopMatrices.build(
@@ -78,7 +95,8 @@ class Design:
             dac_lsb_V=d["drive"]["dac_full_scale_V"] / (2 ** d["drive"]["dac_bits"] - 1),
             dac_max=2 ** d["drive"]["dac_bits"] - 1,
             diel_a=[np.exp(-self.robot.period_s / c.tau1_s) for c in self.calibration],
-            gate_V=self.options.innovation_gate_V)
+            gate_V=self.options.innovation_gate_V, K_recovery=self.recovery_gains(),
+            recovery_ticks=self.recovery_ticks)
 
 
 def simulated_records(robot: Robot, options: DesignOptions) -> Records:
