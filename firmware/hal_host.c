@@ -3,9 +3,11 @@
 #include "hamr_hal.h"
 
 static uint16_t adc_vm[8], adc_v[8], dac_out[8];
+static uint32_t missed_ticks;
 
 void hal_host_set_adc(const uint16_t vm[8], const uint16_t v[8]);
 void hal_host_get_dac(uint16_t dac[8]);
+void hal_host_set_missed(uint32_t n);
 
 void hal_init(void)
 {
@@ -26,6 +28,15 @@ void hal_dac_write(const uint16_t dac[8])
 }
 
 void hal_wait_tick(void) {}
+
+uint32_t hal_missed_ticks(void)
+{
+    uint32_t n = missed_ticks;
+    missed_ticks = 0;
+    return n;
+}
+
+void hal_host_set_missed(uint32_t n) { missed_ticks = n; }
 
 void hal_host_set_adc(const uint16_t vm[8], const uint16_t v[8])
 {

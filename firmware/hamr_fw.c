@@ -13,6 +13,8 @@ void hamr_fw_init(void)
 void hamr_fw_tick(void)
 {
     uint16_t vm[HAMR_N_CHANNELS], v[HAMR_N_CHANNELS], dac[HAMR_N_CHANNELS];
+    uint32_t missed = hal_missed_ticks();
+    if (missed != 0u) { hamr_ctrl_missed(&hamr_fw_ctrl, missed); }
     hal_adc_read(vm, v);
     hamr_ctrl_step(&hamr_fw_ctrl, vm, v, dac);
     hal_dac_write(dac);

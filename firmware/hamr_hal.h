@@ -1,7 +1,7 @@
 /*
  * hamr_hal.h - the hardware interface the firmware core plugs into.
  *
- * A target provides these four functions (hal_host.c for software-in-the-loop,
+ * A target provides these five functions (hal_host.c for software-in-the-loop,
  * cortex_m/hal_qemu.c for the emulated Cortex-M); hamr_fw.c runs one tick over them.
  * Channel order: FL.swing, FL.lift, FR.swing, FR.lift, RL.swing, RL.lift, RR.swing, RR.lift.
  */
@@ -18,5 +18,7 @@ void hal_adc_read(uint16_t vm[8], uint16_t v[8]);
 void hal_dac_write(const uint16_t dac[8]);
 /* Block until the next control tick. */
 void hal_wait_tick(void);
+/* Control ticks that passed unserved since the previous call (timer overruns), 0 normally. */
+uint32_t hal_missed_ticks(void);
 
 #endif

@@ -48,7 +48,8 @@ FAULTS: dict[str, Fault] = {
     "adc-stuck": Fault("ADC V^m of FL.swing frozen at its last reading for 20 ms"),
     "adc-rail-low": Fault("ADC V^m of FL.swing reads 0 for 20 ms"),
     "adc-rail-high": Fault("ADC V of FL.lift reads full scale for 20 ms"),
-    "dropped-ticks": Fault("the firmware misses 10 consecutive ticks (DAC holds)", ticks=10),
+    "dropped-ticks": Fault("the firmware misses 10 consecutive ticks (DAC holds; the HAL "
+                           "reports them, hamr_ctrl_missed)", ticks=10),
     "noise-burst": Fault("ADC noise x20 on every channel for 20 ms"),
     "contact-toggle": Fault("ground contact switched on/off every 10 ms for 100 ms", ticks=250),
 }
@@ -120,6 +121,7 @@ def _run(des, core, lib, name: str | None, seed: int = 5, like: str | None = Non
         segs.append(loop.run(n1, stuck_v=st))
     elif name == "dropped-ticks":
         segs.append(loop.run(n1, drop=True))
+        host.missed(n1)   # the HAL's timer saw them pass (hal_missed_ticks)
     elif name == "noise-burst":
         segs.append(loop.run(n1, noise_gain=20.0))
     elif name == "contact-toggle":
@@ -155,9 +157,13 @@ def _checked_ticks(r, loop_hz: float) -> int:
 def _twin_matches(core, r, n: int) -> bool:
     twin = CoreTwin(core, 1)
     twin.command(r["ref"], True)
+    missed = 0
     for k in range(n):
         if r["dropped"][k]:
+            missed += 1
             continue
+        twin.missed(missed)
+        missed = 0
         d = twin.step(r["vm"][k][None].astype(np.int32), r["v"][k][None].astype(np.int32))
         if not np.array_equal(d[0], r["fw"][k]):
             return False

@@ -61,6 +61,9 @@ def test_twin_and_compiled_c_agree_on_every_tick(built):
         if k % 400 == 5:
             ref, en = int(rng.integers(0, len(core.refs))), bool(k % 800 != 5)
             assert host.command(ref, en) == 0 and twin.command(ref, en) == 0
+        if k % 400 == 205:   # an overrun reported by the HAL
+            host.missed(3)
+            twin.missed(3)
         kind = (k // 50) % 3
         if kind == 0:
             vm, v = rng.integers(0, 4096, (n, 8)), rng.integers(0, 4096, (n, 8))

@@ -61,6 +61,12 @@ class HostCore:
             rc = self.lib.hamr_ctrl_command(ctypes.c_void_p(self.ptr(int(i))), ref, int(enable))
         return rc
 
+    def missed(self, n_ticks: int, which=None) -> None:
+        """``hamr_ctrl_missed`` on the instances ``which`` (default all)."""
+        self.lib.hamr_ctrl_missed.argtypes = [ctypes.c_void_p, ctypes.c_uint32]
+        for i in (range(self.n) if which is None else np.atleast_1d(which)):
+            self.lib.hamr_ctrl_missed(ctypes.c_void_p(self.ptr(int(i))), n_ticks)
+
     @property
     def step_address(self) -> int:
         """Address of ``hamr_ctrl_step_batch`` (for native loops, sil/lockstep.c)."""

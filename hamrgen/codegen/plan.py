@@ -58,8 +58,8 @@ class Stmt:
     """``target = round_shift(const + sum K_j src_j, shift)``, optionally clamped.
 
     ``kind == "mul"``: ``target = round_shift(src_0 * src_1, shift)`` (terms ignored).
-    ``kind == "flag"``: ``target = 1`` if every ``|g| <= T`` for ``(g, T)`` in ``gate``,
-    else 0 (the innovation gate). ``kind == "pick"``: ``target = src_1 if src_0 != 0 else
+    ``kind == "flag"``: ``target = 1`` if every ``|g| <= T`` for ``(g, T)`` in ``gate``
+    and the optional veto ``src_0`` is 0, else 0 (the innovation gate). ``kind == "pick"``: ``target = src_1 if src_0 != 0 else
     src_2`` (``src_2`` None: 0). ``kind == "count"``: ``target = (src_1 > 0 ? src_1 - 1 : 0)
     if src_0 != 0 else const`` (the recovery countdown). No rounding in these.
     """
@@ -144,11 +144,13 @@ class Program:
                                natural=natural))
 
 
-    def flag(self, target: str, limits: list[tuple[str, float]], doc: str = "") -> None:
-        """Append ``target = 1 if all |g| <= T else 0`` (T in the units of g)."""
+    def flag(self, target: str, limits: list[tuple[str, float]], veto: str | None = None,
+             doc: str = "") -> None:
+        """Append ``target = 1 if veto == 0 and all |g| <= T else 0`` (T in g's units)."""
         self.signals[target] = Signal(target, 1.0, 1.0, "1", doc)
         g = tuple((name, int(math.floor(t / self.signals[name].scale))) for name, t in limits)
-        self.stmts.append(Stmt(target, [], 0, kind="flag", gate=g, acc_bound=1))
+        self.stmts.append(Stmt(target, [], 0, kind="flag", gate=g, acc_bound=1,
+                               operands=(veto,) if veto else None))
 
     def pick(self, target: str, cond: str, a: str, b: str | None) -> None:
         """Append ``target = a if cond != 0 else b`` (b None: 0); a, b share the target's scale."""
@@ -345,7 +347,10 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     # or railed ADC, a glitch) does not correct the estimate; the tick runs on the model.
     # For recovery_s after the last gated tick the update uses the recovery gain, whose
     # error dynamics settle in milliseconds (the nominal filter's slowest mode: ~20 s).
-    p.flag("gok0", [(f"inn{q}", gate_V) for q in range(2)], "innovation within the gate")
+    # resync: the firmware was told that ticks were missed (hamr_ctrl_missed)
+    p.add("resync", 1.0, "1", "ticks were missed: no correction this tick", scale=1.0)
+    p.flag("gok0", [(f"inn{q}", gate_V) for q in range(2)], veto="resync",
+           doc="innovation within the gate")
     for r in range(2):
         p.signals[f"ing{r}"] = Signal(f"ing{r}", p.signals[f"inn{r}"].scale, p.signals[f"inn{r}"].bound,
                                       "V", "gated innovation")

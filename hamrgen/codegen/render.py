@@ -28,7 +28,7 @@ from hamrgen.errors import UserError
 
 TEMPLATES = ("hamr_ctrl.h", "hamr_ctrl.c", "hamr_tables.c")
 TABLE_BITS = int(math.log2(TABLE_POINTS))
-CARRIED_C = {"x": "t->x[{}]", "rec_p": "t->rec_p[{}]", "vm_p": "t->vm_p[{}]", "v_p": "t->v_p[{}]", "vlp_p": "t->vlp_p[{}]",
+CARRIED_C = {"x": "t->x[{}]", "rec_p": "t->rec_p[{}]", "resync": "resync{}", "vm_p": "t->vm_p[{}]", "v_p": "t->v_p[{}]", "vlp_p": "t->vlp_p[{}]",
              "cb_p": "t->cb_p[{}]", "vm_raw": "(int32_t)vm_raw[{}]", "v_raw": "(int32_t)v_raw[{}]",
              "xr": "xr[{}]", "uf": "uf[{}]"}
 FIRST_TICK_C = {"vm": ("t->vm_p[{}]",), "v": ("t->v_p[{}]", "t->vlp_p[{}]"), "cb": ("t->cb_p[{}]",)}
@@ -171,6 +171,7 @@ def _shared_context(progs: list[Program]) -> dict:
                  "resid": f"r_{base}[{idx}]" if st0.carry else "",
                  "first_tick": [f.format(idx) for f in FIRST_TICK_C.get(base, ())]}
         if st0.kind == "flag":
+            entry["veto"] = c_name(st0.operands[0]) if st0.operands else ""
             entry["gate_terms"] = []
             for j, (g, _) in enumerate(st0.gate):
                 for leg, st in enumerate(sts):

@@ -37,11 +37,14 @@ class TransmissionTwin:
                                              for st in self.prog.stmts if st.carry}
         self.first = True
 
-    def step(self, vm_raw: np.ndarray, v_raw: np.ndarray, xr: np.ndarray, uf: np.ndarray
-             ) -> np.ndarray:
+    def step(self, vm_raw: np.ndarray, v_raw: np.ndarray, xr: np.ndarray, uf: np.ndarray,
+             resync: np.ndarray | None = None) -> np.ndarray:
         """One tick. ``vm_raw``, ``v_raw`` (n, 2) counts; ``xr`` (n, 4), ``uf`` (n, 2) table
-        integers. Returns DAC counts (n, 2) int32."""
+        integers; ``resync`` (n,) bool: ticks were missed before this one. Returns DAC
+        counts (n, 2) int32."""
         s = self.sig
+        s["resync"] = (np.zeros(self.n, np.int32) if resync is None
+                       else np.asarray(resync).astype(np.int32))
         for a in range(2):
             s[f"vm_raw{a}"] = vm_raw[:, a].astype(np.int32)
             s[f"v_raw{a}"] = v_raw[:, a].astype(np.int32)
@@ -66,7 +69,7 @@ class TransmissionTwin:
     def _eval(self, st) -> np.ndarray:
         s = self.sig
         if st.kind == "flag":
-            ok = np.ones(self.n, bool)
+            ok = np.ones(self.n, bool) if not st.operands else s[st.operands[0]] == 0
             for g, t in st.gate:
                 ok &= np.abs(s[g].astype(np.int64)) <= t
             return ok.astype(np.int32)
@@ -132,6 +135,15 @@ class Sequencer:
         self.enabled = np.where(change, self.next_enabled, self.enabled)
         self.phase = np.where(change, np.uint64(0), nxt)
 
+    def missed(self, n_ticks: int, which=slice(None)) -> None:
+        """``hamr_ctrl_missed``: enabled instances move on by ``n_ticks`` ticks of phase."""
+        mask = np.uint64(2 ** 32 - 1)
+        sel = np.zeros(self.n, bool)
+        sel[which] = True
+        sel &= self.enabled
+        step = (np.uint64(n_ticks) * self.dphase[self.ref]) & mask
+        self.phase = np.where(sel, (self.phase + step) & mask, self.phase)
+
     def index(self, leg: int) -> np.ndarray:
         """Table index of ``leg`` at the current phase, (n,) int64."""
         mask = np.uint64(2 ** 32 - 1)
@@ -157,6 +169,13 @@ class CoreTwin:
             t.reset()
         self.seq.init()
         self.xr = np.zeros((self.n, 4, 4), np.int64)
+        self.resync = np.zeros(self.n, bool)
+
+    def missed(self, n_ticks: int, which=slice(None)) -> None:
+        """Mirror of ``hamr_ctrl_missed``."""
+        if n_ticks:
+            self.seq.missed(n_ticks, which)
+            self.resync[which] = True
 
     def command(self, ref: int, enable: bool, which=slice(None)) -> int:
         return self.seq.command(ref, enable, which)
@@ -171,9 +190,10 @@ class CoreTwin:
             xr = self.xr_table[seq.ref, leg, idx]
             uf = self.uf_table[seq.ref, leg, idx]
             self.xr[:, leg] = xr
-            out = t.step(vm[:, 2 * leg:2 * leg + 2], v[:, 2 * leg:2 * leg + 2], xr, uf)
+            out = t.step(vm[:, 2 * leg:2 * leg + 2], v[:, 2 * leg:2 * leg + 2], xr, uf, self.resync)
             dac[:, 2 * leg:2 * leg + 2] = np.where(seq.enabled[:, None], out,
                                                     self.core.u0_counts)
+        self.resync[:] = False
         return dac
 
     def x_hat(self) -> np.ndarray:
