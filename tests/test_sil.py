@@ -87,7 +87,7 @@ def test_closed_loop_c_and_twin_agree_on_every_tick_and_a_wrong_twin_is_caught(d
     # one estimator coefficient off by 1 % in the twin: the check must notice
     progs = list(core.programs)
     p0 = progs[0]
-    i = next(i for i, st in enumerate(p0.stmts) if st.kind == "lin" and st.terms and st.target.startswith("xa"))
+    i = next(i for i, st in enumerate(p0.stmts) if st.kind == "lin" and st.terms and st.key.startswith("xa"))
     st = p0.stmts[i]
     k0 = st.terms[0][0]
     bad = replace(st, terms=[(k0 + max(1, abs(k0) // 100), st.terms[0][1])] + list(st.terms[1:]))

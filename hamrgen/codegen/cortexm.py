@@ -85,8 +85,9 @@ def casadi_tick(des) -> ca.Function:
         inn = vm - ca.mtimes(ca.DM(m.H[leg]), xp) - ca.mtimes(ca.DM(m.D[leg]), u)
         ok = ca.logic_and(ca.fabs(inn[0]) <= m.gate_V, ca.fabs(inn[1]) <= m.gate_V)
         g = ca.if_else(ok, inn, ca.DM.zeros(2))
+        # short-circuit: only the selected update is evaluated, as in the fixed-point core
         xn = ca.if_else(rec_p > 0, xp + ca.mtimes(ca.DM(m.K_recovery[leg]), g),
-                        xp + ca.mtimes(ca.DM(m.K[leg]), g))
+                        xp + ca.mtimes(ca.DM(m.K[leg]), g), True)
         rec = ca.if_else(ok, ca.fmax(rec_p - 1, 0), m.recovery_ticks)
         r = ref[6 * leg:6 * (leg + 1)]
         cmd = r[4:6] + ca.mtimes(ca.DM(m.L[leg]), r[0:4] - xn[0:4])

@@ -14,7 +14,7 @@ Signals of transmission ``t`` (``a`` = 0 swing, 1 lift; ``i`` = state index):
   ``cb`` (cubic of V about u_0), ``dvlp``, ``dcb``, ``f_mv``, ``f_pv``, ``f_vv`` (voltage
   differences), ``ua`` (process input), ``xp`` (prediction), ``inn`` (innovation), ``gok``
   (gate open), ``ing`` (gated innovation), ``rec`` (recovery ticks left, carried as
-  ``rec_p``), ``xa``/``xb`` (update with the nominal/recovery gain), ``xn`` (update),
+  ``rec_p``), ``xn`` (update: the nominal or, while recovering, the recovery gain),
   ``e`` (reference error), ``cmd`` (DAC counts).
 
 Bounds: ADC counts lie in [0, 2^bits - 1] and table values are known, so every signal
@@ -75,6 +75,13 @@ class Stmt:
     carry: bool = False   # error feedback: the rounding residual joins the next tick's sum
     natural: int = 0      # the shift this leg alone would use (max for lin, min for mul)
     gate: tuple[tuple[str, int], ...] = ()
+    guard: tuple[str, bool] | None = None   # run only if (src != 0) == flag; else keep target
+    resid: str | None = None                # error-feedback residual's name (default target)
+
+    @property
+    def key(self) -> str:
+        """Identifies the statement across legs (shared shifts) and names its residual."""
+        return self.resid or self.target
 
 
 @dataclass
@@ -99,7 +106,8 @@ class Program:
         return s
 
     def lin(self, target: str, terms: list[tuple[float, str]], const: float = 0.0,
-            clamp: tuple[int, int] | None = None, carry: bool = False) -> None:
+            clamp: tuple[int, int] | None = None, carry: bool = False,
+            guard: tuple[str, bool] | None = None, resid: str | None = None) -> None:
         """Append ``target = const + sum c_j src_j`` (real coefficients and constant)."""
         t = self.signals[target]
         ks = [(c * self.signals[s].scale / t.scale, s) for c, s in terms if c != 0.0]
@@ -115,11 +123,12 @@ class Program:
                 break
             shift = f
         natural = shift
-        if target in self.forced:
-            if self.forced[target] > natural:
-                raise UserError(f"statement {self.leg}.{target}: shared shift {self.forced[target]} "
+        key = resid or target
+        if key in self.forced:
+            if self.forced[key] > natural:
+                raise UserError(f"statement {self.leg}.{key}: shared shift {self.forced[key]} "
                                 f"exceeds this leg's limit {natural}")
-            shift = self.forced[target]
+            shift = self.forced[key]
         q = [(quantize(k, shift), s) for k, s in ks]
         q = [(k, s) for k, s in q if k != 0]
         acc = sum(abs(k) * self.signals[s].int_bound for k, s in q) + abs(quantize(kc, shift))
@@ -129,7 +138,8 @@ class Program:
             raise UserError(f"statement {self.leg}.{target}: accumulator bound {acc:.3g} "
                             "exceeds 2^62")
         self.stmts.append(Stmt(target, q, shift, quantize(kc, shift), clamp, acc_bound=acc,
-                               carry=carry and shift > 0, natural=natural))
+                               carry=carry and shift > 0, natural=natural, guard=guard,
+                               resid=resid))
 
     def mul(self, target: str, a: str, b: str, coef: float, unit: str, doc: str = "") -> None:
         """Append ``target = coef * a * b`` (coef > 0); the target's scale follows the shift."""
@@ -250,10 +260,10 @@ def build_programs(des, ref_bounds: np.ndarray, uf_bound_V: float) -> list[Progr
                  for i in range(len(des.robot.legs))]
         new: dict[str, int] = {}
         for sts in zip(*(p.stmts for p in progs)):
-            t = sts[0].target
-            assert all(s.target == t for s in sts)
+            t = sts[0].key
+            assert all(s.key == t for s in sts)
             new[t] = (max if sts[0].kind == "mul" else min)(s.natural for s in sts)
-        if all(s.shift == new[s.target] for p in progs for s in p.stmts):
+        if all(s.shift == new[s.key] for p in progs for s in p.stmts):
             return progs
         forced = new
     raise UserError("fixed-point shifts did not settle across the legs")
@@ -358,12 +368,12 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     p.count("rec0", "gok0", "rec_p0", des.recovery_ticks, "recovery ticks left")
     for i in range(6):
         xs = p.signals[f"x{i}"]
-        for nm, gain, doc in (("xa", est.K, "update, nominal gain"), ("xb", k_rec, "update, recovery gain")):
-            p.signals[f"{nm}{i}"] = Signal(f"{nm}{i}", xs.scale, xs.bound, xs.unit, doc)
-            p.lin(f"{nm}{i}", [(1.0, f"xp{i}")] + [(gain[i, r], f"ing{r}") for r in range(2)],
-                  carry=True)
         p.signals[f"xn{i}"] = Signal(f"xn{i}", xs.scale, xs.bound, xs.unit, "estimate (updated)")
-        p.pick(f"xn{i}", "rec_p0", f"xb{i}", f"xa{i}")
+        # one of the two runs each tick (constant time per branch): recovery gain while
+        # ticks of recovery are left, else the nominal gain; each has its own residual
+        for nm, gain, branch in (("xb", k_rec, True), ("xa", est.K, False)):
+            p.lin(f"xn{i}", [(1.0, f"xp{i}")] + [(gain[i, r], f"ing{r}") for r in range(2)],
+                  carry=True, guard=("rec_p0", branch), resid=f"{nm}{i}")
     # controller
     lo = int(math.ceil(d["drive"]["v_min_V"] / dac_lsb - 1e-9))
     hi = int(math.floor(d["drive"]["v_max_V"] / dac_lsb + 1e-9))

@@ -161,14 +161,19 @@ def _shared_context(progs: list[Program]) -> dict:
                 f"headroom >= {min(s.headroom_bits for s in sigs):.2f} bit")
         if st0.carry:
             note += ", error feedback"
+        if st0.guard:
+            note += f", only if {st0.guard[0]} {'!=' if st0.guard[1] else '=='} 0"
         if st0.clamp:
             note += f", DAC limits [{st0.clamp[0]}, {st0.clamp[1]}]"
         narrow = all(st.kind == "lin" and st.shift == 0 and not st.carry and st.acc_bound < 2 ** 31
                      and st.terms == st0.terms and all(abs(k) == 1 for k, _ in st.terms)
                      and st.const == 0 for st in sts)
+        rbase, ridx = _split(st0.key)
         entry = {"comment": note, "kind": st0.kind, "dst": dst, "shift": st0.shift,
                  "narrow": narrow, "carry": st0.carry, "clamp": st0.clamp,
-                 "resid": f"r_{base}[{idx}]" if st0.carry else "",
+                 "resid": f"r_{rbase}[{ridx}]" if st0.carry else "",
+                 "guard": (f"{c_name(st0.guard[0])} {'!=' if st0.guard[1] else '=='} 0"
+                           if st0.guard else ""),
                  "first_tick": [f.format(idx) for f in FIRST_TICK_C.get(base, ())]}
         if st0.kind == "flag":
             entry["veto"] = c_name(st0.operands[0]) if st0.operands else ""
@@ -212,7 +217,8 @@ def _shared_context(progs: list[Program]) -> dict:
             else:
                 entry["const_slot"] = None
         stmts.append(entry)
-    return {"stmts": stmts, "locals": locals_, "coef_k": coef_k, "coef_c": coef_c,
+    guarded = sorted({st.target for st in progs[0].stmts if st.guard})
+    return {"stmts": stmts, "locals": locals_, "guarded": guarded, "coef_k": coef_k, "coef_c": coef_c,
             "n_k": max(n_k, 1), "n_c": max(n_c, 1), "legs": [p.leg for p in progs]}
 
 

@@ -33,7 +33,7 @@ class TransmissionTwin:
         for i in range(6):
             self.sig[f"x{i}"] = z.copy()
         self.sig["rec_p0"] = z.copy()
-        self.resid: dict[str, np.ndarray] = {st.target: np.zeros(self.n, np.int64)
+        self.resid: dict[str, np.ndarray] = {st.key: np.zeros(self.n, np.int64)
                                              for st in self.prog.stmts if st.carry}
         self.first = True
 
@@ -52,7 +52,12 @@ class TransmissionTwin:
         for i in range(4):
             s[f"xr{i}"] = xr[:, i].astype(np.int32)
         for st in self.prog.stmts:
-            s[st.target] = self._eval(st)
+            if st.guard is None:
+                s[st.target] = self._eval(st)
+            else:  # runs where the guard holds; elsewhere target and residual stay
+                run = (s[st.guard[0]] != 0) == st.guard[1]
+                old = s.get(st.target, np.zeros(self.n, np.int32))
+                s[st.target] = np.where(run, self._eval(st, run), old)
             if self.first and st.target[:-1] in FIRST_TICK:
                 # first tick: the previous samples are taken equal to the current ones
                 for prev in FIRST_TICK[st.target[:-1]]:
@@ -66,7 +71,7 @@ class TransmissionTwin:
         self.first = False
         return np.stack([s["cmd0"], s["cmd1"]], axis=1)
 
-    def _eval(self, st) -> np.ndarray:
+    def _eval(self, st, run: np.ndarray | None = None) -> np.ndarray:
         s = self.sig
         if st.kind == "flag":
             ok = np.ones(self.n, bool) if not st.operands else s[st.operands[0]] == 0
@@ -89,10 +94,11 @@ class TransmissionTwin:
             for k, src in st.terms:
                 acc = acc + np.int64(k) * s[src].astype(np.int64)
         if st.carry:
-            acc = acc + self.resid[st.target]
+            acc = acc + self.resid[st.key]
         out = round_shift(acc, st.shift)
         if st.carry:
-            self.resid[st.target] = acc - (out << np.int64(st.shift))
+            new = acc - (out << np.int64(st.shift))
+            self.resid[st.key] = new if run is None else np.where(run, new, self.resid[st.key])
         if st.clamp is not None:
             out = np.clip(out, st.clamp[0], st.clamp[1])
         return to_int32(out)
