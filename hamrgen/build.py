@@ -139,7 +139,7 @@ def _sil_key(core, replicas: int) -> dict:
 
 def stage_sil(des, core, lib: Path, paths: BuildPaths, say, replicas: int) -> tuple[dict, str]:
     """SIL results (JSON-able) and traces (saved beside)."""
-    from sil.validation import difference, validate
+    from sil.validation import validate
 
     key = _sil_key(core, replicas)
     prev = _read_json(paths.sil)
@@ -148,12 +148,7 @@ def stage_sil(des, core, lib: Path, paths: BuildPaths, say, replicas: int) -> tu
         return prev, "reused"
     t0 = time.perf_counter()
     v = validate(des, core, lib, seed=SIL_SEED, replicas=replicas, progress=say)
-    doc = {"key": key, "fixed": v.fixed, "float": v.float,
-           "fixed_minus_float": difference(v.fixed, v.float),
-           "ticks_simulated": v.ticks, "mismatched_ticks": v.mismatched_ticks,
-           "bit_exact": v.bit_exact, "dac_in_range": v.dac_in_range,
-           "max_dq_percent_p2p": v.max_dq_percent_p2p, "replicas": replicas,
-           "gated_ticks": v.gated_ticks,
+    doc = {"key": key, **v.document(), "replicas": replicas,
            "seconds": round(time.perf_counter() - t0, 1)}
     arrays = {}
     for name, r in v.traces.items():
@@ -191,19 +186,19 @@ def stage_bench(des, core, paths: BuildPaths, say) -> tuple[dict, str]:
         doc["notes"].append("arm-none-eabi-gcc not installed: no Cortex-M figures")
         _write_json(paths.bench, doc)
         return doc, "skipped"
+    from hamrgen.codegen.cortexm import TARGETS, run as run_tool, size_of
+
     say("benchmarks: flash/RAM for Cortex-M4")
     sizes = {}
     with tempfile.TemporaryDirectory() as tmp:
         for src in ("hamr_ctrl.c", "hamr_tables.c", "hamr_fw.c"):
             obj = Path(tmp, src + ".o")
-            proc = subprocess.run(["arm-none-eabi-gcc", "-std=c99", "-O2", "-mcpu=cortex-m4",
-                                   "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-c",
-                                   str(fw / src), "-o", str(obj)], capture_output=True, text=True)
-            if proc.returncode != 0:
-                raise UserError(f"cross-compiling {src} failed:\n{proc.stderr}")
-            out = subprocess.run(["arm-none-eabi-size", str(obj)], capture_output=True,
-                                 text=True).stdout.splitlines()[-1].split()
-            sizes[src] = dict(text=int(out[0]), data=int(out[1]), bss=int(out[2]))
+            try:
+                run_tool(["arm-none-eabi-gcc", "-std=c99", "-O2", *TARGETS["cortex-m4"][0], "-c",
+                          str(fw / src), "-o", str(obj)])
+            except RuntimeError as exc:
+                raise UserError(f"cross-compiling {src} failed: {exc}") from None
+            sizes[src] = size_of(obj)
     doc["flash_bytes"] = sum(s["text"] + s["data"] for s in sizes.values())
     doc["ram_bytes"] = sum(s["data"] + s["bss"] for s in sizes.values())
     doc["flash_tables_bytes"] = sizes["hamr_tables.c"]["text"] + sizes["hamr_tables.c"]["data"]

@@ -279,40 +279,35 @@ def cmd_build(args: argparse.Namespace) -> int:
 
 def cmd_sil(args: argparse.Namespace) -> int:
     import json
+    import tempfile
 
+    from hamrgen.buildreport import checks
     from hamrgen.codegen.host import build_host
-    from hamrgen.codegen.render import build_core, design_hash
+    from hamrgen.codegen.render import build_core, design_hash, write
     from hamrgen.design import artifact
     from sil import faults
+    from sil.validation import validate
 
     des, _ = artifact.load(args.design)
-    fw = Path(args.firmware) if args.firmware else None
     names = faults.parse(args.fault) if args.fault else []
+    if args.firmware:
+        faults.check_firmware(Path(args.firmware), design_hash(des), args.design)
     say = _say(args.quiet)
     core = build_core(des)
-    import tempfile
     with tempfile.TemporaryDirectory() as tmp:
-        if fw is None:
-            from hamrgen.codegen.render import write
-            fw = Path(tmp) / "firmware"
+        fw = Path(args.firmware) if args.firmware else Path(tmp) / "firmware"
+        if not args.firmware:
             write(core, des, fw)
-        else:
-            faults.check_firmware(fw, design_hash(des), args.design)
         lib = build_host(fw)
         if names:
             res = faults.campaign(des, core, lib, names, fw, progress=say)
             print(faults.format_table(res))
             return 0 if all(r["ok"] for r in res) else 1
-        from sil.validation import difference, validate
-        from hamrgen.buildreport import checks
-        v = validate(des, core, lib, progress=say)
-        sil_doc = {"fixed": v.fixed, "float": v.float, "fixed_minus_float": difference(v.fixed, v.float),
-                   "bit_exact": v.bit_exact, "dac_in_range": v.dac_in_range}
-        print(json.dumps({"E_est": v.fixed["E_est"], "E_cont": v.fixed["E_cont"],
-                          "bit_exact": v.bit_exact, "ticks_simulated": v.ticks,
-                          "max_dq_percent_p2p": v.max_dq_percent_p2p,
-                          "checks": checks(sil_doc)}, indent=1))
-        return 0 if v.bit_exact else 1
+        doc = validate(des, core, lib, progress=say).document()
+        print(json.dumps({"E_est": doc["fixed"]["E_est"], "E_cont": doc["fixed"]["E_cont"],
+                          **{k: doc[k] for k in ("bit_exact", "ticks_simulated", "max_dq_percent_p2p")},
+                          "checks": checks(doc)}, indent=1))
+        return 0 if doc["bit_exact"] else 1
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -29,7 +29,7 @@ from hamrgen.codegen.twin import CoreTwin
 from hamrgen.errors import UserError
 from sil.lockstep import Lockstep
 from hamrgen.codegen.host import parse_telemetry
-from sil.validation import Scales, Trial, make_plant, ref_index
+from sil.validation import Scales, Trial, dac_range, make_plant, ref_index
 
 FAULT_START_CYCLES = 8
 AFTER_SECONDS = 60.0     # the estimate's slowest error mode has a time constant of ~20 s
@@ -191,9 +191,7 @@ def _sanitizer_replay(fw: Path, r, n: int) -> tuple[bool, str]:
 def campaign(des, core, lib, names: list[str], fw: Path,
              progress: Callable[[str], None] | None = None) -> list[dict]:
     """Run each fault (see the module docstring); one result dict per fault."""
-    clamps = [st.clamp for p in core.programs for st in p.stmts if st.clamp]
-    lo = min(min(c[0] for c in clamps), core.u0_counts)
-    hi = max(max(c[1] for c in clamps), core.u0_counts)
+    lo, hi = dac_range(core)
     h = des.robot.period_s
     out = []
     for name in names:

@@ -94,6 +94,13 @@ def ref_index(core, gait: str, freq_Hz: float) -> int:
     return keys.index(key)
 
 
+def dac_range(core) -> tuple[int, int]:
+    """The counts the core may write: its DAC limits, and u_0 while disabled."""
+    lo = min(p.dac_limits[0] for p in core.programs)
+    hi = max(p.dac_limits[1] for p in core.programs)
+    return min(lo, core.u0_counts), max(hi, core.u0_counts)
+
+
 def make_plant(des, trials: list[Trial], seed: int) -> RobotPlant:
     """Plants of a batch: contact per trial; controller trials with contact get the
     stance surface of their reference (``stance_ground_offset_m``)."""
@@ -167,10 +174,8 @@ def run_batch(des, core, lib_path, trials: list[Trial], seed: int = 11) -> list[
         shadow.step(vm, v)
         gated += shadow.loop.gated.any(axis=1)
         dq[k] = q_hat_fixed[k] - shadow.q_hat_m
-    clamps = [st.clamp for p in core.programs for st in p.stmts if st.clamp]
-    lo, hi = min(c[0] for c in clamps), max(c[1] for c in clamps)
-    in_range = bool(np.all((seg.fw_dac >= min(lo, core.u0_counts))
-                           & (seg.fw_dac <= max(hi, core.u0_counts))))
+    lo, hi = dac_range(core)
+    in_range = bool(np.all((seg.fw_dac >= lo) & (seg.fw_dac <= hi)))
 
     # float loop on its own plant, same robots and seed
     plant_f = make_plant(des, trials, seed)
@@ -235,6 +240,14 @@ class Validation:
     @property
     def bit_exact(self) -> bool:
         return self.mismatched_ticks == 0 and self.ticks > 0
+
+    def document(self) -> dict:
+        """The results as JSON-able trees (``sil.json``; ``report.json`` takes from it)."""
+        return {"fixed": self.fixed, "float": self.float,
+                "fixed_minus_float": difference(self.fixed, self.float),
+                "ticks_simulated": self.ticks, "mismatched_ticks": self.mismatched_ticks,
+                "bit_exact": self.bit_exact, "dac_in_range": self.dac_in_range,
+                "max_dq_percent_p2p": self.max_dq_percent_p2p, "gated_ticks": self.gated_ticks}
 
 
 def _put(tree: dict, path: tuple, value) -> None:

@@ -109,14 +109,16 @@ def qemu(elf: Path, board: str) -> int:
     return int(re.search(r"instructions_per_tick (\d+)", out).group(1))
 
 
+def size_of(obj: Path) -> dict[str, int]:
+    """``arm-none-eabi-size`` of one object: text, data and bss bytes."""
+    text, data, bss = (int(x) for x in run(["arm-none-eabi-size", str(obj)]).splitlines()[1].split()[:3])
+    return {"text": text, "data": data, "bss": bss}
+
+
 def size(objs: list[Path]) -> tuple[int, int]:
-    out = run(["arm-none-eabi-size", *map(str, objs)])
-    flash = ram = 0
-    for line in out.splitlines()[1:]:
-        text, data, bss = (int(x) for x in line.split()[:3])
-        flash += text + data
-        ram += data + bss
-    return flash, ram
+    """(flash, RAM) bytes of objects: text + data, data + bss."""
+    parts = [size_of(o) for o in objs]
+    return (sum(p["text"] + p["data"] for p in parts), sum(p["data"] + p["bss"] for p in parts))
 
 
 

@@ -43,6 +43,7 @@ class HostCore:
         self.lib.hamr_ctrl_command.restype = ctypes.c_int
         self.lib.hamr_ctrl_telemetry.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
         self.lib.hamr_ctrl_init.argtypes = [ctypes.c_void_p]
+        self.lib.hamr_ctrl_missed.argtypes = [ctypes.c_void_p, ctypes.c_uint32]
         if self.size % 8:
             raise RuntimeError("hamr_ctrl_t size is not a multiple of 8")
         self.init()
@@ -63,7 +64,6 @@ class HostCore:
 
     def missed(self, n_ticks: int, which=None) -> None:
         """``hamr_ctrl_missed`` on the instances ``which`` (default all)."""
-        self.lib.hamr_ctrl_missed.argtypes = [ctypes.c_void_p, ctypes.c_uint32]
         for i in (range(self.n) if which is None else np.atleast_1d(which)):
             self.lib.hamr_ctrl_missed(ctypes.c_void_p(self.ptr(int(i))), n_ticks)
 

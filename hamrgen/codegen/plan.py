@@ -93,6 +93,8 @@ class Program:
     stmts: list[Stmt] = field(default_factory=list)
     #: shifts imposed so that every leg's statement has the same F (one shared C routine)
     forced: dict[str, int] = field(default_factory=dict)
+    dac_limits: tuple[int, int] = (0, 0)   # DAC counts the drive limits allow
+    u0_counts: int = 0                     # DAC count of u_0 (output while disabled)
 
     def add(self, name: str, bound: float, unit: str, doc: str = "", scale: float | None = None) -> Signal:
         if not np.isfinite(bound):
@@ -322,7 +324,7 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     cb_lo = [cubic(-offs[a][1], u0) for a in range(2)]
     cb_hi = [cubic(v_hi - offs[a][1], u0) for a in range(2)]
     gate_V = des.options.innovation_gate_V
-    k_rec = des.recovery_gains()[leg_index]
+    k_rec = des.recovery_gains[leg_index]
     xpb, innb, xb = estimator_bounds(est, ks, u0, v_hi, offs, cb_lo, cb_hi, gate_V, k_rec)
     # both candidate updates share the estimate's scale (the pick copies integers)
     xcand = np.maximum(np.abs(est.K), np.abs(k_rec)) @ np.full(2, gate_V) + xpb
@@ -393,6 +395,6 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
         p.add(f"cmd{a}", cmd_bound, "V", "DAC command", scale=dac_lsb)
         p.lin(f"cmd{a}", [(1.0, f"uf{a}")] + [(ctl.L[a, i], f"e{i}") for i in range(4)],
               clamp=(lo, hi))
-    p.dac_limits = (lo, hi)  # type: ignore[attr-defined]
-    p.u0_counts = int(math.floor(u0 / dac_lsb + 0.5))  # type: ignore[attr-defined]
+    p.dac_limits = (lo, hi)
+    p.u0_counts = int(math.floor(u0 / dac_lsb + 0.5))
     return p

@@ -138,7 +138,7 @@ def build_core(des: Design, gaits: tuple[str, ...] | None = None) -> Core:
             "dphase": int(round(ref.spec.freq_Hz / des.robot.loop_hz * 2 ** 32)),
             "offsets": [int(round(o * 2 ** 32)) % 2 ** 32 for o in ref.phase_offsets],
             "xr": xr.tolist(), "uf": uf.tolist()})
-    return Core(progs, refs, progs[0].u0_counts, design_hash(des))  # type: ignore[attr-defined]
+    return Core(progs, refs, progs[0].u0_counts, design_hash(des))
 
 
 def _shared_context(progs: list[Program]) -> dict:

@@ -9,6 +9,7 @@ are never read.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Callable
 
 import numpy as np
@@ -71,12 +72,14 @@ class Design:
     def u0_V(self) -> float:
         return 0.5 * self.robot.data["drive"]["bias_V"]
 
+    @cached_property
     def recovery_gains(self) -> np.ndarray:
         """Kalman gains (4, 6, 2) of the recovery filter: the same models and calibration
         with process-noise scale ``recovery_process_noise_scale`` (the DARE again, so
         nothing extra is stored). Used for ``recovery_s`` after the innovation gate closed:
         its error dynamics settle in milliseconds, where the nominal filter's slowest
-        error mode takes ~20 s (docs/design.md, section 4)."""
+        error mode takes ~20 s (docs/design.md, section 4). Computed once per design
+        (a new options set makes a new Design through ``redesign``)."""
         cal = self.calibration
         return np.stack([design_estimator(m, cal[2 * i], cal[2 * i + 1],
                                           self.options.recovery_process_noise_scale).K
@@ -95,7 +98,7 @@ class Design:
             dac_lsb_V=d["drive"]["dac_full_scale_V"] / (2 ** d["drive"]["dac_bits"] - 1),
             dac_max=2 ** d["drive"]["dac_bits"] - 1,
             diel_a=[np.exp(-self.robot.period_s / c.tau1_s) for c in self.calibration],
-            gate_V=self.options.innovation_gate_V, K_recovery=self.recovery_gains(),
+            gate_V=self.options.innovation_gate_V, K_recovery=self.recovery_gains,
             recovery_ticks=self.recovery_ticks)
 
 
