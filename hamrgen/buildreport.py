@@ -141,15 +141,33 @@ def markdown(doc: dict, figures: list[str], how: dict) -> str:
                   f"{get[('hamrgen fixed-point', 'cortex-m4')] / get[('CasADi float', 'cortex-m4')]:.2f}."]
     for note in fw["notes"]:
         lines.append(f"\nNote: {note}")
-    lines += ["", "## Identification", "", "| leg | modes (Hz / damping) |", "|---|---|"]
-    for leg, e in doc["identification"].items():
-        lines.append(f"| {leg} | " + ", ".join(f"{m['freq_Hz']:.1f} / {m['damping']:.3f}"
-                                              for m in e["modes"]) + " |")
+    lines += ["", "## Identification", ""] + identification_lines(doc["identification"])
     lines += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figures]
     lines += ["", "`firmware/` builds on its own (`make -C firmware`; `make -C firmware bench` "
               "runs the Cortex-M images under QEMU) and drops into an on-board firmware tree: "
-              "the target provides the four functions of `hamr_hal.h`.", ""]
+              "the target provides the five functions of `hamr_hal.h`.", ""]
     return "\n".join(lines)
+
+
+def identification_lines(ident: dict) -> list[str]:
+    """Markdown table: modes, and per sine frequency the worst state's free-run fit of the
+    identified model (and, in brackets, of the plant's own linearisation)."""
+    freqs = list(next(iter(ident.values())).get("sine_fit_percent", {}))
+    lines = ["Free-run fit 100 (1 - NRMSE) %, worst state, on 150 um sines in air; in brackets "
+             "the plant's own linearisation with the same inputs (the best a linear model "
+             "can do near rest).", "",
+             "| leg | modes (Hz / damping) | " + " | ".join(f"{f} Hz" for f in freqs) + " |",
+             "|---|---|" + "---|" * len(freqs)]
+    for leg, e in ident.items():
+        modes = ", ".join(f"{m['freq_Hz']:.1f} / {m['damping']:.3f}" for m in e["modes"])
+        cells = []
+        for f in freqs:
+            c = f"{min(e['sine_fit_percent'][f].values()):.1f}"
+            if "linearisation_fit_percent" in e:
+                c += f" ({min(e['linearisation_fit_percent'][f].values()):.1f})"
+            cells.append(c)
+        lines.append(f"| {leg} | {modes} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def _plt():

@@ -165,6 +165,27 @@ def feedforward_only_track(des):
     return cycle_metric(r.q, r.q_ref, r.q_ref, r.t_s, 20.0).max()
 
 
+def test_identified_model_is_as_good_as_the_plants_own_linearisation(des):
+    """Free-run fits on 150 um sines at 10-50 Hz: the identified model stays within 5 points
+    of the plant's V-input linearisation (the best a linear model can be near rest), and
+    its modes within 1.5 % of that linearisation's. At 30 Hz both are below 80 %: the
+    flexures' cubic stiffening drives the 87-96 Hz modes at 3 x 30 Hz (docs/design.md,
+    "How good the linear model is"); elsewhere the identified model fits >= 80 %."""
+    from hamrgen.design.report import identification_report, linearised_models
+
+    rep = identification_report(des, None, freqs_Hz=(10.0, 20.0, 30.0, 40.0, 50.0))
+    for leg, e in rep.items():
+        for f, ident in e["sine_fit_percent"].items():
+            lin = e["linearisation_fit_percent"][f]
+            for state in ident:
+                assert ident[state] >= lin[state] - 5, (leg, f, state, ident[state], lin[state])
+            if f != "30":
+                assert min(ident.values()) >= 80, (leg, f, ident)
+    for m, local in zip(des.models, linearised_models(des, ROBOT)):
+        got, ref = np.array(m.modes()), np.array(local.modes())
+        assert np.allclose(got[:, 0], ref[:, 0], rtol=0.015), (m.leg, got, ref)
+
+
 def test_design_file_roundtrip_is_byte_identical_and_loads_statespace(des, tmp_path):
     a, b = tmp_path / "a.json", tmp_path / "b.json"
     artifact.save(des, a)

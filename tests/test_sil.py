@@ -75,6 +75,35 @@ def test_native_lockstep_equals_python_stepping(des, built):
     assert p.tick == T
 
 
+def test_firmware_tick_over_the_host_hal_equals_the_sil_core(des, built):
+    """The robot's own path, hamr_fw_tick over hal_host.c (missed ticks, ADC read, step,
+    DAC write), fed the ADC stream of a closed-loop SIL run with 10 dropped ticks, writes
+    the DAC counts the SIL's batched core wrote, tick for tick."""
+    from hamrgen.codegen.host import HostFirmware
+
+    _, _, lib = built
+    plant = RobotPlant(des.robot, batch=1, contact=True, seed=8)
+    host = HostCore(lib, 1)
+    host.command(1, True)
+    plant.reset()
+    loop = Lockstep(plant, host)
+    segs = [loop.run(300), loop.run(10, drop=True)]
+    host.missed(10)
+    segs.append(loop.run(300))
+    fw = HostFirmware(lib)
+    assert fw.command(1, True) == 0
+    missed = 0
+    for seg in segs:
+        for k in range(len(seg.q_m)):
+            if seg.dropped:
+                missed += 1
+                continue
+            dac = fw.tick(seg.vm_counts[k, 0], seg.v_counts[k, 0], missed)
+            missed = 0
+            assert np.array_equal(dac, seg.fw_dac[k, 0]), k
+    assert np.ptp(segs[-1].fw_dac[:, 0], axis=0).min() > 0  # the loop really drove
+
+
 def test_closed_loop_c_and_twin_agree_on_every_tick_and_a_wrong_twin_is_caught(des, built):
     core, _, lib = built
     trials = [Trial(50.0, False, None), Trial(50.0, True, "trot"), Trial(50.0, True, "pronk")]

@@ -101,6 +101,41 @@ class HostCore:
         return parse_telemetry(self.telemetry())["x_hat"]
 
 
+class HostFirmware:
+    """The on-board firmware path of a compiled library: ``hamr_fw_tick`` (hamr_fw.c) over
+    the host HAL (hal_host.c), one statically allocated core ``hamr_fw_ctrl``.
+
+    This is the code an autonomous robot runs each tick (missed ticks from the HAL, ADC
+    read, core step, DAC write); the SIL loop steps the same core through
+    ``hamr_ctrl_step_batch`` for many robots at once, and a test holds the two equal.
+    One instance per loaded library: the core and the HAL state are globals.
+    """
+
+    def __init__(self, lib_path: Path):
+        self.lib = ctypes.CDLL(str(lib_path))
+        u16 = np.ctypeslib.ndpointer(dtype=np.uint16, flags="C_CONTIGUOUS")
+        self.lib.hal_host_set_adc.argtypes = [u16, u16]
+        self.lib.hal_host_get_dac.argtypes = [u16]
+        self.lib.hal_host_set_missed.argtypes = [ctypes.c_uint32]
+        self.lib.hamr_ctrl_command.argtypes = [ctypes.c_void_p, ctypes.c_uint8, ctypes.c_uint8]
+        self.lib.hamr_ctrl_command.restype = ctypes.c_int
+        self.core = ctypes.c_void_p(ctypes.addressof(ctypes.c_uint8.in_dll(self.lib, "hamr_fw_ctrl")))
+        self.lib.hamr_fw_init()
+
+    def command(self, ref: int, enable: bool) -> int:
+        return int(self.lib.hamr_ctrl_command(self.core, ref, int(enable)))
+
+    def tick(self, vm: np.ndarray, v: np.ndarray, missed: int = 0) -> np.ndarray:
+        """One ``hamr_fw_tick``: the HAL reports ``missed`` ticks and serves the ADC
+        counts (8,); returns the DAC counts (8,) it wrote."""
+        self.lib.hal_host_set_missed(missed)
+        self.lib.hal_host_set_adc(np.ascontiguousarray(vm, np.uint16), np.ascontiguousarray(v, np.uint16))
+        self.lib.hamr_fw_tick()
+        dac = np.empty(N_CH, np.uint16)
+        self.lib.hal_host_get_dac(dac)
+        return dac.astype(np.int32)
+
+
 def parse_telemetry(raw: np.ndarray) -> dict[str, np.ndarray]:
     """Fields of raw ``hamr_telemetry_t`` records (..., tel_size) bytes (layout of
     templates/hamr_ctrl.h.j2: int32 x_hat[4][6], int32 x_ref[4][4], uint32 phase,

@@ -8,18 +8,27 @@ from typing import Callable
 import numpy as np
 
 from hamrgen.design.calibration import readings_V
-from hamrgen.design.experiments import (MEASURE_CYCLES, SETTLE_CYCLES, channel_pair,
-                                        controller_validation, cycle_metric,
+from hamrgen.design.experiments import (MEASURE_CYCLES, SETTLE_CYCLES, SINE_AMPLITUDE_M,
+                                        channel_pair, controller_validation, cycle_metric,
                                         estimator_validation, run_experiment)
 from hamrgen.design.pipeline import Design, Records, leg_states
 from hamrgen.ident.excitation import record_drive
-from hamrgen.ident.model import fit_percent, process_input
+from hamrgen.ident.model import TransmissionModel, fit_percent, process_input
+from hamrgen.model.linearize import voltage_input_model
+from hamrgen.robot.load import Robot
 
 STATE_NAMES = ("q_s", "qdot_s", "q_l", "qdot_l")
 
 
-def identification_report(des: Design, records: Records | None, simulate: bool = True) -> dict:
-    """Per leg: modes, free-run fit on the validation record and on sines at 10-50 Hz."""
+def identification_report(des: Design, records: Records | None, simulate: bool = True,
+                          freqs_Hz=None) -> dict:
+    """Per leg: modes, free-run fit on the validation record and on sines at 10-50 Hz.
+
+    With ``simulate``, the sines run on the simulated robot, and beside each fit of the
+    identified model stands the fit of the plant's own linearisation with the same inputs
+    (``linearisation_fit_percent``, :func:`hamrgen.model.linearize.voltage_input_model`):
+    where both are low, the linear model class is the limit, not the identification.
+    """
     robot = des.robot
     offsets = (np.array([c.offset_vm_V for c in des.calibration]),
                np.array([c.offset_v_V for c in des.calibration]))
@@ -34,24 +43,55 @@ def identification_report(des: Design, records: Records | None, simulate: bool =
             entry["validation_fit_percent"] = dict(zip(STATE_NAMES, fit_percent(x, xh).tolist()))
         out[leg] = entry
     if simulate:
-        from sil.experiments import small_signal_drive_V
-        from sil.plant import RobotPlant
+        models = {"sine_fit_percent": des.models,
+                  "linearisation_fit_percent": linearised_models(des, robot)}
+        for f in freqs_Hz or des.options.freqs_Hz:
+            for name, per_leg in sine_fits(des, robot, f, SINE_AMPLITUDE_M, models).items():
+                for leg, fits in per_leg.items():
+                    out[leg].setdefault(name, {})[f"{f:g}"] = dict(zip(STATE_NAMES, fits.tolist()))
+    return out
 
-        p = RobotPlant(robot).params
-        u0 = des.u0_V
-        for f in des.options.freqs_Hz:
-            amp = small_signal_drive_V(p, f, 150e-6).reshape(8)
-            n = int(round((SETTLE_CYCLES + 10) / f * robot.loop_hz))
-            t = np.arange(n) / robot.loop_hz
-            drive = u0 + amp * np.sin(2 * np.pi * f * t[:, None] + np.tile([0.0, np.pi / 2], 4))
-            tr = record_drive(robot, drive, seed=21)
-            _, v = readings_V(tr, offsets)
-            start = int(round(SETTLE_CYCLES / f * robot.loop_hz))
-            for i, m in enumerate(des.models):
-                x = leg_states(tr, i)
-                xh = m.free_run(process_input(v[:, 2 * i:2 * i + 2]), x[0])
-                fits = fit_percent(x[start:], xh[start:]).tolist()
-                out[m.leg].setdefault("sine_fit_percent", {})[f"{f:g}"] = dict(zip(STATE_NAMES, fits))
+
+def linearised_models(des: Design, robot: Robot) -> list[TransmissionModel]:
+    """The simulated ``robot``'s own V-input linearisation per transmission, as models
+    (:func:`hamrgen.model.linearize.voltage_input_model`; reads the plant's parameters)."""
+    from sil.plant import RobotPlant
+
+    p = RobotPlant(robot).params
+    h = robot.period_s
+    return [TransmissionModel(m.leg, *voltage_input_model(p[i], h), W=np.zeros((4, 4)),
+                              u0_V=des.u0_V, h_s=h) for i, m in enumerate(des.models)]
+
+
+def sine_fits(des: Design, robot: Robot, freq_Hz: float, amplitude_m: float,
+              models: dict[str, list[TransmissionModel]], seed: int = 21,
+              noise: bool = True) -> dict[str, dict[str, np.ndarray]]:
+    """Free-run fit (percent, per state) of each model set on one sine record in air.
+
+    The simulated ``robot`` is driven on both actuators of every leg (lift leading by
+    90 deg) with the amplitude that gives ``amplitude_m`` in its linearisation at rest;
+    the models run on the record's calibrated actuator voltages from the true initial
+    state; the first SETTLE_CYCLES are left out. Returns {name: {leg: fits (4,)}}.
+    """
+    from sil.experiments import small_signal_drive_V
+    from sil.plant import RobotPlant
+
+    offsets = (np.array([c.offset_vm_V for c in des.calibration]),
+               np.array([c.offset_v_V for c in des.calibration]))
+    amp = small_signal_drive_V(RobotPlant(robot).params, freq_Hz, amplitude_m).reshape(8)
+    n = int(round((SETTLE_CYCLES + 10) / freq_Hz * robot.loop_hz))
+    t = np.arange(n) / robot.loop_hz
+    drive = des.u0_V + amp * np.sin(2 * np.pi * freq_Hz * t[:, None] + np.tile([0.0, np.pi / 2], 4))
+    tr = record_drive(robot, drive, seed=seed, noise=noise)
+    _, v = readings_V(tr, offsets)
+    start = int(round(SETTLE_CYCLES / freq_Hz * robot.loop_hz))
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for name, per_leg in models.items():
+        out[name] = {}
+        for i, m in enumerate(per_leg):
+            x = leg_states(tr, i)
+            xh = m.free_run(process_input(v[:, 2 * i:2 * i + 2]), x[0])
+            out[name][m.leg] = fit_percent(x[start:], xh[start:])
     return out
 
 
@@ -93,6 +133,12 @@ def format_tables(ident: dict, val: dict) -> str:
         ms = min(e.get("validation_fit_percent", {"-": float("nan")}).values())
         sf = " ".join(f"{min(e['sine_fit_percent'][f].values()):8.1f}" for f in freqs)
         lines.append(f"{leg:4} {modes:34} {ms:9.1f} {sf}")
+    if any("linearisation_fit_percent" in e for e in ident.values()):
+        lines.append("the plant's own linearisation (V inputs), same sines: where it is low too, "
+                     "a linear model cannot do better")
+        for leg, e in ident.items():
+            sf = " ".join(f"{min(e['linearisation_fit_percent'][f].values()):8.1f}" for f in freqs)
+            lines.append(f"{leg:4} {'':34} {'':9} {sf}")
     if val:
         fr = list(val["E_est"]["air"])
         head = f"{'':22}" + " ".join(f"{f + ' Hz':>13}" for f in fr)

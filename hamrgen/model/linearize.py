@@ -12,8 +12,9 @@ from functools import lru_cache
 
 import casadi as ca
 import numpy as np
+from scipy.linalg import expm
 
-from hamrgen.model.params import N_STATES, PARAM_INDEX
+from hamrgen.model.params import N_STATES, PARAM_INDEX, STATE_INDEX
 from hamrgen.model.transmission import continuous_dynamics, expressions
 
 
@@ -98,3 +99,25 @@ def frequency_response(p: np.ndarray, freqs_Hz: np.ndarray) -> np.ndarray:
     for k, f in enumerate(freqs_Hz):
         out[k] = C @ np.linalg.solve(2j * np.pi * f * eye - A, B)
     return out
+
+
+def voltage_input_model(p: np.ndarray, h_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The mechanics linearised at rest with the actuator voltages as inputs, discretised.
+
+    Returns (A (4, 4), B (4, 2)) in the identified model's coordinates and convention:
+    states [q_s, qdot_s, q_l, qdot_l], inputs V_s, V_l in deviation from u_0, held over a
+    tick at the tick's mean (the process input of ``hamrgen.ident.model``). This is the
+    best a 4-state linear model with these inputs can be near rest; the identification
+    report compares the identified model with it to tell identification error from what
+    the linear model class cannot represent. It reads the plant's true parameters.
+    """
+    A, _ = linearize(p)
+    mech = [STATE_INDEX[n] for n in ("q_swing_m", "qdot_swing_m_per_s", "q_lift_m",
+                                     "qdot_lift_m_per_s")]
+    volts = [STATE_INDEX["v_swing_V"], STATE_INDEX["v_lift_V"]]
+    # Force depends on the actuator voltage only; the circuit states enter through V.
+    m = np.zeros((6, 6))
+    m[:4, :4] = A[np.ix_(mech, mech)] * h_s
+    m[:4, 4:] = A[np.ix_(mech, volts)] * h_s
+    e = expm(m)
+    return e[:4, :4], e[:4, 4:]
