@@ -11,6 +11,9 @@ Free-run fit 100 (1 - NRMSE) %, worst state and leg, on sines in air at 10-50 Hz
    (first-harmonic gain at 150 um relative to 30 um, the plant check of the Foundation
    issue, which asks for >= 3 %). The linearisation at rest does not depend on these
    cubic terms, so the models are the same. No stiffening makes both >= 3 % and >= 80 %.
+3. the identified model on the closed-loop trot and pronk runs in air (float loop, the
+   design's references and feed-forward; the run's DAC stream replayed on the rig without
+   noise): the operating conditions are harder than the sines, not easier.
 
 Run: python benchmarks/identification_limit.py [--design D.json]   (about 2 minutes)
 """
@@ -70,6 +73,34 @@ def gain_change_percent(robot) -> float:
     return worst
 
 
+def gait_fits(des, gait: str) -> list[float]:
+    from hamrgen.design.calibration import readings_V
+    from hamrgen.design.experiments import SETTLE_CYCLES, run_experiment
+    from hamrgen.design.pipeline import leg_states
+    from hamrgen.ident.excitation import record_drive
+    from hamrgen.ident.model import fit_percent, process_input
+    from sil.electronics import Electronics
+
+    robot = des.robot
+    el = Electronics.from_robot(robot)
+    offsets = (np.array([c.offset_vm_V for c in des.calibration]),
+               np.array([c.offset_v_V for c in des.calibration]))
+    out = []
+    for f in FREQS_HZ:
+        if f"{gait}-{f:g}Hz" not in des.references:
+            out.append(float("nan"))
+            continue
+        run = run_experiment(des, f, False, gait)
+        tr = record_drive(robot, el.dac_to_volts(run.dac), noise=False)
+        _, v = readings_V(tr, offsets)
+        start = int(round(SETTLE_CYCLES / f * robot.loop_hz))
+        out.append(min(float(fit_percent(leg_states(tr, i)[start:],
+                                         m.free_run(process_input(v[:, 2 * i:2 * i + 2]),
+                                                    leg_states(tr, i)[0])[start:]).min())
+                       for i, m in enumerate(des.models)))
+    return out
+
+
 def row(label: str, values: list[float]) -> str:
     return f"{label:52}" + "".join(f"{v:8.1f}" for v in values)
 
@@ -94,6 +125,10 @@ def main() -> None:
         g = gain_change_percent(robot)
         print(row(f"{label}: identified", ident) + f"{g:9.2f}")
         print(row(f"{label}: plant's linearisation", lin), flush=True)
+    print("\n# 3. identified model on the closed-loop runs in air (worst state and leg)")
+    print(head)
+    for gait in des.options.gaits:
+        print(row(f"{gait}, closed loop", gait_fits(des, gait)), flush=True)
 
 
 if __name__ == "__main__":
