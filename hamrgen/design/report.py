@@ -21,7 +21,7 @@ STATE_NAMES = ("q_s", "qdot_s", "q_l", "qdot_l")
 
 
 def identification_report(des: Design, records: Records | None, simulate: bool = True,
-                          freqs_Hz=None) -> dict:
+                          freqs_Hz: tuple[float, ...] | None = None) -> dict:
     """Per leg: modes, free-run fit on the validation record and on sines at 10-50 Hz.
 
     With ``simulate``, the sines run on the simulated robot, and beside each fit of the
