@@ -27,7 +27,7 @@ import numpy as np
 
 from hamrgen.design import artifact
 from hamrgen.design.pipeline import DesignOptions, design
-from hamrgen.design.report import linearised_models, sine_fits
+from hamrgen.design.report import linearised_models, record_fits, sine_fits
 from hamrgen.model.from_robot import robot_params
 from hamrgen.robot.load import load, parse
 from sil.experiments import sine_gains, small_signal_drive_V
@@ -74,17 +74,12 @@ def gain_change_percent(robot) -> float:
 
 
 def gait_fits(des, gait: str) -> list[float]:
-    from hamrgen.design.calibration import readings_V
     from hamrgen.design.experiments import SETTLE_CYCLES, run_experiment
-    from hamrgen.design.pipeline import leg_states
     from hamrgen.ident.excitation import record_drive
-    from hamrgen.ident.model import fit_percent, process_input
     from sil.electronics import Electronics
 
     robot = des.robot
     el = Electronics.from_robot(robot)
-    offsets = (np.array([c.offset_vm_V for c in des.calibration]),
-               np.array([c.offset_v_V for c in des.calibration]))
     out = []
     for f in FREQS_HZ:
         if f"{gait}-{f:g}Hz" not in des.references:
@@ -92,12 +87,8 @@ def gait_fits(des, gait: str) -> list[float]:
             continue
         run = run_experiment(des, f, False, gait)
         tr = record_drive(robot, el.dac_to_volts(run.dac), noise=False)
-        _, v = readings_V(tr, offsets)
         start = int(round(SETTLE_CYCLES / f * robot.loop_hz))
-        out.append(min(float(fit_percent(leg_states(tr, i)[start:],
-                                         m.free_run(process_input(v[:, 2 * i:2 * i + 2]),
-                                                    leg_states(tr, i)[0])[start:]).min())
-                       for i, m in enumerate(des.models)))
+        out.append(min(float(v.min()) for v in record_fits(des, tr, des.models, start).values()))
     return out
 
 

@@ -60,9 +60,7 @@ def test_measurement_model_matches_the_simulated_circuit(des):
     """V^m predicted by H x + D u from the true deflections and the measured V equals the
     measured V^m to within a fraction of its swing (noise-free sampling)."""
     tr = sine_record(30.0, noise=False)
-    offs = (np.array([c.offset_vm_V for c in des.calibration]),
-            np.array([c.offset_v_V for c in des.calibration]))
-    vm, v = readings_V(tr, offs)
+    vm, v = readings_V(tr, des.adc_offsets_V)
     q = tr.truth["q_m"]
     for c, cal in enumerate(des.calibration):
         hq, d, var = measurement_model(cal)

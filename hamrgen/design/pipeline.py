@@ -86,6 +86,12 @@ class Design:
                          for i, m in enumerate(self.models)])
 
     @property
+    def adc_offsets_V(self) -> tuple[np.ndarray, np.ndarray]:
+        """Calibrated ADC offsets (V^m, V), each (8,) in channel order."""
+        return (np.array([c.offset_vm_V for c in self.calibration]),
+                np.array([c.offset_v_V for c in self.calibration]))
+
+    @property
     def recovery_ticks(self) -> int:
         return int(round(self.options.recovery_s * self.robot.loop_hz))
 

@@ -14,6 +14,7 @@ from hamrgen.design.experiments import (MEASURE_CYCLES, SETTLE_CYCLES, SINE_AMPL
 from hamrgen.design.pipeline import Design, Records, leg_states
 from hamrgen.ident.excitation import record_drive
 from hamrgen.ident.model import TransmissionModel, fit_percent, process_input
+from hamrgen.model.from_robot import robot_params
 from hamrgen.model.linearize import voltage_input_model
 from hamrgen.robot.load import Robot
 
@@ -30,18 +31,11 @@ def identification_report(des: Design, records: Records | None, simulate: bool =
     where both are low, the linear model class is the limit, not the identification.
     """
     robot = des.robot
-    offsets = (np.array([c.offset_vm_V for c in des.calibration]),
-               np.array([c.offset_v_V for c in des.calibration]))
-    out: dict = {}
-    for i, m in enumerate(des.models):
-        leg = m.leg
-        entry: dict = {"modes": [{"freq_Hz": f, "damping": z} for f, z in m.modes()]}
-        if records is not None:
-            _, v = readings_V(records.validation, offsets)
-            x = leg_states(records.validation, i)
-            xh = m.free_run(process_input(v[:, 2 * i:2 * i + 2]), x[0])
-            entry["validation_fit_percent"] = dict(zip(STATE_NAMES, fit_percent(x, xh).tolist()))
-        out[leg] = entry
+    out: dict = {m.leg: {"modes": [{"freq_Hz": f, "damping": z} for f, z in m.modes()]}
+                 for m in des.models}
+    if records is not None:
+        for leg, fits in record_fits(des, records.validation, des.models).items():
+            out[leg]["validation_fit_percent"] = dict(zip(STATE_NAMES, fits.tolist()))
     if simulate:
         models = {"sine_fit_percent": des.models,
                   "linearisation_fit_percent": linearised_models(des, robot)}
@@ -55,9 +49,7 @@ def identification_report(des: Design, records: Records | None, simulate: bool =
 def linearised_models(des: Design, robot: Robot) -> list[TransmissionModel]:
     """The simulated ``robot``'s own V-input linearisation per transmission, as models
     (:func:`hamrgen.model.linearize.voltage_input_model`; reads the plant's parameters)."""
-    from sil.plant import RobotPlant
-
-    p = RobotPlant(robot).params
+    p = robot_params(robot)
     h = robot.period_s
     return [TransmissionModel(m.leg, *voltage_input_model(p[i], h), W=np.zeros((4, 4)),
                               u0_V=des.u0_V, h_s=h) for i, m in enumerate(des.models)]
@@ -74,24 +66,27 @@ def sine_fits(des: Design, robot: Robot, freq_Hz: float, amplitude_m: float,
     state; the first SETTLE_CYCLES are left out. Returns {name: {leg: fits (4,)}}.
     """
     from sil.experiments import small_signal_drive_V
-    from sil.plant import RobotPlant
 
-    offsets = (np.array([c.offset_vm_V for c in des.calibration]),
-               np.array([c.offset_v_V for c in des.calibration]))
-    amp = small_signal_drive_V(RobotPlant(robot).params, freq_Hz, amplitude_m).reshape(8)
+    amp = small_signal_drive_V(robot_params(robot), freq_Hz, amplitude_m).reshape(8)
     n = int(round((SETTLE_CYCLES + 10) / freq_Hz * robot.loop_hz))
     t = np.arange(n) / robot.loop_hz
     drive = des.u0_V + amp * np.sin(2 * np.pi * freq_Hz * t[:, None] + np.tile([0.0, np.pi / 2], 4))
     tr = record_drive(robot, drive, seed=seed, noise=noise)
-    _, v = readings_V(tr, offsets)
     start = int(round(SETTLE_CYCLES / freq_Hz * robot.loop_hz))
-    out: dict[str, dict[str, np.ndarray]] = {}
-    for name, per_leg in models.items():
-        out[name] = {}
-        for i, m in enumerate(per_leg):
-            x = leg_states(tr, i)
-            xh = m.free_run(process_input(v[:, 2 * i:2 * i + 2]), x[0])
-            out[name][m.leg] = fit_percent(x[start:], xh[start:])
+    return {name: record_fits(des, tr, per_leg, start) for name, per_leg in models.items()}
+
+
+def record_fits(des: Design, traj, models: list[TransmissionModel],
+                start: int = 0) -> dict[str, np.ndarray]:
+    """Free-run fit (percent, per state) of one model per leg on a recorded run with truth:
+    each model runs on the run's calibrated actuator voltages from the true initial state,
+    scored from tick ``start`` on. Returns {leg: fits (4,)}."""
+    _, v = readings_V(traj, des.adc_offsets_V)
+    out = {}
+    for i, m in enumerate(models):
+        x = leg_states(traj, i)
+        xh = m.free_run(process_input(v[:, 2 * i:2 * i + 2]), x[0])
+        out[m.leg] = fit_percent(x[start:], xh[start:])
     return out
 
 
