@@ -1,6 +1,6 @@
 """Emulated Cortex-M cost of one control tick: hamrgen's fixed-point core against
 CasADi-generated floating-point C of the same per-tick computation (prints a table; the
-work is in hamrgen/codegen/cortexm.py, which `hamrgen build` also runs).
+work is in hamrgen/sil/cortexm.py, which `hamrgen build` also runs).
 
 Run: python benchmarks/cortex_m_bench.py [--design D.json] [--ticks 500]
 """
@@ -11,11 +11,12 @@ import argparse
 import tempfile
 from pathlib import Path
 
-from hamrgen.codegen.cortexm import benchmark, format_rows
 from hamrgen.codegen.render import build_core, write
 from hamrgen.design import artifact
-from hamrgen.design.pipeline import DesignOptions, design
+from hamrgen.design.pipeline import DesignOptions, ReferenceSet, design
+from hamrgen.ident.identification import identify
 from hamrgen.robot.load import load
+from hamrgen.sil.cortexm import benchmark, format_rows
 
 
 def main() -> None:
@@ -24,7 +25,7 @@ def main() -> None:
     ap.add_argument("--ticks", type=int, default=500)
     args = ap.parse_args()
     des = artifact.load(args.design)[0] if args.design else design(
-        load(), DesignOptions(freqs_Hz=(20.0,), gaits=("trot",)))
+        identify(load()), DesignOptions(), ReferenceSet(gaits=("trot",), freqs_Hz=(20.0,)))
     with tempfile.TemporaryDirectory() as tmp:
         fw = Path(tmp) / "fw"
         write(build_core(des), des, fw)

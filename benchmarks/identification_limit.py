@@ -3,7 +3,7 @@
 Free-run fit 100 (1 - NRMSE) %, worst state and leg, on sines in air at 10-50 Hz:
 
 1. the identified N4SID model and the plant's own V-input linearisation at rest
-   (``hamrgen.model.linearize.voltage_input_model``), at 150, 100 and 50 um. Where both
+   (``hamrgen.plant.linearize.voltage_input_model``), at 150, 100 and 50 um. Where both
    are low, no linear model with the actuator voltages as inputs does better: the
    identification is not the limit.
 2. the same models on a plant with one nonlinearity removed (the flexures' large-rotation
@@ -26,11 +26,12 @@ import re
 import numpy as np
 
 from hamrgen.design import artifact
-from hamrgen.design.pipeline import DesignOptions, design
-from hamrgen.design.report import linearised_models, record_fits, sine_fits
-from hamrgen.model.from_robot import robot_params
+from hamrgen.design.pipeline import design
+from hamrgen.ident.fits import linearised_models, record_fits, sine_fits
+from hamrgen.ident.identification import identify
+from hamrgen.plant.drives import sine_gains, small_signal_drive_V
+from hamrgen.plant.from_robot import robot_params
 from hamrgen.robot.load import load, parse
-from sil.experiments import sine_gains, small_signal_drive_V
 
 FREQS_HZ = (10.0, 20.0, 30.0, 40.0, 50.0)
 VARIANTS = {
@@ -52,10 +53,11 @@ def variant(robot, edits: dict[str, str]):
 
 
 def worst_fits(des, robot, amplitude_m: float) -> tuple[list[float], list[float]]:
-    models = {"identified": des.models, "linearisation": linearised_models(des, robot)}
+    models = {"identified": list(des.models),
+              "linearisation": linearised_models(des.identification, robot)}
     ident, lin = [], []
     for f in FREQS_HZ:
-        r = sine_fits(des, robot, f, amplitude_m, models, noise=False)
+        r = sine_fits(des.identification, robot, f, amplitude_m, models, noise=False)
         ident.append(min(float(v.min()) for v in r["identified"].values()))
         lin.append(min(float(v.min()) for v in r["linearisation"].values()))
     return ident, lin
@@ -74,9 +76,10 @@ def gain_change_percent(robot) -> float:
 
 
 def gait_fits(des, gait: str) -> list[float]:
-    from hamrgen.design.experiments import SETTLE_CYCLES, run_experiment
-    from hamrgen.ident.excitation import record_drive
-    from sil.electronics import Electronics
+    from hamrgen.plant.drives import SETTLE_CYCLES
+    from hamrgen.plant.electronics import Electronics
+    from hamrgen.plant.record import record_drive
+    from hamrgen.sil.experiments import run_experiment
 
     robot = des.robot
     el = Electronics.from_robot(robot)
@@ -88,7 +91,8 @@ def gait_fits(des, gait: str) -> list[float]:
         run = run_experiment(des, f, False, gait)
         tr = record_drive(robot, el.dac_to_volts(run.dac), noise=False)
         start = int(round(SETTLE_CYCLES / f * robot.loop_hz))
-        out.append(min(float(v.min()) for v in record_fits(des, tr, des.models, start).values()))
+        fits = record_fits(des.identification, tr, list(des.models), start)
+        out.append(min(float(v.min()) for v in fits.values()))
     return out
 
 
@@ -100,7 +104,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--design", default=None, help="design file (default: design the embedded robot)")
     args = ap.parse_args()
-    des = artifact.load(args.design)[0] if args.design else design(load(), DesignOptions())
+    des = artifact.load(args.design)[0] if args.design else design(identify(load()))
     head = f"{'':52}" + "".join(f"{f:>5.0f} Hz" for f in FREQS_HZ)
     print("# 1. free-run fit %, worst state and leg, noise-free sines in air")
     print(head)
@@ -118,7 +122,7 @@ def main() -> None:
         print(row(f"{label}: plant's linearisation", lin), flush=True)
     print("\n# 3. identified model on the closed-loop runs in air (worst state and leg)")
     print(head)
-    for gait in des.options.gaits:
+    for gait in des.reference_set.gaits:
         print(row(f"{gait}, closed loop", gait_fits(des, gait)), flush=True)
 
 

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from hamrgen.model.from_robot import robot_params
-from hamrgen.model.linearize import resonances
+from hamrgen.plant.drives import sine_gains, small_signal_drive_V
+from hamrgen.plant.from_robot import robot_params
+from hamrgen.plant.linearize import resonances
 from hamrgen.robot.load import load
-from sil.experiments import sine_gains, small_signal_drive_V
 
 
 def main() -> None:

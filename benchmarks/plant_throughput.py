@@ -19,9 +19,9 @@ import time
 
 import numpy as np
 
-from hamrgen.model.from_robot import robot_params
+from hamrgen.plant.from_robot import robot_params
 from hamrgen.robot.load import load
-from sil.plant import RobotPlant, TransmissionPlant
+from hamrgen.plant.rig import RobotPlant, TransmissionPlant
 
 
 def rate(step, n_inst: int, budget_s: float, repeats: int = 5) -> float:

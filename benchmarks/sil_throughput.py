@@ -14,13 +14,15 @@ from pathlib import Path
 
 import numpy as np
 
-from hamrgen.codegen.host import HostCore, build_host
+from hamrgen.codegen.firmware import build_host
 from hamrgen.codegen.render import build_core, write
 from hamrgen.design import artifact
 from hamrgen.design.pipeline import design
+from hamrgen.ident.identification import identify
+from hamrgen.plant.rig import RobotPlant
 from hamrgen.robot.load import load
-from sil.lockstep import Lockstep
-from sil.plant import RobotPlant
+from hamrgen.sil.host import HostCore
+from hamrgen.sil.lockstep import Lockstep
 
 
 def main() -> None:
@@ -28,7 +30,7 @@ def main() -> None:
     ap.add_argument("--design", default=None)
     ap.add_argument("--ticks", type=int, default=5000)
     args = ap.parse_args()
-    des = artifact.load(args.design)[0] if args.design else design(load())
+    des = artifact.load(args.design)[0] if args.design else design(identify(load()))
     core = build_core(des)
     with tempfile.TemporaryDirectory() as tmp:
         fw = Path(tmp) / "firmware"

@@ -16,13 +16,15 @@ from pathlib import Path
 
 import numpy as np
 
-from hamrgen.codegen.host import HostCore, build_host
+from hamrgen.codegen.firmware import build_host
 from hamrgen.codegen.render import build_core, write
 from hamrgen.codegen.twin import CoreTwin
 from hamrgen.design import artifact
-from hamrgen.design.pipeline import DesignOptions, design
+from hamrgen.design.pipeline import DesignOptions, ReferenceSet, design
+from hamrgen.ident.identification import identify
+from hamrgen.plant.rig import RobotPlant
 from hamrgen.robot.load import load
-from sil.plant import RobotPlant
+from hamrgen.sil.host import HostCore
 
 
 def main() -> None:
@@ -31,7 +33,8 @@ def main() -> None:
     ap.add_argument("--ticks", type=int, default=1_000_000)
     args = ap.parse_args()
     des = artifact.load(args.design)[0] if args.design else design(
-        load(), DesignOptions(freqs_Hz=(20.0, 50.0), gaits=("trot", "pronk")))
+        identify(load()), DesignOptions(),
+        ReferenceSet(gaits=("trot", "pronk"), freqs_Hz=(20.0, 50.0)))
     core = build_core(des)
     fw = Path(tempfile.mkdtemp()) / "fw"
     write(core, des, fw)

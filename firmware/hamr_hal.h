@@ -1,8 +1,9 @@
 /*
  * hamr_hal.h - the hardware interface the firmware core plugs into.
  *
- * A target provides these five functions (hal_host.c for software-in-the-loop,
- * cortex_m/hal_qemu.c for the emulated Cortex-M); hamr_fw.c runs one tick over them.
+ * A target provides these five functions (hal_host.c for software-in-the-loop; on the
+ * robot, the board's own); hamr_fw.c runs one tick over them. The emulated Cortex-M
+ * benchmark (cortex_m/bench_main.c) has no HAL: it calls hamr_ctrl_step directly.
  * Channel order: FL.swing, FL.lift, FR.swing, FR.lift, RL.swing, RL.lift, RR.swing, RR.lift.
  */
 #ifndef HAMR_HAL_H

@@ -1,4 +1,23 @@
 """hamrgen: from a legged microrobot's description to trusted on-board estimator and
-controller firmware (HAMR: concomitant sensing, Kalman estimation, LQR tracking)."""
+controller firmware (HAMR: concomitant sensing, Kalman estimation, LQR tracking).
 
-__version__ = "0.1.0"
+The public API (docs/python-api.md)::
+
+    import hamrgen
+    robot = hamrgen.load_robot()
+    des = hamrgen.design(hamrgen.identify(robot))
+    fw = hamrgen.generate(des, "firmware").compile()
+    print(hamrgen.validate(des, fw).bit_exact)
+"""
+
+from hamrgen._version import __version__
+from hamrgen.api import (BuildResult, Design, DesignOptions, Firmware, Identification,
+                         IdentOptions, Records, ReferenceSet, Robot, Validation, build, design,
+                         generate, identify, load_robot, validate)
+from hamrgen.errors import (CodegenError, DesignError, IdentificationError, RobotError,
+                            TrajectoryError, UserError)
+
+__all__ = ["__version__", "load_robot", "identify", "design", "generate", "validate", "build",
+           "Robot", "Identification", "IdentOptions", "Design", "DesignOptions", "ReferenceSet",
+           "Firmware", "Validation", "BuildResult", "Records", "UserError", "RobotError",
+           "TrajectoryError", "IdentificationError", "DesignError", "CodegenError"]

@@ -3,14 +3,38 @@
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
+import tempfile
+from dataclasses import replace
 from pathlib import Path
 from typing import Sequence
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
 
-from hamrgen import __version__
+from hamrgen._version import __version__
+from hamrgen.api import build, generate, identify, validate
+from hamrgen.atomic import check_folder, check_writable, staged
+from hamrgen.codegen.firmware import open_folder
+from hamrgen.codegen.render import explain
+from hamrgen.design import artifact
+from hamrgen.design.pipeline import DesignOptions, ReferenceSet, design
+from hamrgen.design.references import GaitSpec, build_reference, leg_shape
 from hamrgen.errors import UserError
+from hamrgen.ident.fits import identification_report
+from hamrgen.ident.identification import IdentOptions
+from hamrgen.ident.records import records_from_files, simulated_records
+from hamrgen.plant.simulate import open_loop_sine
+from hamrgen.report.build import checks
+from hamrgen.report.design import figures, format_tables, validation_report
+from hamrgen.report.plots import plot_trajectory
+from hamrgen.report.robot import render
+from hamrgen.robot.load import load
+from hamrgen.sil import faults
+from hamrgen.trajectory import save
 
 ROBOT_HELP = ("robot description TOML file, or the name of an embedded robot "
               "(default: the embedded 'hamr')")
@@ -34,21 +58,13 @@ def _progress(quiet: bool, label: str):
 
 
 def cmd_robot_show(args: argparse.Namespace) -> int:
-    from hamrgen.robot.load import load
-    from hamrgen.robot.show import render
 
     sys.stdout.write(render(load(args.robot)))
     return 0
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from hamrgen.atomic import staged
-    from hamrgen.plots import plot_trajectory
-    from hamrgen.robot.load import load
-    from hamrgen.simulate import open_loop_sine
-    from hamrgen.trajectory import save
 
-    from hamrgen.atomic import check_writable
 
     out = Path(args.out)
     if out.suffix != ".npz":
@@ -74,9 +90,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _design_options(args: argparse.Namespace, base=None):
-    from dataclasses import replace
 
-    from hamrgen.design.pipeline import DesignOptions
 
     opts = base or DesignOptions()
     over = {k: getattr(args, k) for k in ("k_p", "k_d", "k_u", "process_noise_scale")
@@ -94,34 +108,32 @@ def _say(quiet: bool):
 
 
 def _check_out(out: Path, suffix: str) -> None:
-    from hamrgen.atomic import check_writable
 
     if out.suffix != suffix:
         raise UserError(f"--out {out}: the design file must end in {suffix}")
     check_writable(out)
 
 
-def cmd_identify(args: argparse.Namespace) -> int:
-    from hamrgen.design import artifact
-    from hamrgen.design.pipeline import design, records_from_files
-    from hamrgen.design.report import format_tables, identification_report
-    from hamrgen.robot.load import load
+def _records(args: argparse.Namespace, robot, say):
+    """Records of --data, or simulated rig sessions; with the identification."""
+    if args.data:
+        records = records_from_files(args.data, robot)
+    else:
+        if say:
+            say("recording rest, identification and validation runs on the simulated robot")
+        opts = IdentOptions()
+        records = simulated_records(robot, opts.ident_seconds, opts.seed)
+    return records, identify(robot, IdentOptions(), records, progress=say)
 
+
+def cmd_identify(args: argparse.Namespace) -> int:
     out = Path(args.out)
     _check_out(out, ".json")
     robot = load(args.robot)
-    records = records_from_files(args.data, robot) if args.data else None
-    opts = _design_options(args)
-    from dataclasses import replace
-    opts = replace(opts, gaits=())
     say = _say(args.quiet)
-    if records is None:
-        from hamrgen.design.pipeline import simulated_records
-        if say:
-            say("recording rest, identification and validation runs on the simulated robot")
-        records = simulated_records(robot, opts)
-    des = design(robot, opts, records, progress=say)
-    rep = {"identification": identification_report(des, records, simulate=not args.data)}
+    records, ident = _records(args, robot, say)
+    des = design(ident, _design_options(args), ReferenceSet(gaits=()), progress=say)
+    rep = {"identification": identification_report(ident, records, simulate=not args.data)}
     artifact.save(des, out, rep)
     if not args.quiet:
         print(format_tables(rep["identification"], {}))
@@ -131,18 +143,10 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def cmd_design(args: argparse.Namespace) -> int:
-    from hamrgen.design import artifact
-    from hamrgen.design.pipeline import (design, records_from_files, redesign,
-                                         simulated_records)
-    from hamrgen.design.report import (figures, format_tables, identification_report,
-                                       validation_report)
-    from hamrgen.robot.load import load
-
     out = Path(args.out)
     _check_out(out, ".json")
     figdir = Path(args.report_dir) if args.report_dir else out.with_suffix("")
     if args.report:
-        from hamrgen.atomic import check_folder
         check_folder(figdir)
     robot = load(args.robot)
     say = _say(args.quiet)
@@ -158,16 +162,12 @@ def cmd_design(args: argparse.Namespace) -> int:
         if prev.robot.text == robot.text:
             if say:
                 say(f"reusing the calibration and models in {out}")
-            des = redesign(prev, opts, progress=say)
+            des = design(prev.identification, opts, ReferenceSet(), progress=say, reuse=prev)
             report["identification"] = prev_report.get("identification", {})
     if des is None:
-        records = records_from_files(args.data, robot) if args.data else None
-        if records is None:
-            if say:
-                say("recording rest, identification and validation runs on the simulated robot")
-            records = simulated_records(robot, opts)
-        des = design(robot, opts, records, progress=say)
-        report["identification"] = identification_report(des, records, simulate=not args.data)
+        records, ident = _records(args, robot, say)
+        des = design(ident, opts, ReferenceSet(), progress=say)
+        report["identification"] = identification_report(ident, records, simulate=not args.data)
     if args.report:
         report["validation"] = validation_report(des, progress=say)
     artifact.save(des, out, report)
@@ -183,19 +183,13 @@ def cmd_design(args: argparse.Namespace) -> int:
 
 
 def cmd_reference(args: argparse.Namespace) -> int:
-    import matplotlib
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    from hamrgen.atomic import staged
-    from hamrgen.design.references import GaitSpec, build_reference, leg_shape
-    from hamrgen.robot.load import load
 
     if args.gait == "trot" and args.s3 is not None:
         raise UserError("--s3 (leg adduction period) applies to pronk; trot takes --s2")
     if args.gait == "pronk" and args.s2 is not None:
         raise UserError("--s2 (maximum leg adduction) applies to trot; pronk takes --s3")
-    from hamrgen.atomic import check_writable
 
     out = Path(args.out)
     if out.suffix != ".png":
@@ -235,34 +229,25 @@ def cmd_reference(args: argparse.Namespace) -> int:
 
 
 def cmd_codegen(args: argparse.Namespace) -> int:
-    from hamrgen.atomic import check_folder
-    from hamrgen.codegen.render import build_core, explain, write
-    from hamrgen.design import artifact
 
     out = Path(args.out)
     check_folder(out)
     des, _ = artifact.load(args.design)
-    gaits = tuple(args.gait) if args.gait else None
-    core = build_core(des, gaits)
+    fw = generate(des, out, tuple(args.gait) if args.gait else None)
     if args.explain:
-        print(explain(core))
-    paths = write(core, des, out)
+        print(explain(fw.core))
     if not args.quiet:
-        print(f"wrote {', '.join(p.name for p in paths)} and the firmware support files to {out} "
-              f"({len(core.refs)} references; `make -C {out}` builds the host library)")
+        print(f"wrote {', '.join(sorted(fw.sources))} and the firmware support files to {out} "
+              f"({len(fw.core.refs)} references; `make -C {out}` builds the host library)")
     return 0
 
 
 def cmd_build(args: argparse.Namespace) -> int:
-    import json
 
-    from hamrgen.build import run
 
     say = _say(args.quiet)
-    out = run(args.robot, Path(args.out) if args.out else None, _design_options(args),
-              quiet=args.quiet, log=say)
-    doc = json.loads((out / "report.json").read_text())
-    c = doc["checks"]
+    res = build(args.robot, args.out, _design_options(args), progress=say)
+    out, doc, c = res.folder, res.report, res.checks
     if not args.quiet:
         print((out / "report.md").read_text().split("## Identification")[0].rstrip())
         print(f"\nwrote {out}/ (firmware/, design.json, report.json, report.md, figures) "
@@ -278,32 +263,17 @@ def cmd_build(args: argparse.Namespace) -> int:
 
 
 def cmd_sil(args: argparse.Namespace) -> int:
-    import json
-    import tempfile
-
-    from hamrgen.buildreport import checks
-    from hamrgen.codegen.host import build_host
-    from hamrgen.codegen.render import build_core, design_hash, write
-    from hamrgen.design import artifact
-    from sil import faults
-    from sil.validation import validate
-
     des, _ = artifact.load(args.design)
     names = faults.parse(args.fault) if args.fault else []
-    if args.firmware:
-        faults.check_firmware(Path(args.firmware), design_hash(des), args.design)
     say = _say(args.quiet)
-    core = build_core(des)
     with tempfile.TemporaryDirectory() as tmp:
-        fw = Path(args.firmware) if args.firmware else Path(tmp) / "firmware"
-        if not args.firmware:
-            write(core, des, fw)
-        lib = build_host(fw)
+        fw = (open_folder(Path(args.firmware), des) if args.firmware
+              else generate(des, Path(tmp) / "firmware")).compile()
         if names:
-            res = faults.campaign(des, core, lib, names, fw, progress=say)
+            res = faults.campaign(des, fw.core, fw.library, names, fw.folder, progress=say)
             print(faults.format_table(res))
             return 0 if all(r["ok"] for r in res) else 1
-        doc = validate(des, core, lib, progress=say).document()
+        doc = validate(des, fw, progress=say).document()
         print(json.dumps({"E_est": doc["fixed"]["E_est"], "E_cont": doc["fixed"]["E_cont"],
                           **{k: doc[k] for k in ("bit_exact", "ticks_simulated", "max_dq_percent_p2p")},
                           "checks": checks(doc)}, indent=1))
@@ -432,7 +402,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="generated firmware folder of this design (default: generate one)")
     sl.add_argument("--fault", action="append", metavar="NAME",
                     help="fault to inject (repeat, or 'all'): " + ", ".join(
-                        __import__("sil.faults", fromlist=["FAULTS"]).FAULTS))
+                        faults.FAULTS))
     sl.add_argument("--quiet", action="store_true")
     sl.set_defaults(func=cmd_sil)
     return ap
@@ -449,7 +419,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("hamrgen: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:  # output piped into e.g. `head`: stop quietly
-        import os
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
 

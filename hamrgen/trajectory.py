@@ -16,8 +16,6 @@ Required arrays: ``t_s`` (T,), ``dac_counts``, ``adc_vm_counts``, ``adc_v_counts
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from hamrgen.atomic import write_atomic
 from hamrgen.errors import TrajectoryError
 
 FORMAT = "hamrgen.trajectory/1"
@@ -66,18 +65,7 @@ def save(traj: Trajectory, path: str | Path) -> None:
         "adc_v_counts": traj.adc_v_counts, "meta": np.array(json.dumps(meta, sort_keys=True)),
     }
     arrays.update(traj.truth)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(path, lambda fh: np.savez_compressed(fh, **arrays))
 
 
 def load(path: str | Path, require_truth: tuple[str, ...] = ()) -> Trajectory:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import re
 import shutil
@@ -10,19 +11,23 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pytest
 
-from hamrgen.codegen.host import HostCore, build_host
-from hamrgen.codegen.render import build_core, write
+from hamrgen.codegen.firmware import build_host
+from hamrgen.sil.host import HostCore
+from hamrgen.codegen.casadi_tick import casadi_tick, ref_size, state_size
+from hamrgen.codegen.render import build_core, render, write
 from hamrgen.codegen.twin import CoreTwin
 from hamrgen.design import artifact
-from hamrgen.design.pipeline import DesignOptions, design
+from hamrgen.design.pipeline import DesignOptions, ReferenceSet, design
+from hamrgen.ident.identification import identify
 from hamrgen.errors import UserError
-from hamrgen.floatloop import FloatLoop
+from hamrgen.codegen.floatloop import FloatLoop
 from hamrgen.robot.load import load
-from sil.experiments import small_signal_drive_V
-from sil.plant import RobotPlant
+from hamrgen.plant.drives import small_signal_drive_V
+from hamrgen.plant.rig import RobotPlant
 
 REPO = Path(__file__).resolve().parents[1]
 STRICT = "-std=c99 -Wall -Wextra -Wconversion -Wsign-conversion -Wshadow -pedantic -Werror"
@@ -30,7 +35,7 @@ STRICT = "-std=c99 -Wall -Wextra -Wconversion -Wsign-conversion -Wshadow -pedant
 
 @pytest.fixture(scope="module")
 def des():
-    return design(load(), DesignOptions(freqs_Hz=(20.0, 50.0), gaits=("trot", "pronk")))
+    return design(identify(load()), DesignOptions(), ReferenceSet(freqs_Hz=(20.0, 50.0), gaits=("trot", "pronk")))
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +91,7 @@ def test_fixed_point_estimate_tracks_float_within_half_a_percent(des, built):
     for f in (10.0, 50.0):
         for contact in (False, True):
             plant = RobotPlant(des.robot, contact=contact, seed=3)
-            loop, twin = FloatLoop(des.loop_matrices()), CoreTwin(core, 1)
+            loop, twin = FloatLoop(core.programs), CoreTwin(core, 1)
             amp = small_signal_drive_V(plant.params, f, 150e-6).reshape(1, 4, 2)
             s = plant.reset()
             dq, q = [], []
@@ -207,3 +212,42 @@ def test_cortex_m_images_run_under_qemu_with_repeatable_counts(built):
                                  proc.stdout))
     assert counts[0] == counts[1] and len(counts[0]) == 2, counts
     assert all(1000 < int(n) < 100000 for _, n in counts[0])
+
+
+def test_one_statement_of_the_ir_drives_c_twin_float_and_casadi(des, built):
+    """The tick is written once: doubling one coefficient of one IR statement (the LQR
+    weight of the swing-position error in cmd0, integer and real alike) changes the
+    printed C, the integer twin, the float loop and the CasADi tick."""
+    core, _, _ = built
+    mutated = copy.deepcopy(core)
+    for p in mutated.programs:
+        st = next(s for s in p.stmts if s.target == "cmd0")
+        st.terms = [(2 * k if src == "e0" else k, src) for k, src in st.terms]
+        st.real_terms = tuple((2 * c if src == "e0" else c, src) for c, src in st.real_terms)
+    assert render(mutated, des)["hamr_ctrl.c"] != render(core, des)["hamr_ctrl.c"]
+
+    rng = np.random.default_rng(0)
+    vm = rng.integers(1800, 2300, (40, 1, 8))
+    v = rng.integers(1800, 2300, (40, 1, 8))
+
+    def twin_out(c):
+        t = CoreTwin(c, 1)
+        t.command(0, True)
+        return np.array([t.step(vm[k], v[k]) for k in range(len(vm))])
+
+    def float_out(progs):
+        loop = FloatLoop(progs, 1)
+        xr = np.full((1, 4, 4), 5e-5)
+        uf = np.full((1, 4, 2), des.u0_V)
+        return np.array([loop.step(vm[k], v[k], xr, uf) for k in range(len(vm))])
+
+    def casadi_out(progs):
+        fn = casadi_tick(progs)
+        ref = np.tile(np.r_[np.full(4, 5e-5), [des.u0_V] * 2], 4)
+        return np.array(fn(vm[5, 0], v[5, 0], np.zeros(state_size(progs)), ref)[0]).ravel()
+
+    assert ref_size(core.programs) == 24
+    assert not np.array_equal(twin_out(mutated), twin_out(core))
+    assert not np.array_equal(float_out(mutated.programs), float_out(core.programs))
+    assert not np.array_equal(casadi_out(mutated.programs), casadi_out(core.programs))
+    assert isinstance(casadi_tick(core.programs), ca.Function)

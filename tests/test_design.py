@@ -12,19 +12,23 @@ import control
 import numpy as np
 import pytest
 
+from hamrgen import stages as build
 from hamrgen import trajectory
 from hamrgen.design import artifact
-from hamrgen.design.calibration import features, readings_V
+from hamrgen.ident.calibration import features, readings_V
 from hamrgen.design.controller import design_controller
 from hamrgen.design.estimator import DesignError, design_estimator, measurement_model
-from hamrgen.design.experiments import cycle_metric, estimator_validation, run_experiment
-from hamrgen.design.pipeline import DesignOptions, design
+from hamrgen.sil.experiments import cycle_metric, estimator_validation, run_experiment
+from hamrgen.design.pipeline import DesignOptions, ReferenceSet, design
+from hamrgen.ident.identification import identify
 from hamrgen.design.references import GaitSpec, build_reference, leg_shape
 from hamrgen.errors import UserError
-from hamrgen.ident.excitation import record_drive
+from hamrgen.plant.record import record_drive
 from hamrgen.robot.load import load
-from sil.experiments import small_signal_drive_V
-from sil.plant import RobotPlant
+from hamrgen.plant.drives import small_signal_drive_V
+from hamrgen.plant.rig import RobotPlant
+from hamrgen.ident.excitation import identification_drive
+from hamrgen.ident.fits import identification_report, linearised_models
 
 REPO = Path(__file__).resolve().parents[1]
 ROBOT = load()
@@ -32,7 +36,7 @@ ROBOT = load()
 
 @pytest.fixture(scope="module")
 def des():
-    return design(ROBOT, DesignOptions(freqs_Hz=(20.0,), gaits=("trot", "pronk")))
+    return design(identify(ROBOT), DesignOptions(), ReferenceSet(freqs_Hz=(20.0,), gaits=("trot", "pronk")))
 
 
 def sine_record(f=30.0, noise=True, contact=False, seconds=0.3):
@@ -137,7 +141,7 @@ def test_references_follow_table_1(des):
     stance = slice(int(0.1 * n), int(0.6 * n))
     assert np.all(np.diff(xz[stance, 0]) < 0)
     assert xz[stance, 1].mean() < 0 < xz[int(0.85 * n), 1]
-    with pytest.raises(UserError, match="--s1"):
+    with pytest.raises(UserError, match="s1 = "):
         build_reference(ROBOT, GaitSpec("trot", 20.0, s1=5))
 
 
@@ -155,11 +159,7 @@ def test_float_loop_estimator_and_controller_at_20_Hz(des):
 
 
 def feedforward_only_track(des):
-    from hamrgen.floatloop import FloatLoop
-
-    loop = FloatLoop(des.loop_matrices())
-    loop.m = replace(loop.m, L=np.zeros_like(loop.m.L))
-    r = run_experiment(des, 20.0, False, "trot", loop=loop)
+    r = run_experiment(des, 20.0, False, "trot", feedback=False)
     return cycle_metric(r.q, r.q_ref, r.q_ref, r.t_s, 20.0).max()
 
 
@@ -169,9 +169,7 @@ def test_identified_model_is_as_good_as_the_plants_own_linearisation(des):
     its modes within 1.5 % of that linearisation's. At 30 Hz both are below 80 %: the
     flexures' cubic stiffening drives the 87-96 Hz modes at 3 x 30 Hz (docs/design.md,
     "How good the linear model is"); elsewhere the identified model fits >= 80 %."""
-    from hamrgen.design.report import identification_report, linearised_models
-
-    rep = identification_report(des, None, freqs_Hz=(10.0, 20.0, 30.0, 40.0, 50.0))
+    rep = identification_report(des.identification, None, freqs_Hz=(10.0, 20.0, 30.0, 40.0, 50.0))
     for leg, e in rep.items():
         for f, ident in e["sine_fit_percent"].items():
             lin = e["linearisation_fit_percent"][f]
@@ -179,7 +177,7 @@ def test_identified_model_is_as_good_as_the_plants_own_linearisation(des):
                 assert ident[state] >= lin[state] - 5, (leg, f, state, ident[state], lin[state])
             if f != "30":
                 assert min(ident.values()) >= 80, (leg, f, ident)
-    for m, local in zip(des.models, linearised_models(des, ROBOT)):
+    for m, local in zip(des.models, linearised_models(des.identification, ROBOT)):
         got, ref = np.array(m.modes()), np.array(local.modes())
         assert np.allclose(got[:, 0], ref[:, 0], rtol=0.015), (m.leg, got, ref)
 
@@ -190,10 +188,10 @@ def test_design_file_roundtrip_is_byte_identical_and_loads_statespace(des, tmp_p
     back, _ = artifact.load(a)
     artifact.save(back, b)
     assert a.read_bytes() == b.read_bytes()
-    ss = artifact.process_model(back, "RL")
+    ss = back.identification.statespace("RL")
     assert isinstance(ss, control.StateSpace) and ss.dt == pytest.approx(4e-4)
     assert np.allclose(ss.A, des.models[2].A)
-    est = artifact.estimator_model(back, "FL")
+    est = back.estimator_statespace("FL")
     assert est.nstates == 6 and est.ninputs == 12 and est.noutputs == 2
 
 
@@ -222,7 +220,6 @@ def cli(*args):
 
 def _rig_files(tmp_path):
     """A lab's recordings: a rest record and an excited record with truth."""
-    from hamrgen.ident.excitation import identification_drive
 
     rest = record_drive(ROBOT, np.full((1000, 8), 112.5), seed=2)
     exc = record_drive(ROBOT, identification_drive(ROBOT, 4.0, seed=3), seed=3)
@@ -247,7 +244,6 @@ def test_identify_from_recorded_data_and_its_errors(tmp_path):
                     truth={k: v[:500] for k, v in exc.truth.items()})
     nonfinite = replace(exc, truth={**exc.truth, "q_m": np.where(np.arange(exc.n_ticks)[:, None] == 7,
                                                                   np.nan, exc.truth["q_m"])})
-    from hamrgen.ident.excitation import identification_drive
 
     same = identification_drive(ROBOT, 2.0, seed=3)
     same[:, 1::2] = same[:, 0::2]  # swing and lift driven alike: inputs collinear
@@ -319,3 +315,28 @@ def test_cli_design_reuses_identification_when_a_gain_changes(tmp_path):
     assert np.array_equal(second.models[0].A, first.models[0].A)
     assert second.options.k_p == 2e11
     assert set(second.references) == {f"{g}-{f}Hz" for g in ("trot", "pronk") for f in (10, 20, 30, 40, 50)}
+
+
+def test_build_reuse_is_keyed_on_what_each_stage_reads(des, tmp_path, monkeypatch):
+    """A gain redesigns on the stored identification; the seed re-identifies."""
+    paths = build.BuildPaths(tmp_path)
+    artifact.save(des, paths.design, {"identification": {"FL": {}}})
+
+    class Reidentified(Exception):
+        pass
+
+    def no_records(*args, **kwargs):
+        raise Reidentified
+
+    monkeypatch.setattr(build, "simulated_records", no_records)
+    same = des.identification.options
+    got, _, how = build.stage_design(des.robot, same, des.options, des.reference_set, paths, print)
+    assert how == "reused"
+    gain = replace(des.options, k_p=2e11)
+    got, _, how = build.stage_design(des.robot, same, gain, des.reference_set, paths, print)
+    assert how == "redesigned" and got.options.k_p == 2e11
+    assert np.array_equal(got.models[0].A, des.models[0].A)
+    assert not np.array_equal(got.controllers[0].L, des.controllers[0].L)
+    with pytest.raises(Reidentified):
+        build.stage_design(des.robot, replace(same, seed=same.seed + 1), gain, des.reference_set,
+                           paths, print)

@@ -6,13 +6,13 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from hamrgen.model.from_robot import robot_params, transmission_params
-from hamrgen.model.linearize import equilibrium, resonances
-from hamrgen.model.params import PARAM_INDEX, STATE_INDEX
-from hamrgen.model.transmission import expressions, tick_function
+from hamrgen.plant.from_robot import robot_params, transmission_params
+from hamrgen.plant.linearize import equilibrium, resonances
+from hamrgen.plant.params import PARAM_INDEX, STATE_INDEX
+from hamrgen.plant.transmission import expressions, tick_function
 from hamrgen.robot.load import load
-from sil.experiments import sine_gains, small_signal_drive_V
-from sil.plant import RobotPlant, TransmissionPlant
+from hamrgen.plant.drives import sine_gains, small_signal_drive_V
+from hamrgen.plant.rig import RobotPlant, TransmissionPlant
 
 ROBOT = load()
 PERIOD = ROBOT.period_s

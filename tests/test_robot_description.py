@@ -12,7 +12,7 @@ import pytest
 from conftest import set_key
 from hamrgen.robot.load import load, parse
 from hamrgen.robot.schema import iter_fields
-from hamrgen.robot.show import render
+from hamrgen.report.robot import render
 
 REPO = Path(__file__).resolve().parents[1]
 

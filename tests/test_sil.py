@@ -13,15 +13,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hamrgen.codegen.host import HostCore, build_host, parse_telemetry
+from hamrgen.codegen.firmware import build_host
+from hamrgen.sil.host import HostCore, HostFirmware, parse_telemetry
 from hamrgen.codegen.render import build_core, write
 from hamrgen.design import artifact
-from hamrgen.design.pipeline import DesignOptions, design
+from hamrgen.design.pipeline import DesignOptions, ReferenceSet, design
+from hamrgen.ident.identification import identify
 from hamrgen.robot.load import load
-from sil import faults
-from sil.lockstep import Lockstep
-from sil.plant import RobotPlant
-from sil.validation import Trial, run_batch
+from hamrgen.sil import faults
+from hamrgen.sil.lockstep import Lockstep
+from hamrgen.plant.rig import RobotPlant
+from hamrgen.sil.validation import Trial, run_batch
 
 REPO = Path(__file__).resolve().parents[1]
 VARIANT = REPO / "tests" / "data" / "hamr_variant.toml"
@@ -29,7 +31,7 @@ VARIANT = REPO / "tests" / "data" / "hamr_variant.toml"
 
 @pytest.fixture(scope="module")
 def des():
-    return design(load(), DesignOptions(freqs_Hz=(30.0, 50.0), gaits=("trot", "pronk")))
+    return design(identify(load()), DesignOptions(), ReferenceSet(freqs_Hz=(30.0, 50.0), gaits=("trot", "pronk")))
 
 
 @pytest.fixture(scope="module")
@@ -79,8 +81,6 @@ def test_firmware_tick_over_the_host_hal_equals_the_sil_core(des, built):
     """The robot's own path, hamr_fw_tick over hal_host.c (missed ticks, ADC read, step,
     DAC write), fed the ADC stream of a closed-loop SIL run with 10 dropped ticks, writes
     the DAC counts the SIL's batched core wrote, tick for tick."""
-    from hamrgen.codegen.host import HostFirmware
-
     _, _, lib = built
     plant = RobotPlant(des.robot, batch=1, contact=True, seed=8)
     host = HostCore(lib, 1)
@@ -155,10 +155,10 @@ def test_sil_cli_bad_input(des, built, tmp_path):
     core, fw, _ = built
     d = tmp_path / "d.json"
     artifact.save(des, d)
-    other = replace(des, options=replace(des.options, k_p=des.options.k_p * 2))
-    from hamrgen.design.pipeline import redesign
+    other = design(des.identification, replace(des.options, k_p=des.options.k_p * 2),
+                   des.reference_set, reuse=des)
     d2 = tmp_path / "d2.json"
-    artifact.save(redesign(other, other.options), d2)
+    artifact.save(other, d2)
     corrupt = tmp_path / "c.json"
     corrupt.write_text(d.read_text()[:3000])
     before = snapshot(fw)

@@ -14,8 +14,8 @@ from conftest import set_key
 from hamrgen import trajectory
 from hamrgen.errors import TrajectoryError
 from hamrgen.robot.load import load, parse
-from hamrgen.simulate import open_loop_sine
-from sil.plant import RobotPlant
+from hamrgen.plant.simulate import open_loop_sine
+from hamrgen.plant.rig import RobotPlant
 
 REPO = Path(__file__).resolve().parents[1]
 ROBOT = load()
@@ -159,11 +159,11 @@ def test_cli_simulate_writes_trajectory_and_plot(tmp_path):
 
 
 @pytest.mark.parametrize("args, words", [
-    (["--freq", "0"], "--freq 0"),
+    (["--freq", "0"], "freq_Hz = 0"),
     (["--freq", "2000"], "below half the loop rate"),
-    (["--freq", "20", "--amplitude-um", "-3"], "--amplitude-um"),
+    (["--freq", "20", "--amplitude-um", "-3"], "amplitude -3 um"),
     (["--freq", "40", "--amplitude-um", "240"], None),  # feasible: reaches the stops
-    (["--freq", "20", "--seconds", "0"], "--seconds"),
+    (["--freq", "20", "--seconds", "0"], "seconds = 0"),
     (["--freq", "20", "--robot", "/nonexistent.toml"], "no such robot file"),
     (["--freq", "20", "--seed", "-1"], "--seed"),
 ])
@@ -215,10 +215,9 @@ def test_built_package_ships_every_module_and_the_default_robot(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     (wheel,) = tmp_path.glob("hamrgen-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
-    for src in REPO.joinpath("hamrgen").rglob("*.py"):
+    for src in [*REPO.joinpath("hamrgen").rglob("*.py"), *REPO.joinpath("hamrgen").rglob("*.c")]:
         assert str(src.relative_to(REPO)) in names, src
-    for src in [*REPO.joinpath("sil").rglob("*.py"), *REPO.joinpath("sil").glob("*.c")]:
-        assert str(src.relative_to(REPO)) in names, src
+    assert "hamrgen/sil/lockstep.c" in names
     assert "hamrgen/robot/data/hamr.toml" in names
     for src in REPO.joinpath("templates").glob("*.j2"):
         assert f"hamrgen/templates/{src.name}" in names, src

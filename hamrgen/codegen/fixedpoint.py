@@ -1,4 +1,5 @@
-"""The fixed-point arithmetic rule, written once (C: ``hamr_fx.h``; Python: here).
+"""The fixed-point arithmetic rule, written once (Python: here; C: the generated
+``hamr_ctrl.c``, printed from ``templates/hamr_ctrl.c.j2``, states it in its header).
 
 Every computed signal is an ``int32`` holding ``value / scale`` for a per-signal real
 ``scale`` (units per LSB). A statement computes

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hamrgen.codegen.fixedpoint import ACC_LIMIT, INT32_MAX, SIGNAL_LIMIT, quantize
-from hamrgen.errors import UserError
+from hamrgen.errors import CodegenError
 
 HEADROOM = 1.02  # bounds grow by 2 % for the rounding the analysis does not model
 
@@ -77,6 +77,14 @@ class Stmt:
     gate: tuple[tuple[str, int], ...] = ()
     guard: tuple[str, bool] | None = None   # run only if (src != 0) == flag; else keep target
     resid: str | None = None                # error-feedback residual's name (default target)
+    # The same statement in real units (what the float loop and the CasADi tick evaluate):
+    # lin: const + sum c_j src_j, clamped to real_clamp; mul: coef * src_0 * src_1;
+    # flag: |g| <= T for (g, T) in real_gate.
+    real_terms: tuple[tuple[float, str], ...] = ()
+    real_const: float = 0.0
+    real_clamp: tuple[float, float] | None = None
+    coef: float = 1.0
+    real_gate: tuple[tuple[str, float], ...] = ()
 
     @property
     def key(self) -> str:
@@ -95,22 +103,37 @@ class Program:
     forced: dict[str, int] = field(default_factory=dict)
     dac_limits: tuple[int, int] = (0, 0)   # DAC counts the drive limits allow
     u0_counts: int = 0                     # DAC count of u_0 (output while disabled)
+    dac_lsb_V: float = 1.0                 # output scale: cmd volts -> DAC counts
+    dac_max: int = 0
+    #: inputs per tick: ADC counts, reference and feed-forward table values, the resync flag
+    inputs: tuple[str, ...] = ()
+    #: carried state: (state signal, the signal of this tick it takes for the next one)
+    carried: tuple[tuple[str, str], ...] = ()
+    #: on the first tick after reset, right after computing a signal, these carried
+    #: states are set to it (the loop starts as if it had been at rest at the first sample)
+    first_tick: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    #: the feedback terms of the control law (zero when the loop runs feed-forward only)
+    feedback: tuple[str, ...] = ()
+    #: outputs: the DAC command of each actuator
+    outputs: tuple[str, ...] = ()
 
     def add(self, name: str, bound: float, unit: str, doc: str = "", scale: float | None = None) -> Signal:
         if not np.isfinite(bound):
-            raise UserError(f"signal {self.leg}.{name}: its bound is not finite")
+            raise CodegenError(f"signal {self.leg}.{name}: its bound is not finite")
         bound = max(bound * HEADROOM, 1e-30)
         s = Signal(name, scale if scale is not None else bound / SIGNAL_LIMIT, bound, unit, doc)
         if s.int_bound > INT32_MAX:
-            raise UserError(f"signal {self.leg}.{name}: bound {bound:.4g} {unit} does not fit a "
+            raise CodegenError(f"signal {self.leg}.{name}: bound {bound:.4g} {unit} does not fit a "
                             f"32-bit word at scale {s.scale:.4g}; the design's gains are too large")
         self.signals[name] = s
         return s
 
     def lin(self, target: str, terms: list[tuple[float, str]], const: float = 0.0,
             clamp: tuple[int, int] | None = None, carry: bool = False,
-            guard: tuple[str, bool] | None = None, resid: str | None = None) -> None:
-        """Append ``target = const + sum c_j src_j`` (real coefficients and constant)."""
+            guard: tuple[str, bool] | None = None, resid: str | None = None,
+            real_clamp: tuple[float, float] | None = None) -> None:
+        """Append ``target = const + sum c_j src_j`` (real coefficients and constant);
+        ``clamp`` in the target's integers, ``real_clamp`` the same limits in its units."""
         t = self.signals[target]
         ks = [(c * self.signals[s].scale / t.scale, s) for c, s in terms if c != 0.0]
         kc = const / t.scale
@@ -128,7 +151,7 @@ class Program:
         key = resid or target
         if key in self.forced:
             if self.forced[key] > natural:
-                raise UserError(f"statement {self.leg}.{key}: shared shift {self.forced[key]} "
+                raise CodegenError(f"statement {self.leg}.{key}: shared shift {self.forced[key]} "
                                 f"exceeds this leg's limit {natural}")
             shift = self.forced[key]
         q = [(quantize(k, shift), s) for k, s in ks]
@@ -137,11 +160,12 @@ class Program:
         if carry and shift:
             acc += 1 << (shift - 1)
         if acc >= ACC_LIMIT:
-            raise UserError(f"statement {self.leg}.{target}: accumulator bound {acc:.3g} "
+            raise CodegenError(f"statement {self.leg}.{target}: accumulator bound {acc:.3g} "
                             "exceeds 2^62")
         self.stmts.append(Stmt(target, q, shift, quantize(kc, shift), clamp, acc_bound=acc,
                                carry=carry and shift > 0, natural=natural, guard=guard,
-                               resid=resid))
+                               resid=resid, real_terms=tuple((c, s) for c, s in terms if c != 0.0),
+                               real_const=const, real_clamp=real_clamp))
 
     def mul(self, target: str, a: str, b: str, coef: float, unit: str, doc: str = "") -> None:
         """Append ``target = coef * a * b`` (coef > 0); the target's scale follows the shift."""
@@ -153,7 +177,7 @@ class Program:
         bound = coef * sa.bound * sb.bound
         self.signals[target] = Signal(target, scale, bound * HEADROOM, unit, doc)
         self.stmts.append(Stmt(target, [], shift, kind="mul", operands=(a, b), acc_bound=prod,
-                               natural=natural))
+                               natural=natural, coef=coef))
 
 
     def flag(self, target: str, limits: list[tuple[str, float]], veto: str | None = None,
@@ -162,7 +186,8 @@ class Program:
         self.signals[target] = Signal(target, 1.0, 1.0, "1", doc)
         g = tuple((name, int(math.floor(t / self.signals[name].scale))) for name, t in limits)
         self.stmts.append(Stmt(target, [], 0, kind="flag", gate=g, acc_bound=1,
-                               operands=(veto,) if veto else None))
+                               operands=(veto,) if veto else None,
+                               real_gate=tuple((name, float(t)) for name, t in limits)))
 
     def pick(self, target: str, cond: str, a: str, b: str | None) -> None:
         """Append ``target = a if cond != 0 else b`` (b None: 0); a, b share the target's scale."""
@@ -200,7 +225,7 @@ def l1_gain(M: np.ndarray, G: np.ndarray, exact_steps: int = 4096, tol: float = 
             return total
         total = total + np.abs(Mn) @ total
         Mn = Mn @ Mn
-    raise UserError("estimator error dynamics converge too slowly for a bound analysis")
+    raise CodegenError("estimator error dynamics converge too slowly for a bound analysis")
 
 
 def cubic(v: float, u0: float) -> float:
@@ -268,7 +293,7 @@ def build_programs(des, ref_bounds: np.ndarray, uf_bound_V: float) -> list[Progr
         if all(s.shift == new[s.key] for p in progs for s in p.stmts):
             return progs
         forced = new
-    raise UserError("fixed-point shifts did not settle across the legs")
+    raise CodegenError("fixed-point shifts did not settle across the legs")
 
 
 def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float,
@@ -277,14 +302,12 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
 
     ``ref_bounds`` (4,) bounds |x_ref| over every table; ``uf_bound_V`` bounds |u_f|.
     """
-    d = des.robot.data
+    board = des.board
     leg = des.robot.legs[leg_index]
     est, ctl = des.estimators[leg_index], des.controllers[leg_index]
     cals = des.calibration[2 * leg_index:2 * leg_index + 2]
-    u0 = des.u0_V
-    adc_lsb = d["adc"]["full_scale_V"] / (2 ** d["adc"]["bits"] - 1)
-    adc_max = 2 ** d["adc"]["bits"] - 1
-    dac_lsb = d["drive"]["dac_full_scale_V"] / (2 ** d["drive"]["dac_bits"] - 1)
+    u0 = board.u0_V
+    adc_lsb, adc_max, dac_lsb = board.adc_lsb_V, board.adc_max, board.dac_lsb_V
     h = des.robot.period_s
     p = Program(leg, forced=dict(forced or {}))
     v_hi = adc_max * adc_lsb
@@ -377,9 +400,7 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
             p.lin(f"xn{i}", [(1.0, f"xp{i}")] + [(gain[i, r], f"ing{r}") for r in range(2)],
                   carry=True, guard=("rec_p0", branch), resid=f"{nm}{i}")
     # controller
-    lo = int(math.ceil(d["drive"]["v_min_V"] / dac_lsb - 1e-9))
-    hi = int(math.floor(d["drive"]["v_max_V"] / dac_lsb + 1e-9))
-    hi = min(hi, 2 ** d["drive"]["dac_bits"] - 1)
+    lo, hi = board.dac_limits
     for i in range(4):
         # reference and error in the estimate's scale (fits: |x_ref| << |x| bound), so the
         # error is a plain subtraction
@@ -394,7 +415,17 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
         cmd_bound = uf_bound_V + np.abs(ctl.L[a]) @ eb
         p.add(f"cmd{a}", cmd_bound, "V", "DAC command", scale=dac_lsb)
         p.lin(f"cmd{a}", [(1.0, f"uf{a}")] + [(ctl.L[a, i], f"e{i}") for i in range(4)],
-              clamp=(lo, hi))
+              clamp=(lo, hi), real_clamp=(board.v_min_V, board.v_max_V))
     p.dac_limits = (lo, hi)
-    p.u0_counts = int(math.floor(u0 / dac_lsb + 0.5))
+    p.u0_counts = board.u0_counts
+    p.dac_lsb_V, p.dac_max = dac_lsb, board.dac_max
+    p.inputs = (*(f"{n}{a}" for a in range(2) for n in ("vm_raw", "v_raw")),
+                *(f"xr{i}" for i in range(4)), "uf0", "uf1", "resync")
+    p.carried = (*((f"{st}{a}", f"{src}{a}") for a in range(2)
+                   for st, src in (("vm_p", "vm"), ("v_p", "v"), ("vlp_p", "vlp"), ("cb_p", "cb"))),
+                 *((f"x{i}", f"xn{i}") for i in range(6)), ("rec_p0", "rec0"))
+    p.first_tick = {f"{src}{a}": tuple(f"{st}{a}" for st in sts) for a in range(2)
+                    for src, sts in (("vm", ("vm_p",)), ("v", ("v_p", "vlp_p")), ("cb", ("cb_p",)))}
+    p.feedback = tuple(f"e{i}" for i in range(4))
+    p.outputs = ("cmd0", "cmd1")
     return p

@@ -11,27 +11,26 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import shutil
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import jinja2
 import numpy as np
 
-from hamrgen import __version__
+from hamrgen._version import __version__
+from hamrgen.atomic import replace_folder
 from hamrgen.codegen.plan import Program, build_programs
+from hamrgen.design.artifact import to_document
 from hamrgen.design.pipeline import Design
 from hamrgen.design.references import TABLE_POINTS
-from hamrgen.errors import UserError
+from hamrgen.errors import CodegenError
 
 TEMPLATES = ("hamr_ctrl.h", "hamr_ctrl.c", "hamr_tables.c")
 TABLE_BITS = int(math.log2(TABLE_POINTS))
-CARRIED_C = {"x": "t->x[{}]", "rec_p": "t->rec_p[{}]", "resync": "resync{}", "vm_p": "t->vm_p[{}]", "v_p": "t->v_p[{}]", "vlp_p": "t->vlp_p[{}]",
-             "cb_p": "t->cb_p[{}]", "vm_raw": "(int32_t)vm_raw[{}]", "v_raw": "(int32_t)v_raw[{}]",
-             "xr": "xr[{}]", "uf": "uf[{}]"}
-FIRST_TICK_C = {"vm": ("t->vm_p[{}]",), "v": ("t->v_p[{}]", "t->vlp_p[{}]"), "cb": ("t->cb_p[{}]",)}
+#: How the routine's arguments hold the IR's inputs (carried state lives in ``t->``).
+INPUT_C = {"resync": "resync{}", "vm_raw": "(int32_t)vm_raw[{}]", "v_raw": "(int32_t)v_raw[{}]",
+           "xr": "xr[{}]", "uf": "uf[{}]"}
 
 
 def _source_dir(name: str) -> Path:
@@ -42,7 +41,7 @@ def _source_dir(name: str) -> Path:
     installed = Path(__file__).resolve().parents[1] / name  # hamrgen/templates, hamrgen/firmware
     if installed.is_dir():
         return installed
-    raise UserError(f"hamrgen's {name}/ folder is missing from this installation; reinstall hamrgen")
+    raise CodegenError(f"hamrgen's {name}/ folder is missing from this installation; reinstall hamrgen")
 
 
 def _split(name: str) -> tuple[str, str]:
@@ -52,11 +51,16 @@ def _split(name: str) -> tuple[str, str]:
     return name[:i], name[i:]
 
 
-def c_name(sig: str) -> str:
-    base, idx = _split(sig)
-    if base in CARRIED_C:
-        return CARRIED_C[base].format(idx)
-    return sig
+def c_names(prog: Program) -> dict[str, str]:
+    """C expression of every input and carried state of the IR (the rest are locals)."""
+    out = {}
+    for name in prog.inputs:
+        base, idx = _split(name)
+        out[name] = INPUT_C[base].format(idx)
+    for state, _ in prog.carried:
+        base, idx = _split(state)
+        out[state] = f"t->{base}[{idx}]"
+    return out
 
 
 @dataclass
@@ -82,7 +86,6 @@ def sources_hash() -> str:
 
 
 def design_hash(des: Design) -> str:
-    from hamrgen.design.artifact import to_document
     text = json.dumps(to_document(des), sort_keys=True, allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -113,11 +116,11 @@ def build_core(des: Design, gaits: tuple[str, ...] | None = None) -> Core:
     if gaits:
         missing = [g for g in gaits if not any(k.startswith(g + "-") for k in keys)]
         if missing:
-            raise UserError(f"the design has no references for gait(s) {', '.join(missing)} "
+            raise CodegenError(f"the design has no references for gait(s) {', '.join(missing)} "
                             f"(it has {', '.join(keys) or 'none'}); run `hamrgen design` with them")
         keys = [k for k in keys if k.split("-")[0] in gaits]
     if not keys:
-        raise UserError("the design holds no references: run `hamrgen design` (not only identify)")
+        raise CodegenError("the design holds no references: run `hamrgen design` (not only identify)")
     ref_bound = np.max([np.abs(des.references[k].x_ref).max(axis=(0, 1)) for k in keys], axis=0)
     uf_bound = max(np.abs(f.cmd_V).max() for k in keys for f in des.feedforward[k])
     progs = build_programs(des, ref_bound, uf_bound)
@@ -144,15 +147,19 @@ def build_core(des: Design, gaits: tuple[str, ...] | None = None) -> Core:
 def _shared_context(progs: list[Program]) -> dict:
     """One routine for all transmissions: code from the common statement structure, the
     per-leg coefficients and constants in a table (``hamr_coef[leg]``)."""
+    names = c_names(progs[0])
+
+    def c_name(sig: str) -> str:
+        return names.get(sig, sig)
+
     stmts, locals_ = [], []
     n_k = n_c = 0
     coef_k: list[list[int]] = [[] for _ in progs]
     coef_c: list[list[int]] = [[] for _ in progs]
     for sts in zip(*(p.stmts for p in progs)):
         st0 = sts[0]
-        base, idx = _split(st0.target)
         dst = c_name(st0.target)
-        if base not in CARRIED_C and st0.target not in locals_:
+        if st0.target not in names and st0.target not in locals_:
             locals_.append(st0.target)
         sigs = [p.signals[st0.target] for p in progs]
         note = (f"{st0.target} [{sigs[0].unit}]: F = {st0.shift}, bound {max(s.bound for s in sigs):.6g}, "
@@ -174,7 +181,7 @@ def _shared_context(progs: list[Program]) -> dict:
                  "resid": f"r_{rbase}[{ridx}]" if st0.carry else "",
                  "guard": (f"{c_name(st0.guard[0])} {'!=' if st0.guard[1] else '=='} 0"
                            if st0.guard else ""),
-                 "first_tick": [f.format(idx) for f in FIRST_TICK_C.get(base, ())]}
+                 "first_tick": [c_name(f) for f in progs[0].first_tick.get(st0.target, ())]}
         if st0.kind == "flag":
             entry["veto"] = c_name(st0.operands[0]) if st0.operands else ""
             entry["gate_terms"] = []
@@ -218,7 +225,10 @@ def _shared_context(progs: list[Program]) -> dict:
                 entry["const_slot"] = None
         stmts.append(entry)
     guarded = sorted({st.target for st in progs[0].stmts if st.guard})
+    carried = [(c_name(state), c_name(src)) for state, src in progs[0].carried]
+    outputs = [c_name(o) for o in progs[0].outputs]
     return {"stmts": stmts, "locals": locals_, "guarded": guarded, "coef_k": coef_k, "coef_c": coef_c,
+            "carried": carried, "outputs": outputs,
             "n_k": max(n_k, 1), "n_c": max(n_c, 1), "legs": [p.leg for p in progs]}
 
 
@@ -254,13 +264,11 @@ def write(core: Core, des: Design, out: Path) -> list[Path]:
     files = render(core, des)
     out = Path(out)
     if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out}: exists and is not a folder")
+        raise CodegenError(f"{out}: exists and is not a folder")
     if out.is_dir() and any(out.iterdir()) and not (out / "core.json").exists():
-        raise UserError(f"--out {out}: is a non-empty folder that hamrgen did not generate; "
+        raise CodegenError(f"{out}: is a non-empty folder that hamrgen did not generate; "
                         "choose a new or empty folder (a generated one is replaced as a whole)")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}."))
-    try:
+    with replace_folder(out) as tmp:
         for name, text in files.items():
             (tmp / name).write_text(text)
         fw = _source_dir("firmware")
@@ -273,17 +281,4 @@ def write(core: Core, des: Design, out: Path) -> list[Path]:
             {"design_sha256": core.design_hash, "generator": f"hamrgen {__version__}",
              "sources_sha256": sources_hash(),
              "refs": [r["key"] for r in core.refs]}, indent=1, sort_keys=True) + "\n")
-        os.chmod(tmp, 0o755)
-        if out.exists():
-            old = out.parent / f".{out.name}.old"
-            if old.exists():
-                shutil.rmtree(old)
-            os.replace(out, old)
-            os.replace(tmp, out)
-            shutil.rmtree(old)
-        else:
-            os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return [out / n for n in sorted(files)]

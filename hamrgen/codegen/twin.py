@@ -12,13 +12,6 @@ import numpy as np
 from hamrgen.codegen.fixedpoint import round_shift, to_int32
 from hamrgen.codegen.plan import Program
 
-#: Signals carried from one tick to the next, and what each is refreshed from.
-CARRIED = {"vm_p": "vm", "v_p": "v", "vlp_p": "vlp", "cb_p": "cb"}
-#: On the first tick after reset, right after computing a signal, these carried signals
-#: are set to it (the loop starts as if it had been at rest at the first sample).
-FIRST_TICK = {"vm": ("vm_p",), "v": ("v_p", "vlp_p"), "cb": ("cb_p",)}
-
-
 class TransmissionTwin:
     """Integer state and tick of one transmission for a batch of ``n`` instances."""
 
@@ -29,10 +22,8 @@ class TransmissionTwin:
 
     def reset(self) -> None:
         self.sig: dict[str, np.ndarray] = {}
-        z = np.zeros(self.n, np.int32)
-        for i in range(6):
-            self.sig[f"x{i}"] = z.copy()
-        self.sig["rec_p0"] = z.copy()
+        for state, _ in self.prog.carried:
+            self.sig[state] = np.zeros(self.n, np.int32)
         self.resid: dict[str, np.ndarray] = {st.key: np.zeros(self.n, np.int64)
                                              for st in self.prog.stmts if st.carry}
         self.first = True
@@ -58,18 +49,14 @@ class TransmissionTwin:
                 run = (s[st.guard[0]] != 0) == st.guard[1]
                 old = s.get(st.target, np.zeros(self.n, np.int32))
                 s[st.target] = np.where(run, self._eval(st, run), old)
-            if self.first and st.target[:-1] in FIRST_TICK:
+            if self.first:
                 # first tick: the previous samples are taken equal to the current ones
-                for prev in FIRST_TICK[st.target[:-1]]:
-                    s[prev + st.target[-1]] = s[st.target].copy()
-        for a in range(2):
-            for carried, src in CARRIED.items():
-                s[f"{carried}{a}"] = s[f"{src}{a}"]
-        for i in range(6):
-            s[f"x{i}"] = s[f"xn{i}"]
-        s["rec_p0"] = s["rec0"]
+                for prev in self.prog.first_tick.get(st.target, ()):
+                    s[prev] = s[st.target].copy()
+        for state, src in self.prog.carried:
+            s[state] = s[src]
         self.first = False
-        return np.stack([s["cmd0"], s["cmd1"]], axis=1)
+        return np.stack([s[o] for o in self.prog.outputs], axis=1)
 
     def _eval(self, st, run: np.ndarray | None = None) -> np.ndarray:
         s = self.sig

@@ -16,23 +16,24 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
-import control
 import numpy as np
 
-from hamrgen import __version__
-from hamrgen.design.calibration import ChannelCalibration
+from hamrgen._version import __version__
+from hamrgen.atomic import write_text
 from hamrgen.design.controller import Controller
 from hamrgen.design.estimator import Estimator
-from hamrgen.design.feedforward import Feedforward, FeedforwardModel
-from hamrgen.design.pipeline import Design, DesignOptions
+from hamrgen.design.feedforward import Feedforward
+from hamrgen.design.pipeline import Design, DesignOptions, ReferenceSet
 from hamrgen.design.references import GaitSpec, Reference
 from hamrgen.errors import UserError
+from hamrgen.ident.calibration import ChannelCalibration
+from hamrgen.ident.ffmodel import FeedforwardModel
+from hamrgen.ident.identification import Identification, IdentOptions
 from hamrgen.ident.model import TransmissionModel
+from hamrgen.robot.board import Board
 from hamrgen.robot.load import parse
 
 FORMAT = "hamrgen.design/1"
@@ -60,18 +61,21 @@ def _plain(obj: Any) -> Any:
     return obj
 
 
+def _options(des: Design) -> dict[str, Any]:
+    """The three option sets as one flat record (their field names do not overlap)."""
+    return {**_plain(des.identification.options), **_plain(des.options),
+            **_plain(des.reference_set)}
+
+
 def to_document(des: Design, report: dict | None = None) -> dict[str, Any]:
-    d = des.robot.data
+    b = des.board
     return {
         "format": FORMAT,
         "generator": f"hamrgen {__version__}",
         "robot": {"name": des.robot.name, "toml": des.robot.text,
                   "toml_sha256": robot_hash(des.robot.text), "loop_hz": des.robot.loop_hz,
-                  "electronics": {"bias_V": d["drive"]["bias_V"], "v_min_V": d["drive"]["v_min_V"],
-                                  "v_max_V": d["drive"]["v_max_V"], "dac_bits": d["drive"]["dac_bits"],
-                                  "dac_full_scale_V": d["drive"]["dac_full_scale_V"],
-                                  "adc_bits": d["adc"]["bits"], "adc_full_scale_V": d["adc"]["full_scale_V"]}},
-        "options": _plain(des.options),
+                  "electronics": _electronics(des.robot.data, b)},
+        "options": _options(des),
         "calibration": _plain(des.calibration),
         "models": _plain(des.models),
         "estimators": _plain(des.estimators),
@@ -87,22 +91,30 @@ def to_document(des: Design, report: dict | None = None) -> dict[str, Any]:
     }
 
 
+def _electronics(d: dict, b: Board) -> dict[str, Any]:
+    return {"bias_V": b.bias_V, "v_min_V": b.v_min_V, "v_max_V": b.v_max_V,
+            "dac_bits": b.dac_bits, "dac_full_scale_V": d["drive"]["dac_full_scale_V"],
+            "adc_bits": b.adc_bits, "adc_full_scale_V": d["adc"]["full_scale_V"]}
+
+
+def _split_options(opts: dict) -> tuple[IdentOptions, DesignOptions, ReferenceSet]:
+    vals = {k: tuple(v) if isinstance(v, list) else v for k, v in opts.items()}
+    sets = []
+    for cls in (IdentOptions, DesignOptions, ReferenceSet):
+        names = {f.name for f in dataclasses.fields(cls)}
+        sets.append(cls(**{k: v for k, v in vals.items() if k in names}))
+    known = {f.name for cls in (IdentOptions, DesignOptions, ReferenceSet) for f in dataclasses.fields(cls)}
+    unknown = sorted(set(vals) - known)
+    if unknown:
+        raise KeyError(f"unknown options {', '.join(unknown)}")
+    return sets[0], sets[1], sets[2]
+
+
 def save(des: Design, path: str | Path, report: dict | None = None) -> None:
     """Write the design atomically (temporary file in the same folder, then rename)."""
     path = Path(path)
     text = json.dumps(to_document(des, report), sort_keys=True, allow_nan=False) + "\n"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_text(path, text)
 
 
 def _arr(x: Any) -> np.ndarray:
@@ -135,14 +147,13 @@ def load(path: str | Path) -> tuple[Design, dict]:
         if robot_hash(robot.text) != doc["robot"]["toml_sha256"]:
             raise DesignFileError(f"{path}: the embedded robot description does not match its "
                                   "hash: the file was edited or corrupted")
-        opts = doc["options"]
-        options = DesignOptions(**{k: tuple(v) if isinstance(v, list) else v for k, v in opts.items()})
-        cal = [_build(ChannelCalibration, c) for c in doc["calibration"]]
-        models = [_build(TransmissionModel, m, ("A", "B", "W")) for m in doc["models"]]
-        ests = [_build(Estimator, e, ("A", "B", "H", "D", "K", "W", "N", "P")) for e in doc["estimators"]]
-        ctls = [_build(Controller, c, ("L", "S", "Q", "R")) for c in doc["controllers"]]
-        ffms = [_build(FeedforwardModel, f, ("A", "B", "Gamma", "lag_a", "lag_b")) for f in doc["ff_models"]]
-        des = Design(robot, options, cal, models, ests, ctls, ffms)
+        ident_opts, options, refset = _split_options(doc["options"])
+        cal = tuple(_build(ChannelCalibration, c) for c in doc["calibration"])
+        models = tuple(_build(TransmissionModel, m, ("A", "B", "W")) for m in doc["models"])
+        ests = tuple(_build(Estimator, e, ("A", "B", "H", "D", "K", "W", "N", "P")) for e in doc["estimators"])
+        ctls = tuple(_build(Controller, c, ("L", "S", "Q", "R")) for c in doc["controllers"])
+        ffms = tuple(_build(FeedforwardModel, f, ("A", "B", "Gamma", "lag_a", "lag_b")) for f in doc["ff_models"])
+        des = Design(Identification(robot, ident_opts, cal, models, ffms), options, refset, ests, ctls)
         for key, r in doc["references"].items():
             des.references[key] = Reference(GaitSpec(**r["spec"]), _arr(r["x_ref"]),
                                             _arr(r["leg_xz_m"]), tuple(r["phase_offsets"]))
@@ -154,24 +165,3 @@ def load(path: str | Path) -> tuple[Design, dict]:
         raise DesignFileError(f"{path}: design file is incomplete or corrupted ({type(exc).__name__}: "
                               f"{exc}); re-create it with `hamrgen design`") from None
     return des, doc.get("report", {})
-
-
-def process_model(des: Design, leg: str) -> control.StateSpace:
-    """Identified process model of one leg as a discrete python-control StateSpace.
-
-    States [q_s, qdot_s, q_l, qdot_l] (m, m/s), inputs actuator voltages minus u_0 (V),
-    outputs the states (C = I), sample time the loop period.
-    """
-    m = des.models[des.robot.legs.index(leg)]
-    return control.ss(m.A, m.B, np.eye(4), np.zeros((4, 2)), m.h_s)
-
-
-def estimator_model(des: Design, leg: str) -> control.StateSpace:
-    """Augmented estimator plant (A, [B, 0], H, [0, D]) of one leg as a StateSpace.
-
-    Inputs: (V_{k-1} + V_k)/2 - u_0 (2), then the measurement inputs u (10); outputs V^m (2).
-    """
-    e = des.estimators[des.robot.legs.index(leg)]
-    B = np.hstack([e.B, np.zeros((6, e.D.shape[1]))])
-    D = np.hstack([np.zeros((2, 2)), e.D])
-    return control.ss(e.A, B, e.H, D, des.robot.period_s)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from hamrgen.design.estimator import DesignError
+from hamrgen.errors import DesignError
 from hamrgen.ident.model import TransmissionModel
 
 

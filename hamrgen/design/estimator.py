@@ -1,7 +1,7 @@
 """The augmented Kalman estimator of one transmission (paper Eqs. 6-15, re-derived).
 
 Measurement model of one actuator: the sensor law integrated over one tick (see
-``hamrgen.design.calibration``), solved for the measured amplifier-side voltage,
+``hamrgen.ident.calibration``), solved for the measured amplifier-side voltage,
 
     V^m_k = (q_k - q_{k-1}) / g1 + d . [V_k, V_{k-1}, V^m_{k-1}, dV1_k, dcb_k]
     d = [-g3, g1 + g2 + g3, -g2, -g5, -g6] / g1
@@ -39,13 +39,9 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from hamrgen.design.calibration import ChannelCalibration
-from hamrgen.errors import UserError
+from hamrgen.ident.calibration import ChannelCalibration
+from hamrgen.errors import DesignError
 from hamrgen.ident.model import TransmissionModel
-
-
-class DesignError(UserError):
-    """A design step failed for a stated reason (names the transmission)."""
 
 
 N_MEAS_INPUTS = 5  # per actuator: V_k, V_{k-1}, V^m_{k-1}, dV1_k, dcb_k

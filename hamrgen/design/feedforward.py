@@ -26,53 +26,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from hamrgen.errors import UserError
-from hamrgen.ident.model import TransmissionModel
-
-Q_SCALE_M = 1e-4
-
-
-def _features(q: np.ndarray | ca.SX) -> list:
-    """Quadratic and cubic monomials of the scaled deflections (q / 100 um)."""
-    s, l = q[0] / Q_SCALE_M, q[1] / Q_SCALE_M
-    return [s * s, s * l, l * l, s ** 3, s * s * l, s * l * l, l ** 3]
-
-
-@dataclass(frozen=True)
-class FeedforwardModel:
-    """Identified nonlinear in-air model of one transmission (module docstring)."""
-
-    leg: str
-    A: np.ndarray
-    B: np.ndarray
-    Gamma: np.ndarray    # (4, 7)
-    lag_a: np.ndarray    # (2,)
-    lag_b: np.ndarray    # (2,)
-    u0_V: float
-
-    def step(self, x: np.ndarray, v: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        phi = np.array(_features(x[[0, 2]]))
-        v1 = self.u0_V + self.lag_a * (v - self.u0_V) + self.lag_b * (c - self.u0_V)
-        x1 = self.A @ x + self.B @ (0.5 * (v + v1) - self.u0_V) + self.Gamma @ phi
-        return x1, v1
-
-
-def identify_feedforward_model(model: TransmissionModel, x: np.ndarray, v_V: np.ndarray,
-                               cmd_V: np.ndarray) -> FeedforwardModel:
-    """Fit Gamma and the voltage lag from a record: states x (T, 4), sampled actuator
-    voltages v (T, 2), DAC command voltages cmd (T, 2)."""
-    u0 = model.u0_V
-    r = x[1:] - x[:-1] @ model.A.T - (0.5 * (v_V[:-1] + v_V[1:]) - u0) @ model.B.T
-    phi = np.array(_features(x[:-1, [0, 2]].T)).T
-    gamma = np.linalg.lstsq(phi, r, rcond=None)[0].T
-    a, b = np.empty(2), np.empty(2)
-    for i in range(2):
-        X = np.c_[v_V[:-1, i] - u0, cmd_V[:-1, i] - u0]
-        a[i], b[i] = np.linalg.lstsq(X, v_V[1:, i] - u0, rcond=None)[0]
-    if np.any(np.abs(a) >= 1):
-        raise UserError(f"feed-forward model of transmission {model.leg}: the voltage lag fit "
-                        f"is unstable (a = {a}); the record may be saturated")
-    return FeedforwardModel(model.leg, model.A, model.B, gamma, a, b, u0)
+from hamrgen.errors import DesignError
+from hamrgen.ident.ffmodel import FeedforwardModel, features
 
 
 @dataclass(frozen=True)
@@ -108,7 +63,7 @@ def periodic_feedforward(ffm: FeedforwardModel, x_ref: np.ndarray, v_min_V: floa
     for k in range(n):
         k1 = (k + 1) % n
         xk = X[:, k]
-        phi = ca.vertcat(*_features(xk[[0, 2]]))
+        phi = ca.vertcat(*features(xk[[0, 2]]))
         opti.subject_to(X[:, k1] == A @ xk + B @ (0.5 * (V[:, k] + V[:, k1]) - u0) + G @ phi)
         opti.subject_to(V[:, k1] == u0 + a * (V[:, k] - u0) + b * (C[:, k] - u0))
         eq = xk[[0, 2]] - x_ref[k, [0, 2]]
@@ -126,7 +81,7 @@ def periodic_feedforward(ffm: FeedforwardModel, x_ref: np.ndarray, v_min_V: floa
     try:
         sol = opti.solve()
     except RuntimeError as exc:
-        raise UserError(f"feed-forward of transmission {ffm.leg}: the trajectory optimisation "
+        raise DesignError(f"feed-forward of transmission {ffm.leg}: the trajectory optimisation "
                         f"failed ({str(exc).splitlines()[-1]}); the reference may be infeasible "
                         "within the drive limits") from None
     solve_s = time.perf_counter() - t0

@@ -31,9 +31,9 @@ import casadi as ca
 import numpy as np
 from scipy.interpolate import make_lsq_spline
 
-from hamrgen.errors import UserError
-from hamrgen.model.from_robot import transmission_params
-from hamrgen.model.transmission import expressions
+from hamrgen.errors import DesignError
+from hamrgen.plant.from_robot import transmission_params
+from hamrgen.plant.transmission import expressions
 from hamrgen.robot.load import Robot
 
 GAITS = ("trot", "pronk", "sine")
@@ -58,15 +58,15 @@ class GaitSpec:
 
     def validated(self) -> "GaitSpec":
         if self.gait not in GAITS:
-            raise UserError(f"gait {self.gait!r}: choose one of {', '.join(GAITS)}")
+            raise DesignError(f"gait {self.gait!r}: choose one of {', '.join(GAITS)}")
         if not 0 < self.freq_Hz <= 200:
-            raise UserError(f"stride frequency {self.freq_Hz:g} Hz: must be in (0, 200]")
+            raise DesignError(f"stride frequency {self.freq_Hz:g} Hz: must be in (0, 200]")
         if not 10 <= self.s1 <= 90:
-            raise UserError(f"--s1 {self.s1:g}: leg retraction period must be in [10, 90] % T")
+            raise DesignError(f"s1 = {self.s1:g}: leg retraction period must be in [10, 90] % T")
         if not -100 <= self.s2 <= 100:
-            raise UserError(f"--s2 {self.s2:g}: maximum leg adduction must be in [-100, 100] % A_L")
+            raise DesignError(f"s2 = {self.s2:g}: maximum leg adduction must be in [-100, 100] % A_L")
         if not 15 <= self.s3 <= 85:
-            raise UserError(f"--s3 {self.s3:g}: leg adduction period must be in [15, 85] % T")
+            raise DesignError(f"s3 = {self.s3:g}: leg adduction period must be in [15, 85] % T")
         return self
 
     @property
@@ -137,7 +137,7 @@ class Kinematics:
             q -= step
             if np.max(np.abs(step)) < 1e-13:
                 return q
-        raise UserError(f"leg-tip target (l^x, l^z) = ({target[0] * 1e3:.3f}, "
+        raise DesignError(f"leg-tip target (l^x, l^z) = ({target[0] * 1e3:.3f}, "
                         f"{target[1] * 1e3:.3f}) mm is outside the transmission's reach; "
                         "lower the amplitudes")
 
@@ -191,7 +191,7 @@ def build_reference(robot: Robot, spec: GaitSpec, stop_margin: float = 0.95) -> 
             q[j] = qk
         stop = min(robot.data["legs"][leg][a]["hard_stop_m"] for a in ("swing", "lift"))
         if np.abs(q).max() > stop_margin * stop:
-            raise UserError(f"reference {spec.key} for leg {leg} reaches "
+            raise DesignError(f"reference {spec.key} for leg {leg} reaches "
                             f"{np.abs(q).max() * 1e6:.0f} um, outside the actuator range "
                             f"(+-{stop_margin * stop * 1e6:.0f} um, {stop_margin:.0%} of the hard "
                             "stop); lower the amplitude or S2")

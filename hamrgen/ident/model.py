@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hamrgen.errors import UserError
+from hamrgen.errors import IdentificationError
 from hamrgen.ident.n4sid import N4sidError, n4sid, to_state_coordinates
 
 ORDER = 4
@@ -85,21 +85,21 @@ def identify(leg: str, u_V: np.ndarray, x: np.ndarray, u0_V: float, h_s: float,
     :func:`process_input`) and states ``x`` (T, 4)."""
     where = f"identification of transmission {leg}"
     if u_V.shape[0] < MIN_TICKS:
-        raise UserError(f"{where}: {u_V.shape[0]} ticks is too short; record at least "
+        raise IdentificationError(f"{where}: {u_V.shape[0]} ticks is too short; record at least "
                         f"{MIN_TICKS} ticks ({MIN_TICKS * h_s:.2f} s)")
     if not (np.all(np.isfinite(u_V)) and np.all(np.isfinite(x))):
-        raise UserError(f"{where}: the data hold non-finite values")
+        raise IdentificationError(f"{where}: the data hold non-finite values")
     du = u_V - u0_V
     su, sx = du.std(0), x.std(0)
     if np.any(su < 1e-3) or np.any(sx == 0):
-        raise UserError(f"{where}: an input or state does not move (input std {su} V); "
+        raise IdentificationError(f"{where}: an input or state does not move (input std {su} V); "
                         "excite both actuators")
     # Persistent excitation for a 4-state, 2-input model: each input needs several
     # frequencies, and the two inputs must not move together.
     lines = [excited_lines(du[:, j], h_s) for j in range(2)]
     corr = float(abs(np.corrcoef(du.T)[0, 1]))
     if min(lines) < MIN_LINES or corr > MAX_INPUT_CORRELATION:
-        raise UserError(f"{where}: the inputs do not excite {ORDER} states ({lines[0]} and "
+        raise IdentificationError(f"{where}: the inputs do not excite {ORDER} states ({lines[0]} and "
                         f"{lines[1]} spectral lines, need {MIN_LINES} each; input correlation "
                         f"{corr:.2f}, at most {MAX_INPUT_CORRELATION}); excite each actuator "
                         "with its own multisine over 5-200 Hz, as `hamrgen identify` does")
@@ -107,9 +107,9 @@ def identify(leg: str, u_V: np.ndarray, x: np.ndarray, u0_V: float, h_s: float,
         res = n4sid(du / su, x / sx, ORDER, block_rows)
         A, B, W = to_state_coordinates(res)
     except N4sidError as exc:
-        raise UserError(f"{where}: {exc}") from None
+        raise IdentificationError(f"{where}: {exc}") from None
     if np.max(np.abs(np.linalg.eigvals(A))) >= 1:
-        raise UserError(f"{where}: the identified model is unstable; the record may be too "
+        raise IdentificationError(f"{where}: the identified model is unstable; the record may be too "
                         "short or saturated")
     Sx = np.diag(sx)
     Sxi = np.diag(1 / sx)

@@ -19,13 +19,13 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from hamrgen.model.compiled import compiled_plant
-from hamrgen.model.from_robot import transmission_params
-from hamrgen.model.linearize import equilibrium
-from hamrgen.model.params import PARAM_INDEX, STATE_INDEX
-from hamrgen.model.transmission import OUTPUT_LAYOUT
+from hamrgen.plant.compiled import compiled_plant
+from hamrgen.plant.from_robot import transmission_params
+from hamrgen.plant.linearize import equilibrium
+from hamrgen.plant.params import PARAM_INDEX, STATE_INDEX
+from hamrgen.plant.transmission import OUTPUT_LAYOUT
 from hamrgen.robot.load import Robot
-from sil.electronics import Electronics
+from hamrgen.plant.electronics import Electronics
 
 N_LEGS = 4
 N_CHANNELS = 8
@@ -211,7 +211,7 @@ class RobotPlant:
         return self.last_sample
 
     def native_interface(self) -> "NativeInterface":
-        """What a native closed loop (``sil/lockstep.py``) needs to step this plant in C
+        """What a native closed loop (``hamrgen/sil/lockstep.py``) needs to step this plant in C
         with exactly the conversions of :meth:`step`: the batched tick, state and parameter
         arrays (shared, updated in place), state columns, electronics, noise generator."""
         tp = self._tp

@@ -1,105 +1,27 @@
-"""Design reports: identification quality, the paper's validation experiments, figures."""
+"""Design reports: the paper's validation experiments on the float loop, tables, figures."""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Callable
 
-import numpy as np
 
-from hamrgen.design.calibration import readings_V
-from hamrgen.design.experiments import (MEASURE_CYCLES, SETTLE_CYCLES, SINE_AMPLITUDE_M,
-                                        channel_pair, controller_validation, cycle_metric,
-                                        estimator_validation, run_experiment)
-from hamrgen.design.pipeline import Design, Records, leg_states
-from hamrgen.ident.excitation import record_drive
-from hamrgen.ident.model import TransmissionModel, fit_percent, process_input
-from hamrgen.model.from_robot import robot_params
-from hamrgen.model.linearize import voltage_input_model
-from hamrgen.robot.load import Robot
+import matplotlib
+import matplotlib.pyplot as plt
 
-STATE_NAMES = ("q_s", "qdot_s", "q_l", "qdot_l")
-
-
-def identification_report(des: Design, records: Records | None, simulate: bool = True,
-                          freqs_Hz: tuple[float, ...] | None = None) -> dict:
-    """Per leg: modes, free-run fit on the validation record and on sines at 10-50 Hz.
-
-    With ``simulate``, the sines run on the simulated robot, and beside each fit of the
-    identified model stands the fit of the plant's own linearisation with the same inputs
-    (``linearisation_fit_percent``, :func:`hamrgen.model.linearize.voltage_input_model`):
-    where both are low, the linear model class is the limit, not the identification.
-    """
-    robot = des.robot
-    out: dict = {m.leg: {"modes": [{"freq_Hz": f, "damping": z} for f, z in m.modes()]}
-                 for m in des.models}
-    if records is not None:
-        for leg, fits in record_fits(des, records.validation, des.models).items():
-            out[leg]["validation_fit_percent"] = dict(zip(STATE_NAMES, fits.tolist()))
-    if simulate:
-        models = {"sine_fit_percent": des.models,
-                  "linearisation_fit_percent": linearised_models(des, robot)}
-        for f in freqs_Hz or des.options.freqs_Hz:
-            for name, per_leg in sine_fits(des, robot, f, SINE_AMPLITUDE_M, models).items():
-                for leg, fits in per_leg.items():
-                    out[leg].setdefault(name, {})[f"{f:g}"] = dict(zip(STATE_NAMES, fits.tolist()))
-    return out
-
-
-def linearised_models(des: Design, robot: Robot) -> list[TransmissionModel]:
-    """The simulated ``robot``'s own V-input linearisation per transmission, as models
-    (:func:`hamrgen.model.linearize.voltage_input_model`; reads the plant's parameters)."""
-    p = robot_params(robot)
-    h = robot.period_s
-    return [TransmissionModel(m.leg, *voltage_input_model(p[i], h), W=np.zeros((4, 4)),
-                              u0_V=des.u0_V, h_s=h) for i, m in enumerate(des.models)]
-
-
-def sine_fits(des: Design, robot: Robot, freq_Hz: float, amplitude_m: float,
-              models: dict[str, list[TransmissionModel]], seed: int = 21,
-              noise: bool = True) -> dict[str, dict[str, np.ndarray]]:
-    """Free-run fit (percent, per state) of each model set on one sine record in air.
-
-    The simulated ``robot`` is driven on both actuators of every leg (lift leading by
-    90 deg) with the amplitude that gives ``amplitude_m`` in its linearisation at rest;
-    the models run on the record's calibrated actuator voltages from the true initial
-    state; the first SETTLE_CYCLES are left out. Returns {name: {leg: fits (4,)}}.
-    """
-    from sil.experiments import small_signal_drive_V
-
-    amp = small_signal_drive_V(robot_params(robot), freq_Hz, amplitude_m).reshape(8)
-    n = int(round((SETTLE_CYCLES + 10) / freq_Hz * robot.loop_hz))
-    t = np.arange(n) / robot.loop_hz
-    drive = des.u0_V + amp * np.sin(2 * np.pi * freq_Hz * t[:, None] + np.tile([0.0, np.pi / 2], 4))
-    tr = record_drive(robot, drive, seed=seed, noise=noise)
-    start = int(round(SETTLE_CYCLES / freq_Hz * robot.loop_hz))
-    return {name: record_fits(des, tr, per_leg, start) for name, per_leg in models.items()}
-
-
-def record_fits(des: Design, traj, models: list[TransmissionModel],
-                start: int = 0) -> dict[str, np.ndarray]:
-    """Free-run fit (percent, per state) of one model per leg on a recorded run with truth:
-    each model runs on the run's calibrated actuator voltages from the true initial state,
-    scored from tick ``start`` on. Returns {leg: fits (4,)}."""
-    _, v = readings_V(traj, des.adc_offsets_V)
-    out = {}
-    for i, m in enumerate(models):
-        x = leg_states(traj, i)
-        xh = m.free_run(process_input(v[:, 2 * i:2 * i + 2]), x[0])
-        out[m.leg] = fit_percent(x[start:], xh[start:])
-    return out
-
+from hamrgen.codegen.floatloop import FloatLoop
+from hamrgen.design.pipeline import Design
+from hamrgen.plant.drives import MEASURE_CYCLES, SETTLE_CYCLES
+from hamrgen.sil.experiments import (channel_pair, controller_validation, cycle_metric,
+                                     estimator_validation, run_experiment)
 
 def feedforward_report(des: Design) -> dict:
     """Solve times and the open-loop tracking error of the feed-forward alone (in air)."""
-    from hamrgen.floatloop import FloatLoop
-
     out: dict = {}
+    loop = FloatLoop.of(des)
     for key, ffs in des.feedforward.items():
         spec = des.references[key].spec
-        loop = FloatLoop(des.loop_matrices())
-        loop.m = loop.m.__class__(**{**loop.m.__dict__, "L": np.zeros_like(loop.m.L)})
-        r = run_experiment(des, spec.freq_Hz, False, spec.gait, loop=loop)
+        r = run_experiment(des, spec.freq_Hz, False, spec.gait, loop=loop, feedback=False)
         e = cycle_metric(r.q, r.q_ref, r.q_ref, r.t_s, spec.freq_Hz)
         out[key] = {"solve_s": [ff.solve_s for ff in ffs],
                     "model_rms_error_um": [ff.model_rms_error_m * 1e6 for ff in ffs],
@@ -155,8 +77,6 @@ def format_tables(ident: dict, val: dict) -> str:
 
 
 def _save(fig, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -165,10 +85,7 @@ def _save(fig, path: Path) -> Path:
 
 def figures(des: Design, val: dict, outdir: str | Path) -> list[Path]:
     """E_est and E_cont vs stride frequency (paper Figs. 6, 7 analogues) and example traces."""
-    import matplotlib
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -195,7 +112,8 @@ def figures(des: Design, val: dict, outdir: str | Path) -> list[Path]:
         a.legend(fontsize=7)
     paths.append(_save(fig, outdir / "E_cont_vs_frequency.png"))
     fig, ax = plt.subplots(2, 2, figsize=(11, 6.5))
-    f = 20.0 if 20.0 in des.options.freqs_Hz else des.options.freqs_Hz[0]
+    freqs = des.reference_set.freqs_Hz
+    f = 20.0 if 20.0 in freqs else freqs[0]
     for col, contact in enumerate((False, True)):
         r = run_experiment(des, f, contact, None)
         sel = r.t_s >= SETTLE_CYCLES / f

@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from hamrgen.errors import UserError
-from hamrgen.model.transmission import outputs_function, tick_function
+from hamrgen.plant.transmission import outputs_function, tick_function
 
 CFLAGS: tuple[str, ...] = ("-O2", "-ffp-contract=off", "-fPIC", "-shared", "-std=c99")
 
@@ -38,7 +38,7 @@ def _batch_loop(fn: ca.Function) -> str:
     sets = "".join(f"    arg[{i}] = a{i} + {s} * i;\n" for i, s in enumerate(ins))
     sets += "".join(f"    res[{j}] = r{j} + {s} * i;\n" for j, s in enumerate(outs))
     return f"""
-/* Added by hamrgen.model.compiled: evaluate {name} on n rows (row-major arrays),
+/* Added by hamrgen.plant.compiled: evaluate {name} on n rows (row-major arrays),
    each row an independent transmission. Returns 0 on success. Not reentrant. */
 static casadi_real {name}_bw[{max(fn.sz_w(), 1)}];
 static casadi_int {name}_biw[{fn.sz_iw() + 1}];
@@ -108,7 +108,7 @@ class CompiledPlant:
         dbl = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
         self._tick = self._lib.hamr_plant_tick_batch
         #: address of ``int tick_batch(int n, const double *x, const double *u,
-        #: const double *p, double *out)`` for native loops (sil/lockstep.c)
+        #: const double *p, double *out)`` for native loops (hamrgen/sil/lockstep.c)
         self.tick_address = ctypes.cast(self._tick, ctypes.c_void_p).value
         self._tick.argtypes = [ctypes.c_int, dbl, dbl, dbl, dbl]
         self._tick.restype = ctypes.c_int

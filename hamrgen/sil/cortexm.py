@@ -5,10 +5,10 @@ CasADi-generated floating-point C of the same per-tick computation.
 
 1. the fixed-point core's benchmark images for Cortex-M3 (mps2-an385) and Cortex-M4
    (mps2-an386);
-2. the float loop's tick (sensor features, estimator update with the innovation gate,
-   control law, DAC rounding and clamping, for all 4 transmissions) as one CasADi function
-   with the same matrices, code-generated in single and double precision, for the
-   hard-float Cortex-M4F and the soft-float Cortex-M3;
+2. the same tick IR evaluated in floating point (sensor features, estimator update with
+   the innovation gate, control law, DAC rounding and clamping, for all 4 transmissions)
+   as one CasADi function (:mod:`hamrgen.codegen.casadi_tick`), code-generated in single
+   and double precision, for the hard-float Cortex-M4F and the soft-float Cortex-M3;
 
 runs each under QEMU (``-icount shift=6``, SysTick timing of every tick, method in
 shared/reference/emulated-cortex-m.md: these are instruction counts, not cycles) and sizes
@@ -25,6 +25,9 @@ from pathlib import Path
 
 import casadi as ca
 
+from hamrgen.codegen.casadi_tick import casadi_tick, ref_size, state_size
+from hamrgen.codegen.render import build_core
+
 QFLAGS = ["-nographic", "-semihosting-config", "enable=on,target=native", "-icount", "shift=6,sleep=off"]
 TARGETS = {"cortex-m3": (["-mcpu=cortex-m3", "-mthumb", "-mfloat-abi=soft"], "mps2-an385"),
            "cortex-m4": (["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"], "mps2-an386")}
@@ -37,7 +40,7 @@ CASADI_MAIN = r"""
 #ifndef BENCH_TICKS
 #define BENCH_TICKS 500u
 #endif
-static casadi_real vm[BENCH_TICKS][8], v[BENCH_TICKS][8], st[60], st2[60], ref[24], dac[8];
+static casadi_real vm[BENCH_TICKS][8], v[BENCH_TICKS][8], st[N_STATE], st2[N_STATE], ref[N_REF], dac[8];
 static casadi_real w[tick_SZ_W > 0 ? tick_SZ_W : 1];
 static casadi_int iw[tick_SZ_IW > 0 ? tick_SZ_IW : 1];
 int main(void) {
@@ -53,7 +56,7 @@ int main(void) {
         arg[0] = vm[k]; arg[1] = v[k]; arg[2] = st; arg[3] = ref; res[0] = dac; res[1] = st2;
         t0 = systick_now();
         tick(arg, res, iw, w, 0);
-        for (c = 0; c < 60u; ++c) st[c] = st2[c];  /* the state copy is part of the tick */
+        for (c = 0; c < N_STATE; ++c) st[c] = st2[c];  /* the state copy is part of the tick */
         t1 = systick_now();
         counts += ((t0 - t1) & 0x00FFFFFFu) - base;
     }
@@ -62,39 +65,6 @@ int main(void) {
     return 0;
 }
 """
-
-
-def casadi_tick(des) -> ca.Function:
-    """The float loop's tick for all transmissions as one CasADi function (same matrices)."""
-    m = des.loop_matrices()
-    vm_c, v_c = ca.SX.sym("vm", 8), ca.SX.sym("v", 8)
-    st = ca.SX.sym("state", 60)   # per leg: x 6, vm_p 2, v_p 2, vlp_p 2, cb_p 2, recovery 1
-    ref = ca.SX.sym("ref", 24)    # per leg: x_ref 4, u_f 2
-    u0 = m.u0_V
-    dac, new = [], []
-    for leg in range(4):
-        s = st[15 * leg:15 * (leg + 1)]
-        x, vm_p, v_p, vlp_p, cb_p, rec_p = s[0:6], s[6:8], s[8:10], s[10:12], s[12:14], s[14]
-        vm = vm_c[2 * leg:2 * leg + 2] * m.adc_lsb_V - m.offset_vm_V[2 * leg:2 * leg + 2]
-        v = v_c[2 * leg:2 * leg + 2] * m.adc_lsb_V - m.offset_v_V[2 * leg:2 * leg + 2]
-        a = m.diel_a[2 * leg:2 * leg + 2]
-        vlp = a * vlp_p + (1 - a) * v
-        cb = u0 * ((v - u0) / u0) ** 3
-        u = ca.vertcat(v, v_p, vm_p, vlp - vlp_p, cb - cb_p)
-        xp = ca.mtimes(ca.DM(m.A[leg]), x) + ca.mtimes(ca.DM(m.B[leg]), 0.5 * (v + v_p) - u0)
-        inn = vm - ca.mtimes(ca.DM(m.H[leg]), xp) - ca.mtimes(ca.DM(m.D[leg]), u)
-        ok = ca.logic_and(ca.fabs(inn[0]) <= m.gate_V, ca.fabs(inn[1]) <= m.gate_V)
-        g = ca.if_else(ok, inn, ca.DM.zeros(2))
-        # short-circuit: only the selected update is evaluated, as in the fixed-point core
-        xn = ca.if_else(rec_p > 0, xp + ca.mtimes(ca.DM(m.K_recovery[leg]), g),
-                        xp + ca.mtimes(ca.DM(m.K[leg]), g), True)
-        rec = ca.if_else(ok, ca.fmax(rec_p - 1, 0), m.recovery_ticks)
-        r = ref[6 * leg:6 * (leg + 1)]
-        cmd = r[4:6] + ca.mtimes(ca.DM(m.L[leg]), r[0:4] - xn[0:4])
-        cmd = ca.fmin(ca.fmax(cmd, m.v_min_V), m.v_max_V)
-        dac.append(ca.floor(cmd / m.dac_lsb_V + 0.5))
-        new.append(ca.vertcat(xn, vm, v, vlp, cb, rec))
-    return ca.Function("tick", [vm_c, v_c, st, ref], [ca.vertcat(*dac), ca.vertcat(*new)])
 
 
 def run(cmd: list[str], **kw) -> str:
@@ -143,14 +113,16 @@ def benchmark(des, fw: Path, ticks: int = 500) -> list[dict]:
             fl, ram = size([core_o])
             rows.append({"name": "hamrgen fixed-point", "target": tgt, "instructions_per_tick": qemu(elf, board),
                          "flash_bytes": fl, "ram_bytes": ram, "tables_bytes": size([tab_o])[0]})
-        fn = casadi_tick(des)
+        progs = build_core(des).programs
+        fn = casadi_tick(progs)
         for prec in ("float", "double"):
             d = work / f"casadi_{prec}"
             d.mkdir()
             cg = ca.CodeGenerator("tick.c", {"casadi_real": prec, "with_header": True, "casadi_int": "int"})
             cg.add(fn)
             cg.generate(str(d) + "/")
-            (d / "main.c").write_text(CASADI_MAIN)
+            (d / "main.c").write_text(f"#define N_STATE {state_size(progs)}u\n"
+                                      f"#define N_REF {ref_size(progs)}u\n" + CASADI_MAIN)
             for tgt, (flags, board) in TARGETS.items():
                 elf = d / f"{tgt}.elf"
                 run(["arm-none-eabi-gcc", "-O2", *flags, bt, f"-I{d}", f"-I{fw}/cortex_m", "-o", str(elf),

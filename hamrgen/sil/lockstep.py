@@ -1,8 +1,8 @@
 """Native software-in-the-loop: a batch of plants and compiled firmware cores in lockstep.
 
 :class:`Lockstep` closes the loop between a plant (anything with ``native_interface()``
-and ``advance_native()``, today :class:`sil.plant.RobotPlant`) and a compiled core
-(:class:`hamrgen.codegen.host.HostCore`) in ``sil/lockstep.c``: one native call runs a
+and ``advance_native()``, today :class:`hamrgen.plant.rig.RobotPlant`) and a compiled core
+(:class:`hamrgen.sil.host.HostCore`) in ``sil/lockstep.c``: one native call runs a
 whole segment of ticks. The loop is the firmware's interface, raw ADC counts in and DAC
 counts out; the conversions are those of ``sil/electronics.py``, so a native segment equals
 stepping the plant from Python tick by tick (tested), only faster.
@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hamrgen.codegen.host import HostCore
-from hamrgen.model.compiled import CFLAGS, cache_dir, compile_shared
+from hamrgen.sil.host import HostCore
+from hamrgen.plant.compiled import CFLAGS, cache_dir, compile_shared
 
 N_CH = 8
 

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hamrgen.errors import UserError
+from hamrgen.errors import IdentificationError
 from hamrgen.trajectory import Trajectory
 
 
@@ -111,7 +111,7 @@ def offsets_and_noise(rest: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndar
     """(offset_vm, offset_v, var_vm, var_v), each (8,), from a record at rest."""
     cmd = rest.dac_counts * float(rest.meta["dac_lsb_V"])
     if np.ptp(rest.dac_counts, axis=0).max() != 0:
-        raise UserError("calibration: the rest record must hold the drive constant (zero input)")
+        raise IdentificationError("calibration: the rest record must hold the drive constant (zero input)")
     vm, v = readings_V(rest)
     return (vm.mean(0) - cmd.mean(0), v.mean(0) - cmd.mean(0), vm.var(0), v.var(0))
 
@@ -120,7 +120,7 @@ def sensor_law(traj: Trajectory, offsets: tuple[np.ndarray, np.ndarray], shunt_o
                u0_V: float) -> list[dict[str, float]]:
     """Least-squares sensor-law coefficients per channel against ``traj``'s true increments."""
     if "q_m" not in traj.truth:
-        raise UserError("calibration needs ground-truth deflection (q_m) in the record "
+        raise IdentificationError("calibration needs ground-truth deflection (q_m) in the record "
                         "(a displacement sensor)")
     vm, v = readings_V(traj, offsets)
     q = traj.truth["q_m"]
@@ -129,7 +129,7 @@ def sensor_law(traj: Trajectory, offsets: tuple[np.ndarray, np.ndarray], shunt_o
     for c in range(vm.shape[1]):
         y = np.diff(q[:, c])
         if np.std(y) == 0 or np.std(v[:, c]) < 1e-3:
-            raise UserError(f"calibration of channel {c}: the record does not excite it")
+            raise IdentificationError(f"calibration of channel {c}: the record does not excite it")
         # Fit increments over blocks of BLOCK ticks (10 ms at 2.5 kHz): the estimator integrates these
         # increments, so slow errors matter most, while per-tick residuals are dominated by
         # ADC noise; over a block the V terms telescope and the noise averages.
@@ -148,7 +148,7 @@ def sensor_law(traj: Trajectory, offsets: tuple[np.ndarray, np.ndarray], shunt_o
         g1, g2, g3, g5, g6 = (float(x) for x in g)
         alpha = shunt_ohm[c] * (g1 + g2) / h
         if g1 <= 0 or alpha <= 0:
-            raise UserError(f"calibration of channel {c}: sensor-law fit gave g1={g1:.3g}, "
+            raise IdentificationError(f"calibration of channel {c}: sensor-law fit gave g1={g1:.3g}, "
                             f"alpha={alpha:.3g}; both must be positive (is the channel wired?)")
         norm = float(np.linalg.norm(y - y.mean()))
         # The relaxing branch: i_1 = C_1 dV1/dt with V1 = V low-passed by tau_1, so

@@ -21,12 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hamrgen.codegen.floatloop import FloatLoop
 from hamrgen.design.pipeline import Design
-from hamrgen.floatloop import FloatLoop
+from hamrgen.plant.drives import (MEASURE_CYCLES, SETTLE_CYCLES, SINE_AMPLITUDE_M, sine_drive_V,
+                                  small_signal_drive_V)
+from hamrgen.plant.rig import RobotPlant
 
-SETTLE_CYCLES = 5
-MEASURE_CYCLES = 15
-SINE_AMPLITUDE_M = 150e-6
 #: Controller validation with contact: the surface sits this fraction of each leg tip's
 #: vertical reference stroke above its lowest point (the feet are on the ground for the
 #: bottom of every stride, as when the robot runs on a surface).
@@ -57,23 +57,20 @@ def cycle_metric(a: np.ndarray, b: np.ndarray, norm: np.ndarray, t_s: np.ndarray
 
 
 def run_experiment(design: Design, freq_Hz: float, contact: bool, gait: str | None,
-                   seed: int = 11, loop=None) -> Run:
-    """Estimator validation (``gait=None``) or controller validation (trot/pronk)."""
-    from sil.experiments import small_signal_drive_V
-    from sil.plant import RobotPlant
-
+                   seed: int = 11, loop=None, feedback: bool = True) -> Run:
+    """Estimator validation (``gait=None``) or controller validation (trot/pronk;
+    ``feedback=False``: the feed-forward alone)."""
     robot = design.robot
     h = robot.period_s
     n = int(np.ceil((SETTLE_CYCLES + MEASURE_CYCLES) / freq_Hz / h)) + 1
     t = np.arange(n) * h
     plant = RobotPlant(robot, contact=contact, seed=seed)
-    loop = loop or FloatLoop(design.loop_matrices())
+    loop = loop or FloatLoop.of(design)
     loop.reset()
     if gait is None:
         # The operator's open-loop sine (as in `hamrgen simulate`); the estimator is judged.
-        amp = small_signal_drive_V(plant.params, freq_Hz, SINE_AMPLITUDE_M).reshape(1, 4, 2)
-        ph = np.array([0.0, np.pi / 2])
-        u_f = design.u0_V + amp * np.sin(2 * np.pi * freq_Hz * t[:, None, None, None] + ph)
+        amp = small_signal_drive_V(plant.params, freq_Hz, SINE_AMPLITUDE_M).reshape(8)
+        u_f = sine_drive_V(design.u0_V, amp, freq_Hz, t).reshape(n, 1, 4, 2)
         x_ref = np.zeros((n, 1, 4, 4))
         q_ref = None
         feedback = False
@@ -86,7 +83,6 @@ def run_experiment(design: Design, freq_Hz: float, contact: bool, gait: str | No
         u_f = np.stack([ffs[i].at_phase(freq_Hz * t + ref.phase_offsets[i]) for i in range(4)],
                        axis=1)[:, None]
         q_ref = x_ref[:, 0][:, :, [0, 2]].reshape(n, 8)
-        feedback = True
         if contact:
             plant.set_contact(True, stance_ground_offset_m(ref)[None])
     s = plant.reset()
@@ -128,7 +124,7 @@ def estimator_validation(design: Design, freqs_Hz=None) -> dict:
     for contact in (False, True):
         key = "contact" if contact else "air"
         out[key] = {}
-        for f in freqs_Hz or design.options.freqs_Hz:
+        for f in freqs_Hz or design.reference_set.freqs_Hz:
             r = run_experiment(design, f, contact, None)
             out[key][f"{f:g}"] = channel_pair(cycle_metric(r.q_hat, r.q, r.q, r.t_s, f))
     return out
@@ -141,9 +137,9 @@ def controller_validation(design: Design, freqs_Hz=None) -> tuple[dict, dict]:
     for contact in (False, True):
         key = "contact" if contact else "air"
         e_cont[key], e_track[key] = {}, {}
-        for gait in design.options.gaits:
+        for gait in design.reference_set.gaits:
             e_cont[key][gait], e_track[key][gait] = {}, {}
-            for f in freqs_Hz or design.options.freqs_Hz:
+            for f in freqs_Hz or design.reference_set.freqs_Hz:
                 r = run_experiment(design, f, contact, gait)
                 e_cont[key][gait][f"{f:g}"] = channel_pair(cycle_metric(r.q_hat, r.q_ref, r.q_ref, r.t_s, f))
                 e_track[key][gait][f"{f:g}"] = channel_pair(cycle_metric(r.q, r.q_ref, r.q_ref, r.t_s, f))

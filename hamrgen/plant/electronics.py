@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hamrgen.robot.board import Board
 from hamrgen.robot.load import Robot
 
 
@@ -44,17 +45,15 @@ class Electronics:
             return np.array([[r.data["legs"][c.split(".")[0]][c.split(".")[1]][key]
                               for c in r.channel_names] for r in robots], float)
 
-        def per_robot(f) -> np.ndarray:
-            return np.array([[f(r.data)] for r in robots], float)
+        boards = [Board.of(r) for r in robots]
+
+        def per_robot(key: str) -> np.ndarray:
+            return np.array([[getattr(b, key)] for b in boards], float)
 
         return cls(
-            dac_max=per_robot(lambda d: 2 ** d["drive"]["dac_bits"] - 1).astype(np.int64),
-            dac_lsb_V=per_robot(lambda d: d["drive"]["dac_full_scale_V"]
-                                / (2 ** d["drive"]["dac_bits"] - 1)),
-            v_min_V=per_robot(lambda d: d["drive"]["v_min_V"]),
-            v_max_V=per_robot(lambda d: d["drive"]["v_max_V"]),
-            adc_max=per_robot(lambda d: 2 ** d["adc"]["bits"] - 1).astype(np.int64),
-            adc_lsb_V=per_robot(lambda d: d["adc"]["full_scale_V"] / (2 ** d["adc"]["bits"] - 1)),
+            dac_max=per_robot("dac_max").astype(np.int64), dac_lsb_V=per_robot("dac_lsb_V"),
+            v_min_V=per_robot("v_min_V"), v_max_V=per_robot("v_max_V"),
+            adc_max=per_robot("adc_max").astype(np.int64), adc_lsb_V=per_robot("adc_lsb_V"),
             noise_vm_V=per_channel("adc_noise_vm_V"), noise_v_V=per_channel("adc_noise_v_V"),
             offset_vm_V=per_channel("adc_offset_vm_V"), offset_v_V=per_channel("adc_offset_v_V"),
         )

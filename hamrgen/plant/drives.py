@@ -1,4 +1,4 @@
-"""Open-loop experiments on transmissions (voltage level), used by checks and reports."""
+"""Open-loop drives of transmissions (voltage level) and the experimental protocol's constants."""
 
 from __future__ import annotations
 
@@ -6,9 +6,16 @@ from typing import Sequence
 
 import numpy as np
 
-from hamrgen.model.linearize import frequency_response
-from hamrgen.model.params import PARAM_INDEX, STATE_INDEX
-from sil.plant import TransmissionPlant
+from hamrgen.plant.linearize import frequency_response
+from hamrgen.plant.params import PARAM_INDEX, STATE_INDEX
+from hamrgen.plant.rig import TransmissionPlant
+
+#: The paper's experimental protocol: stride frequencies, the sine amplitude of the
+#: estimator experiments, and the cycles left to settle and then measured.
+STRIDE_FREQS_HZ = (10.0, 20.0, 30.0, 40.0, 50.0)
+SINE_AMPLITUDE_M = 150e-6
+SETTLE_CYCLES = 5
+MEASURE_CYCLES = 15
 
 
 def fundamental(signal: np.ndarray, t_s: np.ndarray, freq_Hz: float) -> np.ndarray:
@@ -16,6 +23,15 @@ def fundamental(signal: np.ndarray, t_s: np.ndarray, freq_Hz: float) -> np.ndarr
     a window holding whole periods."""
     ph = np.exp(-2j * np.pi * freq_Hz * t_s)
     return 2.0 * np.tensordot(ph, signal, axes=(0, 0)) / len(t_s)
+
+
+def sine_drive_V(u0_V: float, amp_V: np.ndarray, freq_Hz: float, t_s: np.ndarray,
+                 lift_phase_deg: float = 90.0) -> np.ndarray:
+    """The operator's sine drive ``u_0 + a sin(2 pi f t + phase)`` (T, 8): every actuator at
+    ``freq_Hz``, the lift actuators leading the swing actuators by ``lift_phase_deg`` so
+    that each leg tip traces a loop. ``amp_V`` (8,) or broadcastable to (T, 8)."""
+    phase = np.tile([0.0, np.deg2rad(lift_phase_deg)], 4)
+    return u0_V + amp_V * np.sin(2 * np.pi * freq_Hz * np.asarray(t_s)[:, None] + phase)
 
 
 def small_signal_drive_V(params: np.ndarray, freq_Hz: float, amplitude_m: float) -> np.ndarray:

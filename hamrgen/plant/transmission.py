@@ -41,7 +41,7 @@ from functools import lru_cache
 
 import casadi as ca
 
-from hamrgen.model.params import N_PARAMS, N_STATES, PARAM_INDEX
+from hamrgen.plant.params import N_PARAMS, N_STATES, PARAM_INDEX
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hamrgen import __version__
+from hamrgen._version import __version__
+from hamrgen.plant.from_robot import robot_params
+from hamrgen.plant.drives import voltage_frequency_response
 
 #: Acceptance bounds of the float pipeline (the paper's hardware figures), percent.
 BOUNDS = {"E_est": {"air": {"swing": 10.0, "lift": 10.0}, "contact": {"swing": 10.0, "lift": 16.0}},
@@ -178,8 +180,6 @@ def _plt():
 
 
 def fig_frequency_response(des, path: Path) -> None:
-    from hamrgen.model.from_robot import robot_params
-    from sil.experiments import voltage_frequency_response
 
     plt = _plt()
     robot = des.robot

@@ -14,8 +14,8 @@ import casadi as ca
 import numpy as np
 from scipy.linalg import expm
 
-from hamrgen.model.params import N_STATES, PARAM_INDEX, STATE_INDEX
-from hamrgen.model.transmission import continuous_dynamics, expressions
+from hamrgen.plant.params import N_STATES, PARAM_INDEX, STATE_INDEX
+from hamrgen.plant.transmission import continuous_dynamics, expressions
 
 
 @lru_cache(maxsize=1)

@@ -3,26 +3,12 @@
 from __future__ import annotations
 
 import ctypes
-import subprocess
 from pathlib import Path
 
 import numpy as np
 
-from hamrgen.errors import UserError
 
 N_CH = 8
-
-
-def build_host(fw_dir: Path, extra_cflags: str = "") -> Path:
-    """``make`` the shared library in a generated firmware folder; returns its path."""
-    fw_dir = Path(fw_dir)
-    cmd = ["make", "-s", "-C", str(fw_dir), "libhamr_ctrl.so"]
-    if extra_cflags:
-        cmd.append(f"CFLAGS=-O2 {extra_cflags}")
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise UserError(f"building {fw_dir} failed:\n{proc.stdout}{proc.stderr}")
-    return fw_dir / "libhamr_ctrl.so"
 
 
 class HostCore:

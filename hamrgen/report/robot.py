@@ -6,6 +6,8 @@ import json
 from typing import Any
 
 from hamrgen.robot.load import Robot
+from hamrgen.plant.from_robot import transmission_params
+from hamrgen.plant.linearize import resonances
 
 
 def _value(v: Any) -> str:
@@ -47,8 +49,6 @@ def to_toml(data: dict[str, Any], comments: dict[str, list[str]] | None = None) 
 
 def derived_comments(robot: Robot) -> dict[str, list[str]]:
     """Per-leg quantities that follow from the description (for reading, not for input)."""
-    from hamrgen.model.from_robot import transmission_params
-    from hamrgen.model.linearize import resonances
 
     out: dict[str, list[str]] = {}
     vb = robot.data["drive"]["bias_V"]

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from hamrgen.model.params import pack
+from hamrgen.plant.params import pack
 from hamrgen.robot.load import Robot
 from hamrgen.robot.schema import ACTUATOR_NAMES
 

@@ -8,10 +8,10 @@ with a trot/pronk reference; in air or with contact; 10-50 Hz) three loops run:
 * **twin check**: the Python twin and a float *shadow* fed exactly the ADC counts the
   firmware read, tick by tick: the twin must reproduce every DAC count and every telemetry
   word (``bit_exact``); the shadow gives the estimate's fixed-minus-float error;
-* **float**: the float loop (:class:`hamrgen.floatloop.FloatCore`) closed with its own
+* **float**: the float loop (:class:`hamrgen.codegen.floatloop.FloatCore`) closed with its own
   plant of the same robots and noise seed.
 
-Metrics are those of :mod:`hamrgen.design.experiments` (15 cycles after 5), worst leg per
+Metrics are those of :mod:`hamrgen.sil.experiments` (15 cycles after 5), worst leg per
 actuator kind, in percent; trials of one frequency run as one batch.
 """
 
@@ -22,14 +22,15 @@ from typing import Callable
 
 import numpy as np
 
-from hamrgen.codegen.host import HostCore, parse_telemetry
+from hamrgen.codegen.floatloop import FloatCore
 from hamrgen.codegen.twin import CoreTwin
-from hamrgen.design.experiments import (MEASURE_CYCLES, SETTLE_CYCLES, SINE_AMPLITUDE_M,
-                                        channel_pair, cycle_metric, stance_ground_offset_m)
-from hamrgen.floatloop import FloatCore
-from sil.experiments import small_signal_drive_V
-from sil.lockstep import Lockstep
-from sil.plant import RobotPlant
+from hamrgen.errors import CodegenError
+from hamrgen.plant.drives import (MEASURE_CYCLES, SETTLE_CYCLES, SINE_AMPLITUDE_M, sine_drive_V,
+                                  small_signal_drive_V)
+from hamrgen.plant.rig import RobotPlant
+from hamrgen.sil.experiments import channel_pair, cycle_metric, stance_ground_offset_m
+from hamrgen.sil.host import HostCore, parse_telemetry
+from hamrgen.sil.lockstep import Lockstep
 
 N_CH = 8
 
@@ -88,8 +89,7 @@ def ref_index(core, gait: str, freq_Hz: float) -> int:
     keys = [r["key"] for r in core.refs]
     key = f"{gait}-{freq_Hz:g}Hz"
     if key not in keys:
-        from hamrgen.errors import UserError
-        raise UserError(f"the firmware has no reference {key} (it has {', '.join(keys)}); "
+        raise CodegenError(f"the firmware has no reference {key} (it has {', '.join(keys)}); "
                         "regenerate it from a design with that gait and frequency")
     return keys.index(key)
 
@@ -124,7 +124,7 @@ def open_loop_drive(plant: RobotPlant, trials: list[Trial], n: int, u0_V: float)
         if tr.gait is not None:
             continue
         amp = small_signal_drive_V(params[4 * b:4 * b + 4], tr.freq_Hz, SINE_AMPLITUDE_M).reshape(N_CH)
-        u = u0_V + amp * np.sin(2 * np.pi * tr.freq_Hz * t[:, None] + np.tile([0.0, np.pi / 2], 4))
+        u = sine_drive_V(u0_V, amp, tr.freq_Hz, t)
         u = np.clip(u, e.v_min_V[b], e.v_max_V[b])
         out[:, b] = np.clip(np.floor(u / e.dac_lsb_V[b] + 0.5), 0, e.dac_max[b])
     return out
@@ -224,7 +224,7 @@ def max_dq_percent(r: TrialResult) -> float:
     return float(100 * np.max(np.abs(r.dq_shadow_m[sel]).max(axis=0) / ptp))
 
 
-@dataclass
+@dataclass(frozen=True)
 class Validation:
     """Results of :func:`validate` (trees keyed like report.json)."""
 
@@ -268,9 +268,13 @@ def validate(des, core, lib_path, freqs_Hz=None, gaits=None, seed: int = 11,
              replicas: int = REPLICAS, progress: Callable[[str], None] | None = None) -> Validation:
     """Every experiment of the float pipeline, in SIL and float (see the module docstring):
     per channel the mean over ``replicas`` noise realisations, then the worst leg."""
-    freqs = tuple(freqs_Hz or des.options.freqs_Hz)
-    gaits = tuple(gaits or des.options.gaits)
-    res = Validation()
+    freqs = tuple(freqs_Hz or des.reference_set.freqs_Hz)
+    gaits = tuple(gaits or des.reference_set.gaits)
+    fixed: dict = {}
+    flt: dict = {}
+    traces: dict = {}
+    ticks = mismatched = gated = 0
+    in_range, max_dq = True, 0.0
     for f in freqs:
         conditions = [Trial(f, c, g) for g in (None, *gaits) for c in (False, True)]
         trials = [t for t in conditions for _ in range(replicas)]
@@ -283,20 +287,20 @@ def validate(des, core, lib_path, freqs_Hz=None, gaits=None, seed: int = 11,
             ms = [trial_metrics(r) for r in group]
             env = "contact" if cond.contact else "air"
             for kind in ("fixed", "float"):
-                tree = res.fixed if kind == "fixed" else res.float
+                tree = fixed if kind == "fixed" else flt
                 for name in ms[0][kind]:
                     mean = np.mean([m[kind][name] for m in ms], axis=0)
                     path = (name, env) + ((cond.gait,) if cond.gait else ()) + (f"{f:g}",)
                     _put(tree, path, channel_pair(mean))
             for r in group:
-                res.ticks += len(r.t_s)
-                res.mismatched_ticks += r.mismatches
-                res.gated_ticks += r.gated_ticks
-                res.dac_in_range &= r.dac_in_range
-                res.max_dq_percent_p2p = max(res.max_dq_percent_p2p, max_dq_percent(r))
+                ticks += len(r.t_s)
+                mismatched += r.mismatches
+                gated += r.gated_ticks
+                in_range &= r.dac_in_range
+                max_dq = max(max_dq, max_dq_percent(r))
             if f == freqs[len(freqs) // 2] and cond.contact:
-                res.traces[cond.gait or "estimator"] = group[0]
-    return res
+                traces[cond.gait or "estimator"] = group[0]
+    return Validation(fixed, flt, ticks, mismatched, in_range, max_dq, gated, traces)
 
 
 def difference(fixed: dict, flt: dict) -> dict:

@@ -3,14 +3,15 @@
 Stages (each reuses an up-to-date artefact of a previous run in the same folder):
 
 1. **design** (``design.json``): record, calibrate, identify, design estimator, LQR,
-   references and feed-forward. Reused when the robot description and the design options
-   are unchanged; a changed option (a gain) redesigns on the stored identification.
+   references and feed-forward. The identification is reused when the robot description
+   and the identification options (record length, seed) are unchanged; the gains when the
+   design options are, the references and feed-forward when the reference set is.
 2. **codegen** (``firmware/``): the fixed-point core and the firmware support files;
    regenerated only when the design changed (``firmware/core.json`` records its hash).
 3. **compile**: the host library (``make``, itself incremental).
 4. **SIL** (``sil.json``, ``sil-traces.npz``): the paper's experiments with the compiled
    core in the loop, the twin check of every tick, and the float loop on the same plant
-   and noise seed (:mod:`sil.validation`).
+   and noise seed (:mod:`hamrgen.sil.validation`).
 5. **benchmarks** (``bench.json``): Cortex-M3/M4 instructions per tick under QEMU and the
    firmware's flash/RAM (``arm-none-eabi-size``); skipped with a note when the cross
    tools are not installed.
@@ -23,7 +24,6 @@ succeeded: a failed or interrupted run leaves DIR as it was.
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
 import tempfile
@@ -34,8 +34,21 @@ from typing import Callable
 
 import numpy as np
 
-from hamrgen import __version__
+from hamrgen._version import __version__
+from hamrgen.atomic import check_folder, replace_folder, write_json
+from hamrgen.codegen.firmware import build_host
+from hamrgen.codegen.render import build_core, sources_hash, write
+from hamrgen.design import artifact
+from hamrgen.design.pipeline import Design, DesignOptions, ReferenceSet, design
 from hamrgen.errors import UserError
+from hamrgen.ident.fits import identification_report
+from hamrgen.ident.identification import IdentOptions, identify
+from hamrgen.ident.records import simulated_records
+from hamrgen.report.build import write_report
+from hamrgen.robot.load import Robot, load
+from hamrgen.sil.cortexm import TARGETS, benchmark, size_of
+from hamrgen.sil.cortexm import run as run_tool
+from hamrgen.sil.validation import REPLICAS, validate
 
 MARKER = "build.json"   # identifies a folder written by `hamrgen build`
 SIL_SEED = 11
@@ -68,11 +81,9 @@ class BuildPaths:
 
 def check_out_dir(out: Path) -> None:
     """DIR must be new, empty, or a previous build's folder."""
-    from hamrgen.atomic import check_folder
-
     check_folder(out)
     if out.is_dir() and any(out.iterdir()) and not (out / MARKER).is_file():
-        raise UserError(f"--out {out}: is a non-empty folder that `hamrgen build` did not "
+        raise UserError(f"{out}: is a non-empty folder that `hamrgen build` did not "
                         "write; choose a new or empty folder (a build folder is updated in place)")
 
 
@@ -83,41 +94,39 @@ def _read_json(path: Path) -> dict | None:
         return None
 
 
-def _write_json(path: Path, doc: dict) -> None:
-    path.write_text(json.dumps(doc, indent=1, sort_keys=True, allow_nan=False) + "\n")
+def stage_design(robot: Robot, ident_options: IdentOptions, options: DesignOptions,
+                 reference_set: ReferenceSet, paths: BuildPaths, say) -> tuple[Design, dict, str]:
+    """Returns (design, identification report, how: 'reused' | 'redesigned' | 'designed').
 
-
-def stage_design(robot, options, paths: BuildPaths, say) -> tuple[object, dict, str]:
-    """Returns (design, identification report, how: 'reused' | 'redesigned' | 'designed')."""
-    from hamrgen.design import artifact
-    from hamrgen.design.pipeline import design, redesign, simulated_records
-    from hamrgen.design.report import identification_report
-
+    Each part is reused exactly when what it reads is unchanged: the identification on the
+    robot description and ``ident_options``; the gains on ``options``; the references and
+    feed-forward on ``reference_set``."""
     if paths.design.exists():
         try:
             prev, prev_report = artifact.load(paths.design)
-        except (artifact.DesignFileError, UserError) as exc:
+        except UserError as exc:
             raise UserError(f"{exc}\n  ({paths.design} belongs to this build folder: delete it "
                             "to design afresh)") from None
-        if prev.robot.text == robot.text and prev_report.get("identification"):
-            if prev.options == options:
+        ident = prev.identification
+        if (prev.robot.text == robot.text and ident.options == ident_options
+                and prev_report.get("identification")):
+            if prev.options == options and prev.reference_set == reference_set:
                 say("design: up to date (design.json)")
                 return prev, prev_report["identification"], "reused"
-            say("design: options changed; redesigning on the stored identification")
-            des = redesign(prev, options, progress=say)
+            say("design: design options changed; redesigning on the stored identification")
+            des = design(ident, options, reference_set, progress=say, reuse=prev)
             artifact.save(des, paths.design, {"identification": prev_report["identification"]})
             return des, prev_report["identification"], "redesigned"
     say("design: recording rest, identification and validation runs on the simulated robot")
-    records = simulated_records(robot, options)
-    des = design(robot, options, records, progress=say)
-    ident = identification_report(des, records)
-    artifact.save(des, paths.design, {"identification": ident})
-    return des, ident, "designed"
+    records = simulated_records(robot, ident_options.ident_seconds, ident_options.seed)
+    ident = identify(robot, ident_options, records, progress=say)
+    des = design(ident, options, reference_set, progress=say)
+    report = identification_report(ident, records, freqs_Hz=reference_set.freqs_Hz)
+    artifact.save(des, paths.design, {"identification": report})
+    return des, report, "designed"
 
 
 def stage_codegen(des, paths: BuildPaths, say):
-    from hamrgen.codegen.render import build_core, sources_hash, write
-
     core = build_core(des)
     meta = _read_json(paths.firmware / "core.json") or {}
     if (meta.get("design_sha256") == core.design_hash
@@ -131,16 +140,12 @@ def stage_codegen(des, paths: BuildPaths, say):
 
 
 def _sil_key(core, replicas: int) -> dict:
-    from hamrgen.codegen.render import sources_hash
-
     return {"design_sha256": core.design_hash, "sources_sha256": sources_hash(),
             "replicas": replicas, "seed": SIL_SEED}
 
 
 def stage_sil(des, core, lib: Path, paths: BuildPaths, say, replicas: int) -> tuple[dict, str]:
     """SIL results (JSON-able) and traces (saved beside)."""
-    from sil.validation import validate
-
     key = _sil_key(core, replicas)
     prev = _read_json(paths.sil)
     if prev and prev.get("key") == key and paths.traces.exists():
@@ -159,7 +164,7 @@ def stage_sil(des, core, lib: Path, paths: BuildPaths, say, replicas: int) -> tu
             arrays[f"{name}/{kind}/q_hat"] = r.q_hat[kind]
             arrays[f"{name}/{kind}/q_ref"] = r.q_ref[kind]
     np.savez_compressed(paths.traces, **arrays)
-    _write_json(paths.sil, doc)
+    write_json(paths.sil, doc)
     say(f"SIL: {v.ticks} robot-ticks in {doc['seconds']} s, "
         f"{'bit-exact' if v.bit_exact else f'{v.mismatched_ticks} ticks differ from the twin'}")
     return doc, "ran"
@@ -172,8 +177,6 @@ def _tool(name: str) -> bool:
 def stage_bench(des, core, paths: BuildPaths, say) -> tuple[dict, str]:
     """Cortex-M instructions per tick (QEMU) and flash/RAM (arm-none-eabi-size)."""
     prev = _read_json(paths.bench)
-    from hamrgen.codegen.render import sources_hash
-
     if (prev and prev.get("design_sha256") == core.design_hash and prev.get("rows")
             and prev.get("sources_sha256") == sources_hash()):
         say("benchmarks: up to date (bench.json)")
@@ -184,10 +187,8 @@ def stage_bench(des, core, paths: BuildPaths, say) -> tuple[dict, str]:
     fw = paths.firmware
     if not _tool("arm-none-eabi-gcc"):
         doc["notes"].append("arm-none-eabi-gcc not installed: no Cortex-M figures")
-        _write_json(paths.bench, doc)
+        write_json(paths.bench, doc)
         return doc, "skipped"
-    from hamrgen.codegen.cortexm import TARGETS, run as run_tool, size_of
-
     say("benchmarks: flash/RAM for Cortex-M4")
     sizes = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -207,8 +208,6 @@ def stage_bench(des, core, paths: BuildPaths, say) -> tuple[dict, str]:
     if not _tool("qemu-system-arm"):
         doc["notes"].append("qemu-system-arm not installed: no instruction counts")
     else:
-        from hamrgen.codegen.cortexm import benchmark
-
         say("benchmarks: fixed-point core and CasADi float/double C of the same tick on "
             "Cortex-M3 and M4 under QEMU")
         try:
@@ -219,31 +218,25 @@ def stage_bench(des, core, paths: BuildPaths, say) -> tuple[dict, str]:
         for r in rows:
             if r["name"] == "hamrgen fixed-point":
                 doc["instructions_per_tick"][r["target"]] = r["instructions_per_tick"]
-    _write_json(paths.bench, doc)
+    write_json(paths.bench, doc)
     return doc, "ran"
 
 
-def run(robot_arg: str | None, out: Path | None, options=None, quiet: bool = False,
-        replicas: int | None = None, log: Callable[[str], None] | None = None) -> Path:
-    """The whole build into ``out`` (default ``build/<robot>``); returns the folder."""
-    from hamrgen.buildreport import write_report
-    from hamrgen.codegen.host import build_host
-    from hamrgen.design.pipeline import DesignOptions
-    from hamrgen.robot.load import load
-    from sil.validation import REPLICAS
+def run(robot: Robot | str | None, out: Path | None, options: DesignOptions = DesignOptions(),
+        ident_options: IdentOptions = IdentOptions(),
+        reference_set: ReferenceSet = ReferenceSet(), replicas: int | None = None,
+        log: Callable[[str], None] | None = None) -> Path:
+    """The whole build into ``out`` (default ``build/<robot>``); returns the folder.
 
+    Everything is built in a staging folder beside ``out`` that replaces it only when
+    every stage succeeded."""
     t_start = time.perf_counter()
-    robot = load(robot_arg)
+    robot = robot if isinstance(robot, Robot) else load(robot)
     out = Path(out) if out is not None else Path("build") / robot.name
     check_out_dir(out)
-    options = options or DesignOptions()
     replicas = replicas or REPLICAS
     say = log or (lambda s: None)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.build-"))
-    try:
-        if out.is_dir():
-            shutil.copytree(out, stage, dirs_exist_ok=True, symlinks=True)
+    with replace_folder(out, copy_existing=True, tag="build-") as stage:
         paths = BuildPaths(stage)
         timings: dict[str, float] = {}
         how: dict[str, str] = {}
@@ -254,7 +247,8 @@ def run(robot_arg: str | None, out: Path | None, options=None, quiet: bool = Fal
             timings[name] = round(time.perf_counter() - t, 1)
             return res
 
-        des, ident, how["design"] = timed("design", stage_design, robot, options, paths, say)
+        des, ident, how["design"] = timed("design", stage_design, robot, ident_options, options,
+                                          reference_set, paths, say)
         core, how["codegen"] = timed("codegen", stage_codegen, des, paths, say)
         say("compile: host library (make)")
         lib = timed("compile", build_host, paths.firmware)
@@ -265,18 +259,8 @@ def run(robot_arg: str | None, out: Path | None, options=None, quiet: bool = Fal
         doc = json.loads((stage / "report.json").read_text())
         doc["stages"] = {k: {"seconds": timings[k], "status": how.get(k, "ran")} for k in timings}
         doc["build_seconds"] = round(time.perf_counter() - t_start, 1)
-        _write_json(stage / "report.json", doc)
-        _write_json(stage / MARKER, {"generator": f"hamrgen {__version__}", "robot": robot.name,
-                                     "options": asdict(options)})
-        os.chmod(stage, 0o755)
-        if out.exists():
-            old = out.parent / f".{out.name}.old-{os.getpid()}"
-            os.replace(out, old)
-            os.replace(stage, out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(stage, out)
-    except BaseException:
-        shutil.rmtree(stage, ignore_errors=True)
-        raise
+        write_json(stage / "report.json", doc)
+        write_json(stage / MARKER, {"generator": f"hamrgen {__version__}", "robot": robot.name,
+                                    "options": {**asdict(ident_options), **asdict(options),
+                                                **asdict(reference_set)}})
     return out

@@ -16,7 +16,6 @@ its end, both with the compiled core in the loop (:mod:`sil.lockstep`). Reported
 
 from __future__ import annotations
 
-import json
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,12 +23,12 @@ from typing import Callable
 
 import numpy as np
 
-from hamrgen.codegen.host import HostCore
+from hamrgen.sil.host import HostCore
 from hamrgen.codegen.twin import CoreTwin
 from hamrgen.errors import UserError
-from sil.lockstep import Lockstep
-from hamrgen.codegen.host import parse_telemetry
-from sil.validation import Scales, Trial, dac_range, make_plant, ref_index
+from hamrgen.sil.lockstep import Lockstep
+from hamrgen.sil.host import parse_telemetry
+from hamrgen.sil.validation import Scales, Trial, dac_range, make_plant, ref_index
 
 FAULT_START_CYCLES = 8
 AFTER_SECONDS = 60.0     # the estimate's slowest error mode has a time constant of ~20 s
@@ -66,25 +65,9 @@ def parse(names: list[str]) -> list[str]:
                 if part not in out:
                     out.append(part)
             else:
-                raise UserError(f"--fault {part}: no such fault; choose from "
+                raise UserError(f"fault {part!r}: no such fault; choose from "
                                 f"{', '.join(FAULTS)} or all")
     return out
-
-
-def check_firmware(fw: Path, design_sha256: str, design_path) -> None:
-    """``fw`` must be a generated firmware folder of this design."""
-    meta_path = Path(fw) / "core.json"
-    if not Path(fw).is_dir():
-        raise UserError(f"--firmware {fw}: no such folder")
-    try:
-        meta = json.loads(meta_path.read_text())
-    except (OSError, ValueError):
-        raise UserError(f"--firmware {fw}: not a generated firmware folder (no readable "
-                        "core.json); generate one with `hamrgen codegen`") from None
-    if meta.get("design_sha256") != design_sha256:
-        raise UserError(f"--firmware {fw}: generated from another design "
-                        f"({str(meta.get('design_sha256'))[:16]}, not {design_sha256[:16]} of "
-                        f"{design_path}); regenerate it with `hamrgen codegen --design {design_path}`")
 
 
 def _run(des, core, lib, name: str | None, seed: int = 5, like: str | None = None):

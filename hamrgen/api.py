@@ -1,0 +1,100 @@
+"""The public Python API: the few functions and result types a script needs.
+
+In the style of python-control: each step takes the previous step's result object and
+returns a plain, frozen result::
+
+    robot = load_robot()                      # the embedded 'hamr', or a TOML file
+    ident = identify(robot)                   # calibration + N4SID per transmission
+    des = design(ident, DesignOptions(k_p=2e11))
+    fw = generate(des, "out/firmware").compile()
+    val = validate(des, fw)                   # SIL: fixed vs float, twin check per tick
+    res = build(robot, "build/hamr")          # all of the above, cached, with the report
+
+Errors a caller can cause are typed (``RobotError``, ``IdentificationError``,
+``DesignError``, ``CodegenError``, all :class:`UserError`) and name the argument at fault.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Sequence
+
+from hamrgen.stages import run as run_build
+from hamrgen.codegen.firmware import Firmware, generate
+from hamrgen.design.pipeline import Design, DesignOptions, ReferenceSet, design
+
+from hamrgen.ident.identification import Identification, IdentOptions
+from hamrgen.ident.identification import identify as identify_records
+from hamrgen.ident.records import Records, records_from_files
+from hamrgen.robot.load import Robot
+from hamrgen.robot.load import load as load_robot
+from hamrgen.sil.validation import REPLICAS, Validation
+from hamrgen.sil.validation import validate as validate_core
+
+Progress = Callable[[str], None]
+
+__all__ = ["load_robot", "identify", "design", "generate", "validate", "build",
+           "Robot", "Identification", "IdentOptions", "Design", "DesignOptions",
+           "ReferenceSet", "Firmware", "Validation", "BuildResult", "Records"]
+
+
+def identify(robot: Robot, options: IdentOptions = IdentOptions(),
+             data: Sequence[str | Path] | Records | None = None,
+             progress: Progress | None = None) -> Identification:
+    """Calibrate and identify ``robot``: from recorded trajectory files ``data`` (a rest
+    record and one or two excited records with ground truth), or, without ``data``, from
+    simulated rig sessions of the robot (``options`` sets their length and seed)."""
+    if data is not None and not isinstance(data, Records):
+        data = records_from_files([str(p) for p in data], robot)
+    return identify_records(robot, options, data, progress)
+
+
+def validate(des: Design, firmware: Firmware, seed: int = 11, replicas: int = REPLICAS,
+             progress: Progress | None = None) -> Validation:
+    """Software-in-the-loop validation of ``firmware`` (compiled if it is not yet) against
+    the simulated plant: the paper's experiments, fixed and float on the same noise, every
+    tick checked against the Python twin. ``firmware`` must come from ``des``."""
+    firmware.check(des)
+    if firmware.library is None:
+        firmware = firmware.compile()
+    return validate_core(des, firmware.core, firmware.library, seed=seed, replicas=replicas,
+                         progress=progress)
+
+
+@dataclass(frozen=True)
+class BuildResult:
+    """A finished build: its folder and the report (``report.json``) it wrote."""
+
+    folder: Path
+    report: dict
+
+    @property
+    def checks(self) -> dict:
+        return self.report["checks"]
+
+    @property
+    def ok(self) -> bool:
+        """Bit-exact, DAC in range, every metric within bounds, fixed-float within budget."""
+        c = self.checks
+        return bool(c["bit_exact"] and c["dac_in_range"] and c["within_bounds"]
+                    and c["fixed_minus_float_within_budget"])
+
+
+def build(robot: Robot | str | Path | None = None, out: str | Path | None = None,
+          options: DesignOptions = DesignOptions(), ident_options: IdentOptions = IdentOptions(),
+          reference_set: ReferenceSet = ReferenceSet(), progress: Progress | None = None
+          ) -> BuildResult:
+    """The main job into folder ``out`` (default ``build/<robot>``): identify, design,
+    generate, compile, validate in the loop, benchmark on Cortex-M, report. Stages whose
+    inputs did not change since a previous build in ``out`` are reused."""
+    if isinstance(robot, Path):
+        robot = str(robot)
+    folder = run_build(robot, Path(out) if out is not None else None, options, ident_options,
+                       reference_set, log=progress)
+    return BuildResult(folder, json.loads((folder / "report.json").read_text()))
+
+
+
+

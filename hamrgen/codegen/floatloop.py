@@ -1,0 +1,219 @@
+"""Float64 reference of the on-board loop, evaluated from the same tick IR as the C core.
+
+:func:`evaluate` runs a transmission's :class:`~hamrgen.codegen.plan.Program` in real
+arithmetic: each statement's real coefficients, constant, clamp and gate (the values the
+integer statement was quantised from). With numpy operations it is the float loop
+(:class:`FloatLoop`, all 4 transmissions of a batch of robots at once); with CasADi
+operations it is the CasADi comparison tick (:mod:`hamrgen.codegen.casadi_tick`). The
+integer twin and the C printer read the same statements, so the four cannot drift apart.
+
+Per tick, given the raw ADC counts of V^m and V (B, 8): convert with the calibrated LSB
+and offsets, run each transmission's estimator, apply the control law, and return DAC
+counts (B, 8) (round half up, clipped to the DAC range) and the estimate. This is the
+yardstick the fixed-point firmware is measured against.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from hamrgen.codegen.plan import Program, Stmt, build_programs
+from hamrgen.codegen.render import reference_tables
+from hamrgen.codegen.twin import Sequencer
+from hamrgen.design.pipeline import Design
+from hamrgen.design.references import TABLE_POINTS
+
+N_LEGS = 4
+
+
+@dataclass(frozen=True)
+class Ops:
+    """The few operations whose spelling differs between numpy and CasADi."""
+
+    abs: Callable[[Any], Any]
+    and_: Callable[[Any, Any], Any]
+    not_: Callable[[Any], Any]
+    where: Callable[[Any, Any, Any], Any]
+    maximum: Callable[[Any, Any], Any]
+    clip: Callable[[Any, float, float], Any]
+
+
+NUMPY = Ops(np.abs, np.logical_and, np.logical_not, np.where, np.maximum, np.clip)
+
+
+def evaluate(stmts: list[Stmt], sig: dict[str, Any], ops: Ops, first: bool = False,
+             first_tick: dict[str, tuple[str, ...]] | None = None,
+             zero: tuple[str, ...] = ()) -> None:
+    """Run ``stmts`` in real arithmetic on the signals ``sig`` (inputs and carried state
+    set, results added). ``first``: apply the first-tick rule; ``zero``: signals forced
+    to 0 (the feedback terms, for a feed-forward-only run)."""
+    for st in stmts:
+        if st.kind == "lin":
+            v = st.real_const + sum(c * sig[src] for c, src in st.real_terms)
+            if st.real_clamp is not None:
+                v = ops.clip(v, st.real_clamp[0], st.real_clamp[1])
+        elif st.kind == "mul":
+            v = st.coef * sig[st.operands[0]] * sig[st.operands[1]]
+        elif st.kind == "flag":
+            ok = None
+            for g, t in st.real_gate:
+                c = ops.abs(sig[g]) <= t
+                ok = c if ok is None else ops.and_(ok, c)
+            if st.operands:
+                ok = ops.and_(ok, sig[st.operands[0]] == 0)
+            v = ops.where(ok, 1.0, 0.0)
+        elif st.kind == "pick":
+            cond, a, b = st.operands
+            v = ops.where(sig[cond] != 0, sig[a], 0.0 if b is None else sig[b])
+        elif st.kind == "count":
+            cond, prev = st.operands
+            v = ops.where(sig[cond] != 0, ops.maximum(sig[prev] - 1, 0), float(st.const))
+        else:
+            raise ValueError(f"statement kind {st.kind!r}")
+        if st.target in zero:
+            v = 0.0 * v
+        if st.guard is not None:  # runs where the guard holds; elsewhere the target stays
+            holds = sig[st.guard[0]] != 0
+            v = ops.where(holds if st.guard[1] else ops.not_(holds), v, sig.get(st.target, 0.0))
+        sig[st.target] = v
+        if first and first_tick:
+            for prev in first_tick.get(st.target, ()):
+                sig[prev] = v
+
+
+def stack(progs: list[Program]) -> list[Stmt]:
+    """The legs' statements as one list with per-leg coefficient vectors (the programs
+    share their statement structure), for evaluation on (..., legs) arrays."""
+    out = []
+    for sts in zip(*(p.stmts for p in progs)):
+        st0 = sts[0]
+        srcs = list(dict.fromkeys(src for st in sts for _, src in st.real_terms))
+        terms = tuple((np.array([dict((s_, c) for c, s_ in st.real_terms).get(src, 0.0)
+                                 for st in sts]), src) for src in srcs)
+        gate = tuple((g, np.array([st.real_gate[j][1] for st in sts]))
+                     for j, (g, _) in enumerate(st0.real_gate))
+        clamp = st0.real_clamp
+        out.append(Stmt(st0.target, [], 0, const=st0.const, kind=st0.kind, operands=st0.operands,
+                        guard=st0.guard, real_terms=terms,
+                        real_const=np.array([st.real_const for st in sts]), real_clamp=clamp,
+                        coef=np.array([st.coef for st in sts]), real_gate=gate))
+    return out
+
+
+def float_programs(des: Design) -> list[Program]:
+    """The tick IR of ``des`` for float evaluation: the generated core's programs (their
+    real parts do not depend on the table bounds, which a design without references
+    replaces by the drive range)."""
+    if des.references:
+        ref_bound = np.max([np.abs(r.x_ref).max(axis=(0, 1)) for r in des.references.values()],
+                           axis=0)
+        uf_bound = max(np.abs(f.cmd_V).max() for ffs in des.feedforward.values() for f in ffs)
+    else:
+        ref_bound, uf_bound = np.full(4, 1e-3), des.board.v_max_V
+    return build_programs(des, ref_bound, uf_bound)
+
+
+class FloatLoop:
+    """The float loop of a design's tick IR, for ``batch`` robots sharing one design."""
+
+    def __init__(self, progs: list[Program], batch: int = 1):
+        self.progs = progs
+        self.stmts = stack(progs)
+        p = progs[0]
+        self.carried, self.first_tick = p.carried, p.first_tick
+        self.feedback_terms, self.outputs = p.feedback, p.outputs
+        self.dac_lsb_V, self.dac_max = p.dac_lsb_V, p.dac_max
+        self.batch = batch
+        self.reset()
+
+    @classmethod
+    def of(cls, des: Design, batch: int = 1) -> "FloatLoop":
+        return cls(float_programs(des), batch)
+
+    def reset(self) -> None:
+        z = np.zeros((self.batch, N_LEGS))
+        self.sig: dict[str, np.ndarray] = {state: z.copy() for state, _ in self.carried}
+        self._first = True
+
+    @property
+    def x_hat(self) -> np.ndarray:
+        """Estimates (B, 4, 6): state deviation from rest."""
+        return np.stack([self.sig[f"x{i}"] for i in range(6)], axis=2)
+
+    @property
+    def gated(self) -> np.ndarray:
+        """(B, 4): the innovation gate closed (no correction) on the last tick."""
+        return self.sig["gok0"] == 0
+
+    def step(self, vm_counts: np.ndarray, v_counts: np.ndarray, x_ref: np.ndarray,
+             u_f_V: np.ndarray, feedback: bool = True) -> np.ndarray:
+        """One tick. ``x_ref`` (B, 4, 4) and ``u_f_V`` (B, 4, 2); returns DAC counts (B, 8)."""
+        s = self.sig
+        vm = np.asarray(vm_counts, float).reshape(self.batch, N_LEGS, 2)
+        v = np.asarray(v_counts, float).reshape(self.batch, N_LEGS, 2)
+        xr = np.broadcast_to(x_ref, (self.batch, N_LEGS, 4))
+        uf = np.broadcast_to(u_f_V, (self.batch, N_LEGS, 2))
+        for a in range(2):
+            s[f"vm_raw{a}"], s[f"v_raw{a}"], s[f"uf{a}"] = vm[..., a], v[..., a], uf[..., a]
+        for i in range(4):
+            s[f"xr{i}"] = xr[..., i]
+        s["resync"] = np.zeros((self.batch, N_LEGS))
+        evaluate(self.stmts, s, NUMPY, self._first, self.first_tick,
+                 () if feedback else self.feedback_terms)
+        for state, src in self.carried:
+            s[state] = s[src]
+        self._first = False
+        cmd = np.stack([s[o] for o in self.outputs], axis=2).reshape(self.batch, 2 * N_LEGS)
+        return np.clip(np.floor(cmd / self.dac_lsb_V + 0.5), 0, self.dac_max).astype(np.int32)
+
+
+class FloatCore:
+    """The float loop behind the firmware core's interface, for ``n`` instances.
+
+    Same command, phase and table lookup as ``hamr_ctrl_step`` (the shared
+    :class:`~hamrgen.codegen.twin.Sequencer`), with the design's float references and
+    feed-forward at the table points where the core holds their integers: fixed and float
+    runs differ only by the arithmetic. ``step(vm, v)`` -> DAC counts (n, 8); u_0 while
+    disabled.
+    """
+
+    def __init__(self, des, core, n: int = 1):
+        tables = [reference_tables(des, r["key"]) for r in core.refs]
+        self.xr_table = np.array([t[0] for t in tables])   # (R, 4, P, 4) m, m/s
+        self.uf_table = np.array([t[1] for t in tables])   # (R, 4, P, 2) V
+        self.seq = Sequencer([r["dphase"] for r in core.refs], [r["offsets"] for r in core.refs],
+                             TABLE_POINTS, n)
+        self.loop = FloatLoop(core.programs, n)
+        self.u0_counts = core.u0_counts
+        self.n = n
+        self.init()
+
+    def init(self) -> None:
+        self.loop.reset()
+        self.seq.init()
+        self.x_ref = np.zeros((self.n, N_LEGS, 4))
+
+    def command(self, ref: int, enable: bool, which=slice(None)) -> int:
+        return self.seq.command(ref, enable, which)
+
+    def step(self, vm_counts: np.ndarray, v_counts: np.ndarray) -> np.ndarray:
+        seq = self.seq
+        seq.advance()
+        idx = [seq.index(leg) for leg in range(N_LEGS)]
+        xr = np.stack([self.xr_table[seq.ref, leg, idx[leg]] for leg in range(N_LEGS)], axis=1)
+        uf = np.stack([self.uf_table[seq.ref, leg, idx[leg]] for leg in range(N_LEGS)], axis=1)
+        self.x_ref = xr
+        dac = self.loop.step(vm_counts, v_counts, xr, uf, feedback=True)
+        return np.where(seq.enabled[:, None], dac, self.u0_counts).astype(np.int32)
+
+    @property
+    def q_hat_m(self) -> np.ndarray:
+        """Estimated deflections (n, 8), channel order."""
+        return self.loop.x_hat[:, :, [0, 2]].reshape(self.n, 2 * N_LEGS)
+
+    @property
+    def q_ref_m(self) -> np.ndarray:
+        return self.x_ref[:, :, [0, 2]].reshape(self.n, 2 * N_LEGS)

@@ -1,0 +1,46 @@
+"""The simulated rig session: a prescribed drive in, the firmware interface's records out."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from hamrgen._version import __version__
+from hamrgen.plant.rig import RobotPlant
+from hamrgen.robot.load import Robot
+from hamrgen.trajectory import Trajectory
+
+
+def record_drive(robot: Robot, drive_V: np.ndarray, contact: bool = False, seed: int = 0,
+                 experiment: dict | None = None, noise: bool = True,
+                 progress: Callable[[int, int], None] | None = None) -> Trajectory:
+    """Run the simulated robot under a prescribed drive (T, 8) volts and record it.
+
+    Plays the role of a rig session: DAC commands in, ADC counts out, and the ground truth
+    that a displacement sensor would give.
+    """
+    plant = RobotPlant(robot, contact=contact, seed=seed, noise=noise)
+    el = plant.electronics
+    n = drive_V.shape[0]
+    dac = el.volts_to_dac(drive_V)
+    rec = {k: np.empty((n, 8), np.int32) for k in ("adc_vm_counts", "adc_v_counts")}
+    truth = {"q_m": np.empty((n, 8)), "qdot_m_per_s": np.empty((n, 8)),
+             "leg_xz_m": np.empty((n, 4, 2)), "foot_m": np.empty((n, 4, 3)),
+             "contact_force_N": np.empty((n, 4, 3))}
+    s = plant.reset()
+    every = max(1, n // 20)
+    for k in range(n):
+        rec["adc_vm_counts"][k], rec["adc_v_counts"][k] = s.vm_counts[0], s.v_counts[0]
+        tr = plant.truth()
+        for key in truth:
+            truth[key][k] = getattr(tr, key)[0]
+        s = plant.step(dac[k:k + 1])
+        if progress and (k + 1) % every == 0:
+            progress(k + 1, n)
+    meta = {"robot": robot.name, "robot_toml": robot.text, "loop_hz": robot.loop_hz,
+            "dac_lsb_V": float(el.dac_lsb_V[0, 0]), "adc_lsb_V": float(el.adc_lsb_V[0, 0]),
+            "channels": list(robot.channel_names), "generator": f"hamrgen {__version__}",
+            "experiment": {"contact": contact, "seed": seed, **(experiment or {})}}
+    return Trajectory(t_s=np.arange(n) / robot.loop_hz, dac_counts=dac, meta=meta,
+                      truth=truth, **rec)

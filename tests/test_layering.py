@@ -1,0 +1,124 @@
+"""The package's layers only point down (docs/architecture.md).
+
+Reads every module's imports with ``ast`` (module level and inside functions alike) and
+fails on an import of a higher layer, and on any function-local import of a hamrgen
+module: a local import is how a cycle hides. ``python tests/test_layering.py`` prints the
+package graph (package -> packages it imports).
+"""
+
+from __future__ import annotations
+
+import ast
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1] / "hamrgen"
+
+#: Layer of each package or base module, bottom first. A module may import its own
+#: layer's package and anything below it.
+LAYERS = [
+    ("hamrgen._version", "hamrgen.errors", "hamrgen.atomic", "hamrgen.trajectory"),
+    ("hamrgen.robot",),
+    ("hamrgen.plant",),
+    ("hamrgen.ident",),
+    ("hamrgen.design",),
+    ("hamrgen.codegen",),
+    ("hamrgen.sil",),
+    ("hamrgen.report",),
+    ("hamrgen.stages",),
+    ("hamrgen.api", "hamrgen.cli", "hamrgen.__main__", "hamrgen"),
+]
+RANK = {unit: i for i, units in enumerate(LAYERS) for unit in units}
+
+
+def unit_of(module: str) -> str:
+    """The layer unit (package or base module) a dotted module name belongs to."""
+    parts = module.split(".")
+    for n in range(len(parts), 0, -1):
+        if ".".join(parts[:n]) in RANK:
+            return ".".join(parts[:n])
+    raise KeyError(module)
+
+
+def module_name(path: Path) -> str:
+    rel = path.relative_to(ROOT.parent).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def imports(path: Path) -> list[tuple[str, bool, int]]:
+    """(imported hamrgen module, inside a function?, line) of one source file."""
+    tree = ast.parse(path.read_text(), str(path))
+    me = module_name(path)
+    package = me if path.name == "__init__.py" else me.rpartition(".")[0]
+    out: list[tuple[str, bool, int]] = []
+
+    def visit(node: ast.AST, local: bool) -> None:
+        for child in ast.iter_child_nodes(node):
+            inner = local or isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda))
+            if isinstance(child, ast.Import):
+                out.extend((a.name, local, child.lineno) for a in child.names
+                           if a.name.split(".")[0] == "hamrgen")
+            elif isinstance(child, ast.ImportFrom):
+                base = child.module or ""
+                if child.level:
+                    anchor = package.split(".")[: len(package.split(".")) - child.level + 1]
+                    base = ".".join(anchor + ([base] if base else []))
+                if base.split(".")[0] == "hamrgen":
+                    for a in child.names:
+                        full = f"{base}.{a.name}"
+                        # `from hamrgen.x import y`: y is a module when such a file exists
+                        is_mod = (ROOT.parent / Path(*full.split("."))).with_suffix(".py").exists() \
+                            or (ROOT.parent / Path(*full.split("."))).is_dir()
+                        out.append((full if is_mod else base, local, child.lineno))
+            visit(child, inner)
+
+    visit(tree, False)
+    return out
+
+
+def graph() -> tuple[dict[str, set[str]], list[str]]:
+    """Package graph and the list of violations."""
+    g: dict[str, set[str]] = {}
+    bad: list[str] = []
+    for path in sorted(ROOT.rglob("*.py")):
+        me = module_name(path)
+        mine = unit_of(me)
+        g.setdefault(mine, set())
+        for target, local, line in imports(path):
+            other = unit_of(target)
+            rel = path.relative_to(ROOT.parent)
+            if local:
+                bad.append(f"{rel}:{line}: function-local import of {target}")
+            if RANK[other] > RANK[mine]:
+                bad.append(f"{rel}:{line}: {mine} (layer {RANK[mine]}) imports {target} "
+                           f"(layer {RANK[other]}): layers only point down")
+            if other != mine:
+                g[mine].add(other)
+    return g, bad
+
+
+def format_graph(g: dict[str, set[str]]) -> str:
+    order = sorted(g, key=lambda u: (RANK[u], u))
+    return "\n".join(f"{u} -> {', '.join(sorted(g[u], key=lambda v: (RANK[v], v))) or '-'}"
+                     for u in order)
+
+
+def test_layers_only_point_down():
+    g, bad = graph()
+    print(format_graph(g))
+    assert not bad, "\n".join(bad)
+
+
+def test_every_module_has_a_layer():
+    for path in ROOT.rglob("*.py"):
+        unit_of(module_name(path))
+
+
+if __name__ == "__main__":
+    g, bad = graph()
+    print(format_graph(g))
+    print("\n".join(bad) or "no upward or function-local imports")
+    sys.exit(1 if bad else 0)
