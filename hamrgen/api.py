@@ -23,13 +23,15 @@ from typing import Callable, Sequence
 
 from hamrgen.stages import run as run_build
 from hamrgen.codegen.firmware import Firmware, generate
-from hamrgen.design.pipeline import Design, DesignOptions, ReferenceSet, design
+from hamrgen.design.pipeline import Design, DesignOptions, ReferenceSet
 
 from hamrgen.ident.identification import Identification, IdentOptions
 from hamrgen.ident.identification import identify as identify_records
 from hamrgen.ident.records import Records, records_from_files
+from hamrgen.report.build import failed_metric_lines
 from hamrgen.robot.load import Robot
 from hamrgen.robot.load import load as load_robot
+from hamrgen.sil.tuning import tuned_design
 from hamrgen.sil.validation import REPLICAS, Validation
 from hamrgen.sil.validation import validate as validate_core
 
@@ -49,6 +51,20 @@ def identify(robot: Robot, options: IdentOptions = IdentOptions(),
     if data is not None and not isinstance(data, Records):
         data = records_from_files([str(p) for p in data], robot)
     return identify_records(robot, options, data, progress)
+
+
+def design(identification: Identification, options: DesignOptions = DesignOptions(),
+           reference_set: ReferenceSet = ReferenceSet(), progress: Progress | None = None,
+           reuse: Design | None = None) -> Design:
+    """Estimators, LQR gains, references and feed-forward for ``identification``.
+
+    Options left ``None`` are chosen for this robot: the process-noise scale and k_p by a
+    search against the float loop's validation metrics, the gate, k_d and the recovery
+    time derived from its data (docs/design.md, "Tuning"; the record is in
+    ``Design.tuning``). A number given overrides. A fully given ``options`` designs
+    without the search. ``reuse``: a design of the same identification whose references
+    and feed-forward (and gains, where unchanged) are kept."""
+    return tuned_design(identification, options, reference_set, progress, reuse)
 
 
 def validate(des: Design, firmware: Firmware, seed: int = 11, replicas: int = REPLICAS,
@@ -73,6 +89,13 @@ class BuildResult:
     @property
     def checks(self) -> dict:
         return self.report["checks"]
+
+    @property
+    def failed_metrics(self) -> list[str]:
+        """One line per metric outside its bound or fixed-float over budget, with its margin
+        (e.g. ``E_cont.contact.pronk.50.lift = 16.30 % > 16 % (by 0.30 points)``); empty
+        when every metric passes."""
+        return failed_metric_lines(self.checks)
 
     @property
     def ok(self) -> bool:

@@ -18,26 +18,38 @@ from typing import IO, Callable, Iterator
 from hamrgen.errors import UserError
 
 
-def check_writable(path: Path) -> None:
-    """Raise UserError unless ``path`` can be created or replaced as a regular file."""
-    path = Path(path)
-    if path.is_dir():
-        raise UserError(f"{path}: is a directory; give a file name")
+def _existing_parent(path: Path) -> Path:
+    """The nearest existing ancestor of ``path``; UserError if it is a file."""
     anc = path.parent
     while not anc.exists():
         anc = anc.parent
     if not anc.is_dir():
         raise UserError(f"{path}: cannot create it, {anc} is a file, not a folder")
+    return anc
+
+
+def check_writable(path: Path) -> None:
+    """Raise UserError unless ``path`` can be created or replaced as a regular file."""
+    path = Path(path)
+    if path.is_dir():
+        raise UserError(f"{path}: is a directory; give a file name")
+    anc = _existing_parent(path)
     if not os.access(anc, os.W_OK):
         raise UserError(f"{path}: no permission to write in {anc}")
 
 
 def check_folder(path: Path) -> None:
-    """Raise UserError unless ``path`` is, or can be created as, a folder."""
+    """Raise UserError unless ``path`` is, or can be created as, a folder that can be
+    written in and replaced as a whole (a staging folder beside it, :func:`replace_folder`)."""
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise UserError(f"{path}: exists and is not a folder")
-    check_writable(path / "x")
+    if path.is_dir() and not os.access(path, os.W_OK | os.X_OK):
+        raise UserError(f"{path}: no permission to write in this folder")
+    anc = _existing_parent(path)
+    if not os.access(anc, os.W_OK | os.X_OK):
+        what = "replace" if path.exists() else "create"
+        raise UserError(f"{path}: no permission to {what} this folder in {anc}")
 
 
 def write_atomic(path: Path, write: Callable[[IO[bytes]], None]) -> None:

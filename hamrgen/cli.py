@@ -5,8 +5,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 import tempfile
+import textwrap
+import threading
 from dataclasses import replace
 from pathlib import Path
 from typing import Sequence
@@ -28,16 +31,44 @@ from hamrgen.ident.fits import identification_report
 from hamrgen.ident.identification import IdentOptions
 from hamrgen.ident.records import records_from_files, simulated_records
 from hamrgen.plant.simulate import open_loop_sine
-from hamrgen.report.build import checks
+from hamrgen.report.build import checks, failed_metric_lines
 from hamrgen.report.design import figures, format_tables, validation_report
 from hamrgen.report.plots import plot_trajectory
 from hamrgen.report.robot import render
 from hamrgen.robot.load import load
 from hamrgen.sil import faults
+from hamrgen.sil.tuning import tuned_design
 from hamrgen.trajectory import save
 
 ROBOT_HELP = ("robot description TOML file, or the name of an embedded robot "
               "(default: the embedded 'hamr')")
+
+#: Exit statuses (docs/sil.md).
+EXIT_OK, EXIT_FIRMWARE_MISMATCH, EXIT_BAD_INPUT, EXIT_VERDICT_FAILED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_CODES_HELP = """exit status:
+  0    built, and the verdict holds
+  1    the compiled firmware does not match its Python twin in the loop
+       (or a DAC output left its range)
+  2    bad input (robot description, option, output folder), or no design
+       can be made (the message says why); DIR is left as it was
+  3    verdict failed: a metric outside the paper's bounds, or fixed minus
+       float over budget; DIR and its report are written, the failing
+       metrics printed (--allow-out-of-bounds: exit 0, printed as a warning)
+  130  interrupted (Ctrl-C); DIR is left as it was"""
+
+#: Set by Ctrl-C. Native code (CasADi's function calls, IPOPT) catches the KeyboardInterrupt
+#: that Python raises inside it; the progress callbacks re-raise it at the next step.
+_INTERRUPTED = threading.Event()
+
+
+def _on_sigint(signum, frame) -> None:
+    _INTERRUPTED.set()
+    raise KeyboardInterrupt
+
+
+def _check_interrupt() -> None:
+    if _INTERRUPTED.is_set():
+        raise KeyboardInterrupt
 
 
 def _progress(quiet: bool, label: str):
@@ -48,6 +79,7 @@ def _progress(quiet: bool, label: str):
     last = [-1]
 
     def report(done: int, total: int) -> None:
+        _check_interrupt()
         pct = 100 * done // total
         if not tty and pct // 25 == last[0]:
             return
@@ -102,9 +134,13 @@ def _design_options(args: argparse.Namespace, base=None):
 
 
 def _say(quiet: bool):
-    if quiet:
-        return None
-    return lambda s: print(f"hamrgen: {s}", file=sys.stderr, flush=True)
+    """Progress lines on stderr (none when ``quiet``); each one is a point where a Ctrl-C
+    that native code swallowed takes effect."""
+    def say(s: str) -> None:
+        _check_interrupt()
+        if not quiet:
+            print(f"hamrgen: {s}", file=sys.stderr, flush=True)
+    return say
 
 
 def _check_out(out: Path, suffix: str) -> None:
@@ -162,11 +198,11 @@ def cmd_design(args: argparse.Namespace) -> int:
         if prev.robot.text == robot.text:
             if say:
                 say(f"reusing the calibration and models in {out}")
-            des = design(prev.identification, opts, ReferenceSet(), progress=say, reuse=prev)
+            des = tuned_design(prev.identification, opts, ReferenceSet(), say, reuse=prev)
             report["identification"] = prev_report.get("identification", {})
     if des is None:
         records, ident = _records(args, robot, say)
-        des = design(ident, opts, ReferenceSet(), progress=say)
+        des = tuned_design(ident, opts, ReferenceSet(), say)
         report["identification"] = identification_report(ident, records, simulate=not args.data)
     if args.report:
         report["validation"] = validation_report(des, progress=say)
@@ -242,9 +278,18 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     return 0
 
 
+def verdict_exit_code(checks: dict, allow_out_of_bounds: bool = False) -> int:
+    """Exit status of a finished build from its report's ``checks``: 1 when the firmware
+    does not match its twin or a DAC output left its range; 3 when a metric is outside the
+    bounds or fixed-float over budget (0 with ``allow_out_of_bounds``); else 0."""
+    if not (checks["bit_exact"] and checks["dac_in_range"]):
+        return EXIT_FIRMWARE_MISMATCH
+    if not (checks["within_bounds"] and checks["fixed_minus_float_within_budget"]):
+        return EXIT_OK if allow_out_of_bounds else EXIT_VERDICT_FAILED
+    return EXIT_OK
+
+
 def cmd_build(args: argparse.Namespace) -> int:
-
-
     say = _say(args.quiet)
     res = build(args.robot, args.out, _design_options(args), progress=say)
     out, doc, c = res.folder, res.report, res.checks
@@ -252,14 +297,20 @@ def cmd_build(args: argparse.Namespace) -> int:
         print((out / "report.md").read_text().split("## Identification")[0].rstrip())
         print(f"\nwrote {out}/ (firmware/, design.json, report.json, report.md, figures) "
               f"in {doc['build_seconds']:.0f} s")
-    if not (c["bit_exact"] and c["dac_in_range"]):
+    code = verdict_exit_code(c, args.allow_out_of_bounds)
+    if code == EXIT_FIRMWARE_MISMATCH:
         print("hamrgen: error: the compiled firmware did not match its Python twin in the loop "
               f"(see {out}/report.md)", file=sys.stderr)
-        return 1
-    if not (c["within_bounds"] and c["fixed_minus_float_within_budget"]) and not args.quiet:
-        print("hamrgen: warning: some metrics are outside the paper's bounds or the fixed-float "
-              "budget (report.md, Verdict)", file=sys.stderr)
-    return 0
+    lines = failed_metric_lines(c)
+    if lines and (code == EXIT_VERDICT_FAILED or not args.quiet):
+        kind = "error" if code == EXIT_VERDICT_FAILED else "warning"
+        print(f"hamrgen: {kind}: the verdict failed ({out}/report.md, Verdict):", file=sys.stderr)
+        for line in lines:
+            print(f"  {line}", file=sys.stderr)
+        if code == EXIT_VERDICT_FAILED:
+            print("  (the build folder is written; --allow-out-of-bounds accepts it with exit 0)",
+                  file=sys.stderr)
+    return code
 
 
 def cmd_sil(args: argparse.Namespace) -> int:
@@ -379,15 +430,20 @@ def build_parser() -> argparse.ArgumentParser:
 
     bd = sub.add_parser(
         "build", help="the main job: robot description -> validated firmware and report",
-        description="Identify, calibrate, design, generate the fixed-point C, compile it and "
-                    "validate it software-in-the-loop against the plant (fixed and float on "
-                    "the same plant and seed, every tick checked against the Python twin), "
-                    "then benchmark it on emulated Cortex-M3/M4 and write DIR/report.json, "
-                    "DIR/report.md and figures. Up-to-date stages of a previous run in DIR "
-                    "are reused; DIR changes only when the whole build succeeds.")
+        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EXIT_CODES_HELP,
+        description=textwrap.fill(
+            "Identify, calibrate, design, generate the fixed-point C, compile it and "
+            "validate it software-in-the-loop against the plant (fixed and float on "
+            "the same plant and seed, every tick checked against the Python twin), "
+            "then benchmark it on emulated Cortex-M3/M4 and write DIR/report.json, "
+            "DIR/report.md and figures. Up-to-date stages of a previous run in DIR "
+            "are reused; DIR changes only when the whole build succeeds.", 78))
     bd.add_argument("--robot", default=None, metavar="FILE", help=ROBOT_HELP)
     bd.add_argument("--out", default=None, metavar="DIR", help="build folder (default build/<robot>)")
     bd.add_argument("--quiet", action="store_true", help="no progress or summary output")
+    bd.add_argument("--allow-out-of-bounds", action="store_true",
+                    help="exit 0 although a metric is outside the bounds or fixed-float over "
+                         "budget (the failing metrics are still printed, as a warning)")
     design_options(bd)
     bd.set_defaults(func=cmd_build)
 
@@ -410,17 +466,33 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    _INTERRUPTED.clear()
+    prev = signal.getsignal(signal.SIGINT)
+    watch = (threading.current_thread() is threading.main_thread()
+             and prev is signal.default_int_handler)
+    if watch:
+        signal.signal(signal.SIGINT, _on_sigint)
     try:
         return int(args.func(args))
-    except UserError as exc:
-        print(f"hamrgen: error: {exc}", file=sys.stderr)
-        return exc.exit_code
     except KeyboardInterrupt:
         print("hamrgen: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except BrokenPipeError:  # output piped into e.g. `head`: stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except Exception as exc:
+        # after a Ctrl-C, whatever native code made of the KeyboardInterrupt (a solver
+        # failure, CasADi's SystemError) is the interrupt
+        if _INTERRUPTED.is_set():
+            print("hamrgen: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        if isinstance(exc, UserError):
+            print(f"hamrgen: error: {exc}", file=sys.stderr)
+            return exc.exit_code
+        raise
+    finally:
+        if watch:
+            signal.signal(signal.SIGINT, prev)
 
 
 if __name__ == "__main__":

@@ -39,15 +39,16 @@ from hamrgen.atomic import check_folder, replace_folder, write_json
 from hamrgen.codegen.firmware import build_host
 from hamrgen.codegen.render import build_core, sources_hash, write
 from hamrgen.design import artifact
-from hamrgen.design.pipeline import Design, DesignOptions, ReferenceSet, design
+from hamrgen.design.pipeline import Design, DesignOptions, ReferenceSet, drive_limit
 from hamrgen.errors import UserError
-from hamrgen.ident.fits import identification_report
+from hamrgen.ident.fits import identification_report, sensing_limit
 from hamrgen.ident.identification import IdentOptions, identify
 from hamrgen.ident.records import simulated_records
 from hamrgen.report.build import write_report
 from hamrgen.robot.load import Robot, load
 from hamrgen.sil.cortexm import TARGETS, benchmark, size_of
 from hamrgen.sil.cortexm import run as run_tool
+from hamrgen.sil.tuning import tuned_design
 from hamrgen.sil.validation import REPLICAS, validate
 
 MARKER = "build.json"   # identifies a folder written by `hamrgen build`
@@ -110,20 +111,29 @@ def stage_design(robot: Robot, ident_options: IdentOptions, options: DesignOptio
         ident = prev.identification
         if (prev.robot.text == robot.text and ident.options == ident_options
                 and prev_report.get("identification")):
-            if prev.options == options and prev.reference_set == reference_set:
+            if prev.requested == options and prev.reference_set == reference_set:
                 say("design: up to date (design.json)")
                 return prev, prev_report["identification"], "reused"
             say("design: design options changed; redesigning on the stored identification")
-            des = design(ident, options, reference_set, progress=say, reuse=prev)
-            artifact.save(des, paths.design, {"identification": prev_report["identification"]})
+            des = tuned_design(ident, options, reference_set, say, reuse=prev)
+            artifact.save(des, paths.design, {"identification": prev_report["identification"],
+                                              "limits": limits(des)})
             return des, prev_report["identification"], "redesigned"
     say("design: recording rest, identification and validation runs on the simulated robot")
     records = simulated_records(robot, ident_options.ident_seconds, ident_options.seed)
     ident = identify(robot, ident_options, records, progress=say)
-    des = design(ident, options, reference_set, progress=say)
+    des = tuned_design(ident, options, reference_set, say)
     report = identification_report(ident, records, freqs_Hz=reference_set.freqs_Hz)
-    artifact.save(des, paths.design, {"identification": report})
+    artifact.save(des, paths.design, {"identification": report, "limits": limits(des)})
     return des, report, "designed"
+
+
+def limits(des: Design) -> list[dict]:
+    """The physical limits a design works against (report.md, Verdict): the sensing's
+    signal to noise at the slowest stride, and the drive range the feed-forward uses."""
+    out = [sensing_limit(des.identification, des.reference_set.freqs_Hz or (10.0,))]
+    drive = drive_limit(des)
+    return out + ([drive] if drive else [])
 
 
 def stage_codegen(des, paths: BuildPaths, say):

@@ -330,9 +330,9 @@ def test_build_reuse_is_keyed_on_what_each_stage_reads(des, tmp_path, monkeypatc
 
     monkeypatch.setattr(build, "simulated_records", no_records)
     same = des.identification.options
-    got, _, how = build.stage_design(des.robot, same, des.options, des.reference_set, paths, print)
+    got, _, how = build.stage_design(des.robot, same, des.requested, des.reference_set, paths, print)
     assert how == "reused"
-    gain = replace(des.options, k_p=2e11)
+    gain = replace(des.options, k_p=2e11)  # every option given: no search
     got, _, how = build.stage_design(des.robot, same, gain, des.reference_set, paths, print)
     assert how == "redesigned" and got.options.k_p == 2e11
     assert np.array_equal(got.models[0].A, des.models[0].A)

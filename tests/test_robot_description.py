@@ -101,7 +101,9 @@ def test_missing_file_and_directory(tmp_path):
 def test_robot_show_prints_resolved_description_with_derived_values():
     proc = run_cli("robot", "show")
     assert proc.returncode == 0, proc.stderr
-    assert "[legs.RR.lift]" in proc.stdout and "derived: linearised in-air modes" in proc.stdout
+    assert "[legs.RR.lift]" in proc.stdout
+    assert ("derived: in-air modes of the plant linearised at u_0 with the drive circuit "
+            "(DAC command as input)") in proc.stdout
 
 
 def test_docs_describe_every_key():

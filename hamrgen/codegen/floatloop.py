@@ -24,7 +24,6 @@ from hamrgen.codegen.plan import Program, Stmt, build_programs
 from hamrgen.codegen.render import reference_tables
 from hamrgen.codegen.twin import Sequencer
 from hamrgen.design.pipeline import Design
-from hamrgen.design.references import TABLE_POINTS
 
 N_LEGS = 4
 
@@ -46,10 +45,10 @@ NUMPY = Ops(np.abs, np.logical_and, np.logical_not, np.where, np.maximum, np.cli
 
 def evaluate(stmts: list[Stmt], sig: dict[str, Any], ops: Ops, first: bool = False,
              first_tick: dict[str, tuple[str, ...]] | None = None,
-             zero: tuple[str, ...] = ()) -> None:
+             gain: dict[str, Any] | None = None) -> None:
     """Run ``stmts`` in real arithmetic on the signals ``sig`` (inputs and carried state
-    set, results added). ``first``: apply the first-tick rule; ``zero``: signals forced
-    to 0 (the feedback terms, for a feed-forward-only run)."""
+    set, results added). ``first``: apply the first-tick rule; ``gain``: factors applied
+    to signals as they are computed (0 on the feedback terms: a feed-forward-only run)."""
     for st in stmts:
         if st.kind == "lin":
             v = st.real_const + sum(c * sig[src] for c, src in st.real_terms)
@@ -73,8 +72,8 @@ def evaluate(stmts: list[Stmt], sig: dict[str, Any], ops: Ops, first: bool = Fal
             v = ops.where(sig[cond] != 0, ops.maximum(sig[prev] - 1, 0), float(st.const))
         else:
             raise ValueError(f"statement kind {st.kind!r}")
-        if st.target in zero:
-            v = 0.0 * v
+        if gain and st.target in gain:
+            v = gain[st.target] * v
         if st.guard is not None:  # runs where the guard holds; elsewhere the target stays
             holds = sig[st.guard[0]] != 0
             v = ops.where(holds if st.guard[1] else ops.not_(holds), v, sig.get(st.target, 0.0))
@@ -104,16 +103,16 @@ def stack(progs: list[Program]) -> list[Stmt]:
 
 
 def float_programs(des: Design) -> list[Program]:
-    """The tick IR of ``des`` for float evaluation: the generated core's programs (their
-    real parts do not depend on the table bounds, which a design without references
-    replaces by the drive range)."""
+    """The tick IR of ``des`` for float evaluation: the generated core's statements (their
+    real parts do not depend on the bounds, so integer ranges are not enforced here, and
+    a design without references takes the drive range as its table bounds)."""
     if des.references:
         ref_bound = np.max([np.abs(r.x_ref).max(axis=(0, 1)) for r in des.references.values()],
                            axis=0)
         uf_bound = max(np.abs(f.cmd_V).max() for ffs in des.feedforward.values() for f in ffs)
     else:
         ref_bound, uf_bound = np.full(4, 1e-3), des.board.v_max_V
-    return build_programs(des, ref_bound, uf_bound)
+    return build_programs(des, ref_bound, uf_bound, strict=False)
 
 
 class FloatLoop:
@@ -149,8 +148,9 @@ class FloatLoop:
         return self.sig["gok0"] == 0
 
     def step(self, vm_counts: np.ndarray, v_counts: np.ndarray, x_ref: np.ndarray,
-             u_f_V: np.ndarray, feedback: bool = True) -> np.ndarray:
-        """One tick. ``x_ref`` (B, 4, 4) and ``u_f_V`` (B, 4, 2); returns DAC counts (B, 8)."""
+             u_f_V: np.ndarray, feedback: bool | np.ndarray = True) -> np.ndarray:
+        """One tick. ``x_ref`` (B, 4, 4) and ``u_f_V`` (B, 4, 2); ``feedback``: for all, or
+        per robot (B,) bools (False: the feed-forward alone); returns DAC counts (B, 8)."""
         s = self.sig
         vm = np.asarray(vm_counts, float).reshape(self.batch, N_LEGS, 2)
         v = np.asarray(v_counts, float).reshape(self.batch, N_LEGS, 2)
@@ -161,8 +161,9 @@ class FloatLoop:
         for i in range(4):
             s[f"xr{i}"] = xr[..., i]
         s["resync"] = np.zeros((self.batch, N_LEGS))
+        fb = None if feedback is True else np.reshape(np.asarray(feedback, float), (-1, 1))
         evaluate(self.stmts, s, NUMPY, self._first, self.first_tick,
-                 () if feedback else self.feedback_terms)
+                 None if fb is None else dict.fromkeys(self.feedback_terms, fb))
         for state, src in self.carried:
             s[state] = s[src]
         self._first = False
@@ -181,11 +182,11 @@ class FloatCore:
     """
 
     def __init__(self, des, core, n: int = 1):
-        tables = [reference_tables(des, r["key"]) for r in core.refs]
+        tables = [reference_tables(des, r["key"], core.table_points) for r in core.refs]
         self.xr_table = np.array([t[0] for t in tables])   # (R, 4, P, 4) m, m/s
         self.uf_table = np.array([t[1] for t in tables])   # (R, 4, P, 2) V
         self.seq = Sequencer([r["dphase"] for r in core.refs], [r["offsets"] for r in core.refs],
-                             TABLE_POINTS, n)
+                             core.table_points, n)
         self.loop = FloatLoop(core.programs, n)
         self.u0_counts = core.u0_counts
         self.n = n

@@ -101,6 +101,9 @@ class Program:
     stmts: list[Stmt] = field(default_factory=list)
     #: shifts imposed so that every leg's statement has the same F (one shared C routine)
     forced: dict[str, int] = field(default_factory=dict)
+    #: False: the program is for real-arithmetic evaluation only (float loop, CasADi), so
+    #: integer ranges are not enforced (its integer parts are then not for printing)
+    strict: bool = True
     dac_limits: tuple[int, int] = (0, 0)   # DAC counts the drive limits allow
     u0_counts: int = 0                     # DAC count of u_0 (output while disabled)
     dac_lsb_V: float = 1.0                 # output scale: cmd volts -> DAC counts
@@ -119,10 +122,12 @@ class Program:
 
     def add(self, name: str, bound: float, unit: str, doc: str = "", scale: float | None = None) -> Signal:
         if not np.isfinite(bound):
-            raise CodegenError(f"signal {self.leg}.{name}: its bound is not finite")
+            if self.strict:
+                raise CodegenError(f"signal {self.leg}.{name}: its bound is not finite")
+            bound = 1.0
         bound = max(bound * HEADROOM, 1e-30)
         s = Signal(name, scale if scale is not None else bound / SIGNAL_LIMIT, bound, unit, doc)
-        if s.int_bound > INT32_MAX:
+        if s.int_bound > INT32_MAX and self.strict:
             raise CodegenError(f"signal {self.leg}.{name}: bound {bound:.4g} {unit} does not fit a "
                             f"32-bit word at scale {s.scale:.4g}; the design's gains are too large")
         self.signals[name] = s
@@ -150,7 +155,7 @@ class Program:
         natural = shift
         key = resid or target
         if key in self.forced:
-            if self.forced[key] > natural:
+            if self.forced[key] > natural and self.strict:
                 raise CodegenError(f"statement {self.leg}.{key}: shared shift {self.forced[key]} "
                                 f"exceeds this leg's limit {natural}")
             shift = self.forced[key]
@@ -159,7 +164,7 @@ class Program:
         acc = sum(abs(k) * self.signals[s].int_bound for k, s in q) + abs(quantize(kc, shift))
         if carry and shift:
             acc += 1 << (shift - 1)
-        if acc >= ACC_LIMIT:
+        if acc >= ACC_LIMIT and self.strict:
             raise CodegenError(f"statement {self.leg}.{target}: accumulator bound {acc:.3g} "
                             "exceeds 2^62")
         self.stmts.append(Stmt(target, q, shift, quantize(kc, shift), clamp, acc_bound=acc,
@@ -184,7 +189,8 @@ class Program:
              doc: str = "") -> None:
         """Append ``target = 1 if veto == 0 and all |g| <= T else 0`` (T in g's units)."""
         self.signals[target] = Signal(target, 1.0, 1.0, "1", doc)
-        g = tuple((name, int(math.floor(t / self.signals[name].scale))) for name, t in limits)
+        g = tuple((name, int(min(math.floor(t / self.signals[name].scale), INT32_MAX))
+                   if np.isfinite(t) else INT32_MAX) for name, t in limits)
         self.stmts.append(Stmt(target, [], 0, kind="flag", gate=g, acc_bound=1,
                                operands=(veto,) if veto else None,
                                real_gate=tuple((name, float(t)) for name, t in limits)))
@@ -274,7 +280,8 @@ def estimator_bounds(est, ks, u0, v_hi, offs, cb_lo, cb_hi, gate_V, K_recovery=N
     return bound[:6], bound[6:8], bound[8:14]
 
 
-def build_programs(des, ref_bounds: np.ndarray, uf_bound_V: float) -> list[Program]:
+def build_programs(des, ref_bounds: np.ndarray, uf_bound_V: float,
+                   strict: bool = True) -> list[Program]:
     """Programs of all transmissions with one shift per statement across the legs.
 
     Each leg is built alone first; then every statement takes the smallest of the legs'
@@ -283,7 +290,7 @@ def build_programs(des, ref_bounds: np.ndarray, uf_bound_V: float) -> list[Progr
     """
     forced: dict[str, int] = {}
     for _ in range(10):
-        progs = [build_program(des, i, ref_bounds, uf_bound_V, forced)
+        progs = [build_program(des, i, ref_bounds, uf_bound_V, forced, strict)
                  for i in range(len(des.robot.legs))]
         new: dict[str, int] = {}
         for sts in zip(*(p.stmts for p in progs)):
@@ -297,7 +304,7 @@ def build_programs(des, ref_bounds: np.ndarray, uf_bound_V: float) -> list[Progr
 
 
 def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float,
-                  forced: dict[str, int] | None = None) -> Program:
+                  forced: dict[str, int] | None = None, strict: bool = True) -> Program:
     """Integer program of one transmission of design ``des`` (hamrgen.design.pipeline.Design).
 
     ``ref_bounds`` (4,) bounds |x_ref| over every table; ``uf_bound_V`` bounds |u_f|.
@@ -309,7 +316,7 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     u0 = board.u0_V
     adc_lsb, adc_max, dac_lsb = board.adc_lsb_V, board.adc_max, board.dac_lsb_V
     h = des.robot.period_s
-    p = Program(leg, forced=dict(forced or {}))
+    p = Program(leg, forced=dict(forced or {}), strict=strict)
     v_hi = adc_max * adc_lsb
     for a in range(2):
         p.add(f"vm_raw{a}", adc_max, "count", "raw ADC V^m", scale=1.0)
@@ -348,7 +355,10 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     cb_hi = [cubic(v_hi - offs[a][1], u0) for a in range(2)]
     gate_V = des.options.innovation_gate_V
     k_rec = des.recovery_gains[leg_index]
-    xpb, innb, xb = estimator_bounds(est, ks, u0, v_hi, offs, cb_lo, cb_hi, gate_V, k_rec)
+    if strict or np.isfinite(gate_V):
+        xpb, innb, xb = estimator_bounds(est, ks, u0, v_hi, offs, cb_lo, cb_hi, gate_V, k_rec)
+    else:  # no gate: nothing bounds the estimate; the scales are then nominal
+        xpb, innb, xb = np.full(6, 1e-3), np.full(2, 1e3), np.full(6, 1e-3)
     # both candidate updates share the estimate's scale (the pick copies integers)
     xcand = np.maximum(np.abs(est.K), np.abs(k_rec)) @ np.full(2, gate_V) + xpb
     for i in range(6):

@@ -62,8 +62,9 @@ def _plain(obj: Any) -> Any:
 
 
 def _options(des: Design) -> dict[str, Any]:
-    """The three option sets as one flat record (their field names do not overlap)."""
-    return {**_plain(des.identification.options), **_plain(des.options),
+    """The three option sets as one flat record (their field names do not overlap); the
+    design options as requested (null: chosen for the robot, see "tuning")."""
+    return {**_plain(des.identification.options), **_plain(des.requested or des.options),
             **_plain(des.reference_set)}
 
 
@@ -76,6 +77,7 @@ def to_document(des: Design, report: dict | None = None) -> dict[str, Any]:
                   "toml_sha256": robot_hash(des.robot.text), "loop_hz": des.robot.loop_hz,
                   "electronics": _electronics(des.robot.data, b)},
         "options": _options(des),
+        "tuning": {**_plain(des.tuning), "resolved": _plain(des.options)},
         "calibration": _plain(des.calibration),
         "models": _plain(des.models),
         "estimators": _plain(des.estimators),
@@ -147,13 +149,16 @@ def load(path: str | Path) -> tuple[Design, dict]:
         if robot_hash(robot.text) != doc["robot"]["toml_sha256"]:
             raise DesignFileError(f"{path}: the embedded robot description does not match its "
                                   "hash: the file was edited or corrupted")
-        ident_opts, options, refset = _split_options(doc["options"])
+        ident_opts, requested, refset = _split_options(doc["options"])
+        tuning = dict(doc.get("tuning", {}))
+        options = DesignOptions(**tuning.pop("resolved")) if "resolved" in tuning else requested
         cal = tuple(_build(ChannelCalibration, c) for c in doc["calibration"])
         models = tuple(_build(TransmissionModel, m, ("A", "B", "W")) for m in doc["models"])
         ests = tuple(_build(Estimator, e, ("A", "B", "H", "D", "K", "W", "N", "P")) for e in doc["estimators"])
         ctls = tuple(_build(Controller, c, ("L", "S", "Q", "R")) for c in doc["controllers"])
         ffms = tuple(_build(FeedforwardModel, f, ("A", "B", "Gamma", "lag_a", "lag_b")) for f in doc["ff_models"])
-        des = Design(Identification(robot, ident_opts, cal, models, ffms), options, refset, ests, ctls)
+        des = Design(Identification(robot, ident_opts, cal, models, ffms), options, refset, ests,
+                     ctls, requested=requested, tuning=tuning)
         for key, r in doc["references"].items():
             des.references[key] = Reference(GaitSpec(**r["spec"]), _arr(r["x_ref"]),
                                             _arr(r["leg_xz_m"]), tuple(r["phase_offsets"]))

@@ -20,8 +20,12 @@ stay within the drive limits, and the deflections follow the reference:
 
 from __future__ import annotations
 
+import signal
+import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Iterator
 
 import casadi as ca
 import numpy as np
@@ -45,10 +49,71 @@ class Feedforward:
         return self.cmd_V[np.floor(np.mod(phase, 1.0) * n + 1e-9).astype(int) % n]
 
 
+@contextmanager
+def _watch_interrupt() -> Iterator[threading.Event]:
+    """An event set by a Ctrl-C (SIGINT) that arrives inside the block.
+
+    Python raises KeyboardInterrupt wherever the signal lands, and during a solve that is
+    mostly inside CasADi: IPOPT fails the solve (``NonIpopt_Exception_Thrown``) or takes
+    the exception for an evaluation error and carries on, CasADi's sparsity colouring falls
+    back silently, a conversion turns it into a SystemError. The interrupt would be
+    reported as an infeasible reference, or lost. The handler still calls the previous one
+    (which raises); outside the main thread, or when Python does not handle SIGINT,
+    nothing is installed."""
+    hit = threading.Event()
+    prev = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or not callable(prev):
+        yield hit
+        return
+
+    def handler(signum, frame):
+        hit.set()
+        prev(signum, frame)
+
+    signal.signal(signal.SIGINT, handler)
+    try:
+        yield hit
+    finally:
+        signal.signal(signal.SIGINT, prev)
+
+
+def _user_stopped(opti: ca.Opti, exc: RuntimeError) -> bool:
+    """Whether a failed solve was stopped by the user (IPOPT ``User_Requested_Stop``)."""
+    try:
+        status = str(opti.stats().get("return_status", ""))
+    except RuntimeError:
+        status = ""
+    return status == "User_Requested_Stop" or any(
+        w in str(exc) for w in ("User_Requested_Stop", "KeyboardInterrupt"))
+
+
+def _raise_if(interrupted: threading.Event) -> None:
+    if interrupted.is_set():
+        raise KeyboardInterrupt
+
+
 def periodic_feedforward(ffm: FeedforwardModel, x_ref: np.ndarray, v_min_V: float,
                          v_max_V: float, w_vel: float = 0.01, w_du: float = 1e-4) -> Feedforward:
     """Solve the periodic trajectory optimisation for one leg's reference ``x_ref`` (N, 4)
-    sampled at the N ticks of one stride."""
+    sampled at the N ticks of one stride.
+
+    A Ctrl-C during it raises KeyboardInterrupt (never a DesignError), however CasADi and
+    IPOPT handled it."""
+    with _watch_interrupt() as interrupted:
+        try:
+            ff = _periodic_feedforward(ffm, x_ref, v_min_V, v_max_V, w_vel, w_du, interrupted)
+        except Exception:
+            if interrupted.is_set():
+                raise KeyboardInterrupt from None
+            raise
+    if interrupted.is_set():  # swallowed where IPOPT recovers from it, and the solve finished
+        raise KeyboardInterrupt
+    return ff
+
+
+def _periodic_feedforward(ffm: FeedforwardModel, x_ref: np.ndarray, v_min_V: float,
+                          v_max_V: float, w_vel: float, w_du: float,
+                          interrupted: threading.Event) -> Feedforward:
     n = x_ref.shape[0]
     opti = ca.Opti()
     X = opti.variable(4, n)
@@ -77,10 +142,13 @@ def periodic_feedforward(ffm: FeedforwardModel, x_ref: np.ndarray, v_min_V: floa
     opti.set_initial(C, u0)
     opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes",
                                                   "max_iter": 200, "tol": 1e-8})
+    opti.callback(lambda _: _raise_if(interrupted))  # stops IPOPT after a swallowed Ctrl-C
     t0 = time.perf_counter()
     try:
         sol = opti.solve()
     except RuntimeError as exc:
+        if interrupted.is_set() or _user_stopped(opti, exc):
+            raise KeyboardInterrupt from None
         raise DesignError(f"feed-forward of transmission {ffm.leg}: the trajectory optimisation "
                         f"failed ({str(exc).splitlines()[-1]}); the reference may be infeasible "
                         "within the drive limits") from None

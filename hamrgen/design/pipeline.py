@@ -13,7 +13,7 @@ changes the references and their feed-forward only.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Callable
 
@@ -23,7 +23,8 @@ import numpy as np
 from hamrgen.design.controller import Controller, design_controller
 from hamrgen.design.estimator import Estimator, design_estimator
 from hamrgen.design.feedforward import Feedforward, periodic_feedforward
-from hamrgen.design.references import TABLE_POINTS, GaitSpec, Reference, build_reference
+from hamrgen.design.references import (TABLE1_AMPLITUDE_M, TABLE_POINTS, GaitSpec, Reference,
+                                       build_reference)
 from hamrgen.ident.calibration import ChannelCalibration
 from hamrgen.ident.ffmodel import FeedforwardModel
 from hamrgen.ident.identification import Identification
@@ -37,15 +38,62 @@ Progress = Callable[[str], None]
 
 @dataclass(frozen=True)
 class DesignOptions:
-    """Gains and estimator tuning (defaults: the embedded robot's validated design)."""
+    """Gains and estimator tuning. ``None``: chosen for the robot (docs/design.md,
+    "Tuning"): searched against the float loop's validation metrics
+    (:func:`hamrgen.sil.tuning.tune`), or derived from the robot's own data. A number
+    overrides."""
 
-    k_p: float = 1e11          # LQR weight on position error, 1/m^2
-    k_d: float = 1e3           # LQR weight on velocity error, (s/m)^2
-    k_u: float = 1.0           # LQR weight on drive, 1/V^2
-    process_noise_scale: float = 1e8  # see docs/design.md: trades drift in air against contact
-    innovation_gate_V: float = 30.0   # innovations beyond this skip the update (docs/design.md)
-    recovery_process_noise_scale: float = 1.0  # gain after a gated tick: trusts the model
-    recovery_s: float = 0.2           # how long after the last gated tick it is used
+    k_p: float | None = None   # LQR weight on position error, 1/m^2 (searched)
+    k_d: float | None = None   # LQR weight on velocity error, (s/m)^2 (derived from k_p)
+    k_u: float = 1.0           # LQR weight on drive, 1/V^2: the unit the others are scaled to
+    process_noise_scale: float | None = None  # multiplier of W^p (searched)
+    innovation_gate_V: float | None = None    # innovations beyond skip the update (derived)
+    recovery_process_noise_scale: float = 1.0  # after a gated tick: the identified W^p itself
+    recovery_s: float = 0.2   # how long the recovery gain is used (docs/design.md: not derived yet)
+
+    @property
+    def resolved(self) -> bool:
+        return None not in (self.k_p, self.k_d, self.process_noise_scale, self.innovation_gate_V)
+
+
+#: Starting values where nothing searched or derived them (docs/design.md, "Tuning"):
+#: the centre of the process-noise search grid and the gate's value on the embedded robot.
+NOMINAL_PROCESS_NOISE_SCALE = 1e8
+NOMINAL_GATE_V = 30.0
+#: Bryson's rule for the LQR position weight: the tolerated position error is this
+#: fraction of the largest reference amplitude, against 1 V of drive (k_u = 1 / V^2).
+POSITION_TOLERANCE_FRACTION = 0.02
+
+
+def nominal_k_p(reference_set: "ReferenceSet") -> float:
+    """Bryson's rule on the references' amplitudes, rounded to the decade (the centre
+    of the k_p search)."""
+    amp = max([TABLE1_AMPLITUDE_M[g] for g in reference_set.gaits] or [TABLE1_AMPLITUDE_M["sine"]])
+    return 10.0 ** round(np.log10(1.0 / (POSITION_TOLERANCE_FRACTION * amp) ** 2))
+
+
+def derived_k_d(k_p: float, period_s: float) -> float:
+    """Velocity weight: the position weight over (4 / h)^2, i.e. a velocity error counts
+    like the position error it would build up in a quarter of a tick."""
+    return k_p * (period_s / 4.0) ** 2
+
+
+def resolve(ident: Identification, options: DesignOptions,
+            reference_set: "ReferenceSet") -> tuple[DesignOptions, dict[str, str]]:
+    """``options`` with every ``None`` filled by its nominal or derived value, and where
+    each value came from ('option', 'nominal', 'derived')."""
+    src: dict[str, str] = {}
+    vals = {}
+    for name, nominal in (("k_p", lambda: nominal_k_p(reference_set)),
+                          ("process_noise_scale", lambda: NOMINAL_PROCESS_NOISE_SCALE),
+                          ("innovation_gate_V", lambda: NOMINAL_GATE_V)):
+        given = getattr(options, name)
+        vals[name] = given if given is not None else nominal()
+        src[name] = "option" if given is not None else "nominal"
+    vals["k_d"] = options.k_d if options.k_d is not None else derived_k_d(vals["k_p"], ident.robot.period_s)
+    src["k_d"] = "option" if options.k_d is not None else "derived"
+    src["k_u"] = src["recovery_process_noise_scale"] = src["recovery_s"] = "option"
+    return replace(options, **vals), src
 
 
 @dataclass(frozen=True)
@@ -67,12 +115,14 @@ class Design:
     """A complete design: what it was designed from, and everything designed."""
 
     identification: Identification
-    options: DesignOptions
+    options: DesignOptions          # resolved: every value a number
     reference_set: ReferenceSet
     estimators: tuple[Estimator, ...]
     controllers: tuple[Controller, ...]
     references: dict[str, Reference] = field(default_factory=dict)
     feedforward: dict[str, list[Feedforward]] = field(default_factory=dict)
+    requested: DesignOptions | None = None  # as asked (None: chosen for the robot)
+    tuning: dict = field(default_factory=dict)  # where each value came from, the search's record
 
     @property
     def robot(self) -> Robot:
@@ -135,15 +185,22 @@ class Design:
 
 def design(identification: Identification, options: DesignOptions = DesignOptions(),
            reference_set: ReferenceSet = ReferenceSet(), progress: Progress | None = None,
-           reuse: Design | None = None) -> Design:
+           reuse: Design | None = None, tuning: dict | None = None,
+           requested: DesignOptions | None = None) -> Design:
     """Estimators, controllers, references and feed-forward for ``identification``.
 
-    ``reuse``: a previous design of the same identification; its references and
-    feed-forward are kept when ``reference_set`` is unchanged (they do not depend on the
-    gains), and its gains when ``options`` are.
+    ``options``' ``None`` values take their nominal or derived values (:func:`resolve`);
+    :func:`hamrgen.sil.tuning.tune` searches them first and passes its record as
+    ``tuning``. ``reuse``: a previous design of the same identification; its references
+    and feed-forward are kept when ``reference_set`` is unchanged (they do not depend on
+    the gains), and its gains when the resolved options are. ``requested``: the options
+    as the user gave them, when ``options`` are a search's result (default: ``options``).
     """
     say = progress or (lambda s: None)
     ident = identification
+    requested = requested or options
+    options, sources = resolve(ident, options, reference_set)
+    tuning = {"sources": sources, **(tuning or {})}
     if reuse is not None and reuse.identification is not ident:
         reuse = None
     if reuse is not None and reuse.options == options:
@@ -154,7 +211,7 @@ def design(identification: Identification, options: DesignOptions = DesignOption
                      for i, m in enumerate(ident.models))
         ctls = tuple(design_controller(m, options.k_p, options.k_d, options.k_u, board.v_min_V,
                                        board.v_max_V) for m in ident.models)
-    out = Design(ident, options, reference_set, ests, ctls)
+    out = Design(ident, options, reference_set, ests, ctls, requested=requested, tuning=tuning)
     if reuse is not None and reuse.reference_set == reference_set:
         out.references.update(reuse.references)
         out.feedforward.update(reuse.feedforward)
@@ -181,3 +238,19 @@ def add_reference(des: Design, spec: GaitSpec) -> None:
         ffs.append(periodic_feedforward(ffm, x_leg, board.v_min_V, board.v_max_V))
     des.references[spec.key] = ref
     des.feedforward[spec.key] = ffs
+
+
+def drive_limit(des: Design) -> dict | None:
+    """How much of the drive range about u_0 the feed-forward uses, worst reference and
+    actuator (near 1 the references ask for what the actuators can barely give)."""
+    head = des.board.headroom_V
+    rows = [(float(np.abs(ff.cmd_V[:, a] - des.u0_V).max()) / head, key, f"{leg}.{act}")
+            for key, ffs in des.feedforward.items() for leg, ff in zip(des.robot.legs, ffs)
+            for a, act in enumerate(("swing", "lift"))]
+    if not rows:
+        return None
+    use, key, channel = max(rows)
+    return {"name": f"drive used by the feed-forward ({key}, {channel})", "value": use,
+            "unit": "of the range about u_0",
+            "text": f"the feed-forward of {key} drives {channel} to {100 * use:.0f} % of the "
+                    f"{head:g} V available about u_0"}

@@ -4,7 +4,10 @@ Per actuator channel:
 
 1. Offsets and noise, from a record at rest (drive held at u_0, "zero input"): the mean of
    each ADC reading minus the commanded voltage is its offset (removed from all later
-   readings); the variance of the mean-subtracted readings gives N^H (V^m) and N^D (V).
+   readings); the variance of the mean-subtracted readings gives N^H (V^m) and N^D (V),
+   at least the quantisation noise LSB^2 / 12. At rest a constant input is not dithered
+   when the ADC noise is below an LSB, so the mean is biased by up to half an LSB: the
+   V^m offset is corrected from the moving record in step 2.
 2. Sensor law, from a record with ground truth (the displacement sensor; the simulation's
    truth plays that role), over the identification multisine (5-200 Hz, in air). The law
    i_m = (V^m - V)/R_s - beta C dV/dt - V/R, qdot = alpha i_m, is discretised by
@@ -64,6 +67,7 @@ class ChannelCalibration:
     g5: float                  # m/V: dielectric branch increment
     g6: float                  # m/V: cubic charge increment
     tau1_s: float              # dielectric relaxation time constant
+    offset_vm_motion_V: float  # correction of the rest record's V^m offset from the moving record
     alpha_m_per_s_per_A: float
     capacitance_F: float       # effective high-frequency beta C
     capacitance_10Hz_F: float  # effective C at 10 and 50 Hz (with the relaxing part)
@@ -113,7 +117,13 @@ def offsets_and_noise(rest: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndar
     if np.ptp(rest.dac_counts, axis=0).max() != 0:
         raise IdentificationError("calibration: the rest record must hold the drive constant (zero input)")
     vm, v = readings_V(rest)
-    return (vm.mean(0) - cmd.mean(0), v.mean(0) - cmd.mean(0), vm.var(0), v.var(0))
+    # In motion a reading is at least as noisy as its quantisation (LSB^2 / 12); at rest
+    # an ADC whose noise is below an LSB shows less (a constant input is not dithered),
+    # or more (it sits on a code boundary): the floor keeps the estimator from trusting
+    # a coarse ADC more than it can be trusted.
+    q = float(rest.meta["adc_lsb_V"]) ** 2 / 12
+    return (vm.mean(0) - cmd.mean(0), v.mean(0) - cmd.mean(0), np.maximum(vm.var(0), q),
+            np.maximum(v.var(0), q))
 
 
 def sensor_law(traj: Trajectory, offsets: tuple[np.ndarray, np.ndarray], shunt_ohm: np.ndarray,
@@ -134,18 +144,26 @@ def sensor_law(traj: Trajectory, offsets: tuple[np.ndarray, np.ndarray], shunt_o
         # increments, so slow errors matter most, while per-tick residuals are dominated by
         # ADC noise; over a block the V terms telescope and the noise averages.
         best = None
+        nb = len(y) // BLOCK
+        yb = y[:nb * BLOCK].reshape(nb, BLOCK).sum(axis=1)
         for tau1 in TAU1_GRID_S:
             F = features(vm[:, c], v[:, c], u0_V, tau1, h)
-            nb = len(y) // BLOCK
-            Xb = F[:nb * BLOCK].reshape(nb, BLOCK, -1).sum(axis=1)
-            yb = y[:nb * BLOCK].reshape(nb, BLOCK).sum(axis=1)
+            # a constant column: the increment a residual V^m - V offset would add
+            Xb = np.c_[F[:nb * BLOCK].reshape(nb, BLOCK, -1).sum(axis=1), np.full(nb, BLOCK)]
             g, *_ = np.linalg.lstsq(Xb, yb, rcond=None)
             res_b = float(np.linalg.norm(yb - Xb @ g))
             if best is None or res_b < best[0]:
                 best = (res_b, tau1, g)
         _, tau1, g = best
-        res = float(np.linalg.norm(y - features(vm[:, c], v[:, c], u0_V, tau1, h) @ g))
-        g1, g2, g3, g5, g6 = (float(x) for x in g)
+        g1, g2, g3, g5, g6, c0 = (float(x) for x in g)
+        # The rest record's mean reading is biased by up to half an LSB when the ADC
+        # noise is below an LSB (nothing dithers a constant input); the moving record is
+        # dithered by the motion. An offset error e of V^m - V adds (g1 + g2) e to every
+        # increment, which the estimator would integrate into a position drift, so the
+        # constant column measures it and the V^m offset takes it up.
+        dvm = -c0 / (g1 + g2) if g1 + g2 > 0 else 0.0
+        vm_c = vm[:, c] - dvm
+        res = float(np.linalg.norm(y - features(vm_c, v[:, c], u0_V, tau1, h) @ g[:5]))
         alpha = shunt_ohm[c] * (g1 + g2) / h
         if g1 <= 0 or alpha <= 0:
             raise IdentificationError(f"calibration of channel {c}: sensor-law fit gave g1={g1:.3g}, "
@@ -164,10 +182,11 @@ def sensor_law(traj: Trajectory, offsets: tuple[np.ndarray, np.ndarray], shunt_o
             at[f"resistance_{f:g}Hz_ohm"] = float(1 / g_loss) if g_loss > 0 else None
         # The paper's form, qdot = c1 (V^m - V) - c2 V - c3 dV (backward difference), for the record.
         qd = np.diff(q[:, c]) / h
-        Xp = np.c_[vm[1:, c] - v[1:, c], -v[1:, c], -(v[1:, c] - v[:-1, c])]
+        Xp = np.c_[vm_c[1:] - v[1:, c], -v[1:, c], -(v[1:, c] - v[:-1, c])]
         cp, *_ = np.linalg.lstsq(Xp, qd, rcond=None)
         fit_p = 100 * (1 - np.linalg.norm(qd - Xp @ cp) / np.linalg.norm(qd - qd.mean()))
         out.append({"g1": g1, "g2": g2, "g3": g3, "g5": g5, "g6": g6, "tau1_s": tau1,
+                    "offset_vm_motion_V": float(dvm),
                     "alpha_m_per_s_per_A": float(alpha),
                     "capacitance_F": float(cap_hf), **at,
                     "fit_percent": 100 * (1 - res / norm),
@@ -180,5 +199,6 @@ def calibrate(rest: Trajectory, excited: Trajectory, shunt_ohm: np.ndarray,
     """Full per-channel calibration from a rest record and an excited record with truth."""
     ovm, ov, nvm, nv = offsets_and_noise(rest)
     law = sensor_law(excited, (ovm, ov), shunt_ohm, u0_V)
-    return [ChannelCalibration(float(ovm[c]), float(ov[c]), float(nvm[c]), float(nv[c]), **law[c])
+    return [ChannelCalibration(float(ovm[c] + law[c]["offset_vm_motion_V"]), float(ov[c]),
+                               float(nvm[c]), float(nv[c]), **law[c])
             for c in range(len(law))]

@@ -85,3 +85,32 @@ def record_fits(ident: Identification, traj, models: list[TransmissionModel],
         xh = m.free_run(process_input(v[:, 2 * i:2 * i + 2]), x[0])
         out[m.leg] = fit_percent(x[start:], xh[start:])
     return out
+
+
+def sensing_limit(ident: Identification, freqs_Hz: tuple[float, ...],
+                  amplitude_m: float = SINE_AMPLITUDE_M) -> dict:
+    """How much signal the concomitant sensing has to work with, worst channel.
+
+    The estimator sees a deflection through its increment per tick, which moves V^m by
+    ``dq / g1``; at the slowest stride frequency a sine of ``amplitude_m`` gives at most
+    ``2 pi f A h / g1`` volts per tick. Against it stand the ADC's LSB and the measurement
+    noise of one tick as the estimator weighs it (V^m, and V through the sensor law's
+    weights d: ``N^H (1 + d_2^2) + N^D (d_0^2 + d_1^2)``, each at least LSB^2 / 12).
+    """
+    f = min(freqs_Hz)
+    h = ident.robot.period_s
+    lsb = ident.board.adc_lsb_V
+    rows = []
+    for name, c in zip(ident.robot.channel_names, ident.calibration):
+        d0, d1, d2 = -c.g3 / c.g1, (c.g1 + c.g2 + c.g3) / c.g1, -c.g2 / c.g1
+        noise = float(np.sqrt(c.noise_var_vm_V2 * (1 + d2 ** 2) + c.noise_var_v_V2 * (d0 ** 2 + d1 ** 2)))
+        signal = 2 * np.pi * f * amplitude_m * h / c.g1
+        rows.append((signal / noise, name, signal, noise))
+    snr, name, signal, noise = min(rows)
+    return {"name": f"sensing signal / noise per tick ({f:g} Hz, {name})", "value": float(snr),
+            "unit": "-", "channel": name, "freq_Hz": f,
+            "motional_signal_V_per_tick": float(signal), "measurement_noise_V": noise,
+            "adc_lsb_V": lsb, "signal_to_noise": float(snr),
+            "text": (f"concomitant sensing at {f:g} Hz ({name}): the motional signal is "
+                     f"{signal:.3g} V per tick against {noise:.3g} V of measurement noise per "
+                     f"tick (ADC LSB {lsb:.3g} V): signal / noise {snr:.1f}")}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -10,10 +11,8 @@ import numpy as np
 from hamrgen._version import __version__
 from hamrgen.plant.from_robot import robot_params
 from hamrgen.plant.drives import voltage_frequency_response
+from hamrgen.sil.experiments import BOUNDS
 
-#: Acceptance bounds of the float pipeline (the paper's hardware figures), percent.
-BOUNDS = {"E_est": {"air": {"swing": 10.0, "lift": 10.0}, "contact": {"swing": 10.0, "lift": 16.0}},
-          "E_cont": {"air": {"swing": 15.0, "lift": 15.0}, "contact": {"swing": 16.0, "lift": 16.0}}}
 #: Fixed-minus-float budget per metric, percentage points.
 FIXED_FLOAT_BUDGET_PP = 1.0
 #: Frequency-response figure: periods in ticks (f = loop_hz / P, whole periods per run).
@@ -30,22 +29,129 @@ def _leaves(tree, path=()):
 
 
 def checks(sil: dict) -> dict:
-    """Acceptance checks of the SIL results: bounds, fixed-minus-float, bit-exactness."""
+    """Acceptance checks of the SIL results: bounds, fixed-minus-float, bit-exactness.
+
+    ``over_bounds`` and ``over_budget`` name each failing metric and its margin, one line
+    each (what ``hamrgen build`` prints when the verdict fails)."""
     over = []
     for metric, envs in BOUNDS.items():
         for path, val in _leaves(sil["fixed"][metric]):
             env, side = path[0], path[-1]
-            if val > envs[env][side]:
-                over.append(f"{metric}.{'.'.join(path)} = {val:.2f} % > {envs[env][side]:g} %")
-    worst = max(abs(v) for m in ("E_est", "E_cont") for _, v in _leaves(sil["fixed_minus_float"][m]))
+            bound = envs[env][side]
+            if val > bound:
+                over.append(f"{metric}.{'.'.join(path)} = {val:.2f} % > {bound:g} % "
+                            f"(by {val - bound:.2f} points)")
+    diffs = [(f"{m}.{'.'.join(path)}", v) for m in ("E_est", "E_cont")
+             for path, v in _leaves(sil["fixed_minus_float"][m])]
+    worst = max(abs(v) for _, v in diffs)
+    over_budget = [f"fixed - float {name} = {v:+.2f} points, beyond the +-{FIXED_FLOAT_BUDGET_PP:g} "
+                   f"point budget (by {abs(v) - FIXED_FLOAT_BUDGET_PP:.2f} points)"
+                   for name, v in diffs if abs(v) > FIXED_FLOAT_BUDGET_PP]
     return {"within_bounds": not over, "over_bounds": over,
             "max_abs_fixed_minus_float_pp": worst,
             "fixed_minus_float_within_budget": worst <= FIXED_FLOAT_BUDGET_PP,
+            "over_budget": over_budget,
             "bit_exact": bool(sil["bit_exact"]), "dac_in_range": bool(sil["dac_in_range"])}
 
 
-def report_document(des, core, ident: dict, sil: dict, bench: dict, how: dict) -> dict:
-    return {
+def failed_metric_lines(checks: dict) -> list[str]:
+    """One line per metric that fails the verdict (outside its bound, or fixed-float over
+    budget), with its margin; empty when the verdict holds."""
+    lines = list(checks.get("over_bounds", []))
+    if not checks.get("fixed_minus_float_within_budget", True):
+        lines += checks.get("over_budget") or [
+            f"largest |fixed - float| = {checks['max_abs_fixed_minus_float_pp']:.2f} points > "
+            f"{FIXED_FLOAT_BUDGET_PP:g} point budget"]
+    return lines
+
+
+def _limit_line(entry) -> str:
+    """A physical-limit entry of the design report: a string, or a dict with ``name``,
+    ``value``, ``unit``, ``against``, ``verdict`` and ``text`` (each optional)."""
+    if not isinstance(entry, dict):
+        return str(entry)
+
+    def num(v):
+        return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+    text = str(entry.get("name") or entry.get("text") or "limit")
+    if entry.get("value") is not None:
+        unit = entry.get("unit")
+        text += f": {num(entry['value'])}" + (f" {unit}" if unit not in (None, "", "-") else "")
+    if entry.get("against") is not None:
+        text += f" against {num(entry['against'])}"
+    if entry.get("verdict") is not None:
+        text += f": **{entry['verdict']}**"
+    if entry.get("name") and entry.get("text"):
+        text += f" ({entry['text']})"
+    return text
+
+
+def verdict_lines(doc: dict) -> list[str]:
+    """The Verdict section of report.md (without its heading)."""
+    c = doc["checks"]
+    failed = failed_metric_lines(c)
+    ok = c["bit_exact"] and c["dac_in_range"] and not failed
+    if ok:
+        head = "**Verdict: passed.**"
+    elif not (c["bit_exact"] and c["dac_in_range"]):
+        head = "**Verdict: failed**: the firmware does not match its twin (`hamrgen build` exit 1)."
+    else:
+        head = (f"**Verdict: failed**: {len(failed)} metric{'s' if len(failed) != 1 else ''} "
+                "outside the bounds or the fixed-float budget (`hamrgen build` exit 3).")
+    lines = [head, "",
+             f"* bit-exact (compiled C = Python twin on every SIL tick): **{c['bit_exact']}** "
+             f"({doc['ticks_simulated']:,} robot-ticks, {doc['sil']['mismatched_ticks']} mismatched)",
+             f"* every E_est / E_cont within the paper's bounds: **{c['within_bounds']}**"
+             + ("" if c["within_bounds"] else f", {len(c['over_bounds'])} outside:")]
+    lines += [f"  * {x}" for x in c["over_bounds"]]
+    budget_ok = c["fixed_minus_float_within_budget"]
+    lines.append(f"* largest |fixed - float| metric difference: {c['max_abs_fixed_minus_float_pp']:.2f} "
+                 f"percentage points (budget {FIXED_FLOAT_BUDGET_PP:g})"
+                 + ("" if budget_ok else ", over budget:"))
+    if not budget_ok:
+        lines += [f"  * {x}" for x in failed[len(c["over_bounds"]):]]
+    lines.append("* estimate fixed vs float on the same input: "
+                 f"{doc['fixed_vs_float']['max_dq_percent_p2p']:.3f} % of peak-to-peak")
+    lines.append(f"* DAC outputs within limits: {c['dac_in_range']}; ticks on which the innovation "
+                 f"gate held a transmission in the nominal experiments: {doc['sil']['gated_ticks']}")
+    limits = doc.get("limits")
+    if limits:
+        lines += ["", "### Physical limits", ""] + [f"* {_limit_line(e)}" for e in limits]
+        lines += [f"* **{x}**" for x in limits_met(c, limits)]
+    return lines
+
+
+#: A drive use at or above this share of the range means the references ask for all the
+#: actuators can give (the feed-forward saturates somewhere in the stride).
+DRIVE_SATURATED = 0.95
+
+
+def limits_met(checks: dict, limits: list) -> list[str]:
+    """For a failed verdict: which physical limit the failing metrics ran into. E_est
+    fails on the sensing (signal per tick against its noise); E_cont on the drive when the
+    feed-forward already uses the whole range, else on the estimate it tracks with."""
+    by = {e.get("name", "").split(" (")[0]: e for e in limits if isinstance(e, dict)}
+    sensing = next((e for k, e in by.items() if k.startswith("sensing")), None)
+    drive = next((e for k, e in by.items() if k.startswith("drive")), None)
+    out = []
+    failed = checks.get("over_bounds", [])
+    if any(x.startswith("E_est") for x in failed) and sensing:
+        out.append(f"E_est out of bounds: limited by the sensing, {sensing.get('text', '')}")
+    if any(x.startswith("E_cont") for x in failed):
+        if drive and drive.get("value", 0) >= DRIVE_SATURATED:
+            out.append(f"E_cont out of bounds: limited by the drive, {drive.get('text', '')}")
+        elif sensing:
+            out.append(f"E_cont out of bounds: limited by the estimate it tracks, "
+                       f"{sensing.get('text', '')}")
+    return out
+
+
+def report_document(des, core, ident: dict, sil: dict, bench: dict, how: dict,
+                    limits: list | None = None) -> dict:
+    """report.json; ``limits``: the design report's physical limits (``Physical limits``
+    in the Verdict), included when given."""
+    doc = {
         "format": "hamrgen.report/1", "generator": f"hamrgen {__version__}",
         "robot": des.robot.name, "loop_hz": des.robot.loop_hz,
         "design_sha256": core.design_hash,
@@ -67,8 +173,12 @@ def report_document(des, core, ident: dict, sil: dict, bench: dict, how: dict) -
                      "references": [r["key"] for r in core.refs], "notes": bench.get("notes", []),
                      "benchmark_rows": bench.get("rows", [])},
         "identification": ident,
+        "tuning": {**des.tuning, "resolved": dataclasses.asdict(des.options)},
         "checks": checks(sil),
     }
+    if limits:
+        doc["limits"] = list(limits)
+    return doc
 
 
 def _table(tree_fixed: dict, tree_float: dict, rows: list[tuple[str, tuple]]) -> list[str]:
@@ -90,23 +200,15 @@ def _get(tree, path):
 
 
 def markdown(doc: dict, figures: list[str], how: dict) -> str:
-    c = doc["checks"]
     fw = doc["firmware"]
     ipt = fw["instructions_per_tick"]
     gaits = list(doc["E_cont"]["air"].keys())
     lines = [f"# hamrgen build: robot '{doc['robot']}'", "",
              f"Generated by {doc['generator']} from design `{doc['design_sha256'][:16]}`; loop "
              f"{doc['loop_hz']:g} Hz. Stages: " + ", ".join(f"{k} {v}" for k, v in how.items()) + ".",
-             "", "## Verdict", "",
-             f"* bit-exact (compiled C = Python twin on every SIL tick): **{c['bit_exact']}** "
-             f"({doc['ticks_simulated']:,} robot-ticks, {doc['sil']['mismatched_ticks']} mismatched)",
-             f"* every E_est / E_cont within the paper's bounds: **{c['within_bounds']}**"
-             + ("" if c["within_bounds"] else " -- " + "; ".join(c["over_bounds"])),
-             f"* largest |fixed - float| metric difference: {c['max_abs_fixed_minus_float_pp']:.2f} "
-             f"percentage points (budget {FIXED_FLOAT_BUDGET_PP:g}); estimate fixed vs float on the "
-             f"same input: {doc['fixed_vs_float']['max_dq_percent_p2p']:.3f} % of peak-to-peak",
-             f"* DAC outputs within limits: {c['dac_in_range']}; ticks on which the innovation "
-             f"gate held a transmission in the nominal experiments: {doc['sil']['gated_ticks']}", "",
+             "", "## Verdict", ""]
+    lines += verdict_lines(doc)
+    lines += ["",
              "## Estimator and controller (SIL, fixed-point C in the loop)", "",
              f"Percent, swing / lift, worst leg; mean over {doc['sil']['replicas']} noise realisations "
              "of the paper's 15-cycle metric; in brackets fixed minus float (same plant and seed).", ""]
@@ -143,6 +245,7 @@ def markdown(doc: dict, figures: list[str], how: dict) -> str:
                   f"{get[('hamrgen fixed-point', 'cortex-m4')] / get[('CasADi float', 'cortex-m4')]:.2f}."]
     for note in fw["notes"]:
         lines.append(f"\nNote: {note}")
+    lines += ["", "## Tuning", ""] + tuning_lines(doc.get("tuning", {}))
     lines += ["", "## Identification", ""] + identification_lines(doc["identification"])
     lines += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figures]
     lines += ["", "`firmware/` builds on its own (`make -C firmware`; `make -C firmware bench` "
@@ -151,14 +254,44 @@ def markdown(doc: dict, figures: list[str], how: dict) -> str:
     return "\n".join(lines)
 
 
+def tuning_lines(tuning: dict) -> list[str]:
+    """The chosen estimator and controller tuning, where each value came from, and the
+    search's candidates (docs/design.md, "Tuning")."""
+    resolved, sources = tuning.get("resolved", {}), tuning.get("sources", {})
+    lines = ["| option | value | chosen by |", "|---|---|---|"]
+    for k, v in resolved.items():
+        lines.append(f"| `{k}` | {v:.4g} | {sources.get(k, 'option')} |")
+    gate = tuning.get("gate") or {}
+    if gate:
+        lines += ["", f"The innovation gate is {gate['margin']:g} x the largest innovation of the "
+                  f"chosen candidate's nominal experiments ({gate['max_nominal_innovation_V']:.2f} V)."]
+    search = tuning.get("search") or []
+    if search:
+        lines += ["", f"Search ({len(search)} evaluations of the float loop's validation metrics, "
+                  f"{tuning.get('seconds', 0):.0f} s; objective: {tuning.get('objective')}, lower "
+                  "is better):", "",
+                  "| searched | process_noise_scale | k_p | objective | worst metric |",
+                  "|---|---|---|---|---|"]
+        for r in search:
+            lines.append(f"| {r['searched']} | {r['process_noise_scale']:.3g} | {r['k_p']:.3g} | "
+                         f"{r['objective']:.3f} | {r['worst']} |")
+    return lines
+
+
 def identification_lines(ident: dict) -> list[str]:
     """Markdown table: modes, and per sine frequency the worst state's free-run fit of the
     identified model (and, in brackets, of the plant's own linearisation)."""
     freqs = list(next(iter(ident.values())).get("sine_fit_percent", {}))
-    lines = ["Free-run fit 100 (1 - NRMSE) %, worst state, on 150 um sines in air; in brackets "
+    lines = ["The modes are the modes of the identified V-input model (actuator voltage as "
+             "input). `hamrgen robot show` lists different ones: the modes of the plant "
+             "linearised at u_0 with the drive circuit (DAC command as input), which the shunt "
+             "stiffens and damps.",
+             "",
+             "Free-run fit 100 (1 - NRMSE) %, worst state, on 150 um sines in air; in brackets "
              "the plant's own linearisation with the same inputs (the best a linear model "
              "can do near rest).", "",
-             "| leg | modes (Hz / damping) | " + " | ".join(f"{f} Hz" for f in freqs) + " |",
+             "| leg | modes of the identified V-input model (Hz / damping) | "
+             + " | ".join(f"{f} Hz" for f in freqs) + " |",
              "|---|---|" + "---|" * len(freqs)]
     for leg, e in ident.items():
         modes = ", ".join(f"{m['freq_Hz']:.1f} / {m['damping']:.3f}" for m in e["modes"])
@@ -264,8 +397,18 @@ def fig_vs_frequency(doc: dict, metric: str, path: Path) -> None:
     plt.close(fig)
 
 
+def design_limits(design_file: Path) -> list | None:
+    """The physical limits the design file's report states (``report.limits``), if any."""
+    try:
+        rep = json.loads(Path(design_file).read_text()).get("report") or {}
+    except (OSError, ValueError):
+        return None
+    limits = rep.get("limits") if isinstance(rep, dict) else None
+    return limits if isinstance(limits, list) and limits else None
+
+
 def write_report(des, core, ident: dict, sil: dict, bench: dict, paths, how: dict) -> None:
-    doc = report_document(des, core, ident, sil, bench, how)
+    doc = report_document(des, core, ident, sil, bench, how, design_limits(paths.design))
     root = Path(paths.root)
     figures = ["frequency_response.png", "estimator_traces.png", "E_est_vs_frequency.png",
                "E_cont_vs_frequency.png"]

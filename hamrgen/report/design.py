@@ -42,7 +42,9 @@ def validation_report(des: Design, progress: Callable[[str], None] | None = None
 
 def format_tables(ident: dict, val: dict) -> str:
     """Plain-text tables of a report (what `hamrgen design --report` prints)."""
-    lines = ["Identification (free-run fit 100(1-NRMSE) %, worst state; modes Hz / damping)"]
+    lines = ["Identification (free-run fit 100(1-NRMSE) %, worst state; modes Hz / damping: the "
+             "modes of the identified V-input model (actuator voltage as input), not those of "
+             "`hamrgen robot show`)"]
     freqs = list(next(iter(ident.values())).get("sine_fit_percent", {}))
     lines.append(f"{'leg':4} {'modes':34} {'multisine':>9} " + " ".join(f"{f + ' Hz':>8}" for f in freqs))
     for leg, e in ident.items():

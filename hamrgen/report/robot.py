@@ -55,7 +55,9 @@ def derived_comments(robot: Robot) -> dict[str, list[str]]:
     for leg in robot.legs:
         modes = resonances(transmission_params(robot, leg))
         text = ", ".join(f"{m.freq_Hz:.1f} Hz (zeta {m.damping:.3f})" for m in modes)
-        out[f"legs.{leg}"] = [f"derived: linearised in-air modes at u_0: {text}"]
+        out[f"legs.{leg}"] = [
+            "derived: in-air modes of the plant linearised at u_0 with the drive circuit (DAC "
+            f"command as input), not the identified V-input model's of report.md: {text}"]
         for act in ("swing", "lift"):
             a = robot.data["legs"][leg][act]
             c0, df = a["force_per_volt_N_per_V"], a["free_deflection_m"]

@@ -65,8 +65,8 @@ def _check_value(key: str, spec: Field, value: Any) -> tuple[Any, str | None]:
     if spec.kind == "str":
         if not isinstance(value, str):
             return None, f"expected a string, got {type(value).__name__} {value!r}"
-        if spec.lo is not None and not value:
-            return None, "must not be empty"
+        if spec.lo is not None and not value.strip():
+            return None, "must not be empty" if not value else "must not be blank"
         return value, None
     if spec.kind == "floats":
         if not isinstance(value, list):
@@ -138,9 +138,17 @@ def _cross_checks(d: dict[str, Any], errors: list[tuple[str, str]]) -> None:
     drive, adc = d.get("drive", {}), d.get("adc", {})
     vb, vmin, vmax = drive.get("bias_V"), drive.get("v_min_V"), drive.get("v_max_V")
     if None not in (vb, vmin, vmax):
-        if not 0.0 <= vmin < vmax <= vb:
-            errors.append(("drive.v_min_V", f"need 0 <= v_min_V < v_max_V <= bias_V (simultaneous "
-                           f"drive keeps each layer's field unipolar); got {vmin:g}, {vmax:g}, {vb:g}"))
+        # simultaneous drive keeps each layer's field unipolar: 0 <= v_min_V < v_max_V <= bias_V
+        if vmax > vb:
+            errors.append(("drive.v_max_V", f"{vmax:g} V is above bias_V = {vb:g} V; need "
+                           "v_max_V <= bias_V (simultaneous drive keeps each layer's field "
+                           "unipolar)"))
+        if vmin < 0.0:
+            errors.append(("drive.v_min_V", f"{vmin:g} V is below 0; need 0 <= v_min_V "
+                           "(simultaneous drive keeps each layer's field unipolar)"))
+        elif vmin >= vmax:
+            errors.append(("drive.v_min_V", f"{vmin:g} V is not below v_max_V = {vmax:g} V; "
+                           "need v_min_V < v_max_V"))
         fs = drive.get("dac_full_scale_V")
         if fs is not None and fs < vmax:
             errors.append(("drive.dac_full_scale_V", f"{fs:g} V cannot command v_max_V = {vmax:g} V; "

@@ -117,7 +117,7 @@ LEG: Table = {
 ROBOT: Table = {
     "schema_version": Field("int", "-", "robot description format version", lo=SCHEMA_VERSION, hi=SCHEMA_VERSION),
     "name": Field("str", "-", "robot name: letters, digits, - and _ (used for build folders and reports)", lo=1),
-    "description": Field("str", "-", "free text"),
+    "description": Field("str", "-", "free text", lo=1),
     "loop": {
         "rate_Hz": pos("Hz", "estimator and controller tick rate", 1e5),
         "plant_substeps": Field("int", "-", "Runge-Kutta steps per tick in the plant simulation", lo=1, hi=256),

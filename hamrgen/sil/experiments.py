@@ -31,6 +31,9 @@ from hamrgen.plant.rig import RobotPlant
 #: vertical reference stroke above its lowest point (the feet are on the ground for the
 #: bottom of every stride, as when the robot runs on a surface).
 STANCE_DEPTH_FRACTION = 0.10
+#: Acceptance bounds of the validation metrics (the paper's hardware figures), percent.
+BOUNDS = {"E_est": {"air": {"swing": 10.0, "lift": 10.0}, "contact": {"swing": 10.0, "lift": 16.0}},
+          "E_cont": {"air": {"swing": 15.0, "lift": 15.0}, "contact": {"swing": 16.0, "lift": 16.0}}}
 
 
 @dataclass
@@ -60,42 +63,57 @@ def run_experiment(design: Design, freq_Hz: float, contact: bool, gait: str | No
                    seed: int = 11, loop=None, feedback: bool = True) -> Run:
     """Estimator validation (``gait=None``) or controller validation (trot/pronk;
     ``feedback=False``: the feed-forward alone)."""
+    return run_experiments(design, freq_Hz, [(contact, gait)], seed, loop, feedback)[0]
+
+
+def run_experiments(design: Design, freq_Hz: float, conditions: list[tuple[bool, str | None]],
+                    seed: int = 11, loop=None, feedback: bool = True) -> list[Run]:
+    """Several experiments at one stride frequency, batched in one loop: ``conditions``
+    are (contact, gait) pairs, gait None for estimator validation (the operator's
+    open-loop sine, as in `hamrgen simulate`, with the estimator judged)."""
     robot = design.robot
     h = robot.period_s
     n = int(np.ceil((SETTLE_CYCLES + MEASURE_CYCLES) / freq_Hz / h)) + 1
+    B = len(conditions)
     t = np.arange(n) * h
-    plant = RobotPlant(robot, contact=contact, seed=seed)
-    loop = loop or FloatLoop.of(design)
+    plant = RobotPlant([robot] * B, contact=[c for c, _ in conditions], seed=seed)
+    loop = loop or FloatLoop.of(design, B)
     loop.reset()
-    if gait is None:
-        # The operator's open-loop sine (as in `hamrgen simulate`); the estimator is judged.
-        amp = small_signal_drive_V(plant.params, freq_Hz, SINE_AMPLITUDE_M).reshape(8)
-        u_f = sine_drive_V(design.u0_V, amp, freq_Hz, t).reshape(n, 1, 4, 2)
-        x_ref = np.zeros((n, 1, 4, 4))
-        q_ref = None
-        feedback = False
-    else:
+    x_ref = np.zeros((n, B, 4, 4))
+    u_f = np.zeros((n, B, 4, 2))
+    fb = np.zeros(B, bool)
+    ground = np.zeros((B, 4))
+    for b, (contact, gait) in enumerate(conditions):
+        if gait is None:
+            amp = small_signal_drive_V(plant.params[4 * b:4 * b + 4], freq_Hz,
+                                       SINE_AMPLITUDE_M).reshape(8)
+            u_f[:, b] = sine_drive_V(design.u0_V, amp, freq_Hz, t).reshape(n, 4, 2)
+            continue
         key = f"{gait}-{freq_Hz:g}Hz"
         if key not in design.references:
             raise KeyError(f"design has no reference {key}")
         ref, ffs = design.references[key], design.feedforward[key]
-        x_ref = ref.at(t)[:, None]
-        u_f = np.stack([ffs[i].at_phase(freq_Hz * t + ref.phase_offsets[i]) for i in range(4)],
-                       axis=1)[:, None]
-        q_ref = x_ref[:, 0][:, :, [0, 2]].reshape(n, 8)
+        x_ref[:, b] = ref.at(t)
+        u_f[:, b] = np.stack([ffs[i].at_phase(freq_Hz * t + ref.phase_offsets[i])
+                              for i in range(4)], axis=1)
+        fb[b] = feedback
         if contact:
-            plant.set_contact(True, stance_ground_offset_m(ref)[None])
+            ground[b] = stance_ground_offset_m(ref)
+    plant.set_contact([c for c, _ in conditions], ground)
     s = plant.reset()
-    q = np.empty((n, 8))
-    q_hat = np.empty((n, 8))
-    dac = np.empty((n, 8), np.int32)
+    q = np.empty((n, B, 8))
+    q_hat = np.empty((n, B, 8))
+    dac = np.empty((n, B, 8), np.int32)
+    fb_arg = bool(fb[0]) if np.all(fb == fb[0]) else fb
     for k in range(n):
-        q[k] = plant.truth().q_m[0]
-        d = loop.step(s.vm_counts, s.v_counts, x_ref[k], u_f[k], feedback=feedback)
-        q_hat[k] = loop.x_hat[0][:, [0, 2]].reshape(8)
-        dac[k] = d[0]
+        q[k] = plant.truth().q_m
+        d = loop.step(s.vm_counts, s.v_counts, x_ref[k], u_f[k], feedback=fb_arg)
+        q_hat[k] = loop.x_hat[:, :, [0, 2]].reshape(B, 8)
+        dac[k] = d
         s = plant.step(d)
-    return Run(t, q, q_hat, q_ref, dac, freq_Hz)
+    return [Run(t, q[:, b], q_hat[:, b], None if g is None else
+                x_ref[:, b][:, :, [0, 2]].reshape(n, 8), dac[:, b], freq_Hz)
+            for b, (_, g) in enumerate(conditions)]
 
 
 def stance_ground_offset_m(ref) -> np.ndarray:

@@ -1,0 +1,187 @@
+"""Tuning chosen for the robot: a search against the float loop's validation metrics.
+
+What is searched, what is derived (docs/design.md, "Tuning"):
+
+* ``process_noise_scale`` (the multiplier of the identified W^p that trades drift in air
+  against tracking in contact) and ``k_p`` (the LQR position weight) are **searched**:
+  first the process-noise scale over ``PROCESS_NOISE_GRID`` with k_p at its nominal
+  value (Bryson's rule, :func:`hamrgen.design.pipeline.nominal_k_p`), then k_p over
+  ``K_P_FACTORS`` times that nominal with the chosen scale: a fixed budget of
+  ``len(PROCESS_NOISE_GRID) + len(K_P_FACTORS) - 1`` evaluations.
+* The objective of a candidate is its worst margin: the largest ratio of a validation
+  metric (E_est and E_cont, swing and lift, air and contact, every gait and frequency of
+  the reference set, worst leg) to its bound (the paper's hardware figures,
+  :data:`hamrgen.sil.experiments.BOUNDS`). Lower is better; a tie keeps the earlier
+  candidate. Every candidate runs the same experiments on the same noise seed, so the
+  search is deterministic for a seed; candidates are evaluated in parallel on the
+  machine's cores.
+* ``k_d`` is derived from k_p and the loop period (:func:`hamrgen.design.pipeline.resolve`).
+* ``innovation_gate_V`` is **derived** from the innovation statistics: ``GATE_MARGIN``
+  times the largest innovation of any transmission over the chosen candidate's nominal
+  experiments (run with the gate open), so that nominal operation never gates and a
+  stuck, railed or glitching ADC does.
+
+An option given explicitly is used as given and skips its part of the search.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+from typing import Callable
+
+import numpy as np
+
+from hamrgen.codegen.floatloop import FloatLoop
+from hamrgen.design.pipeline import (Design, DesignOptions, ReferenceSet, derived_k_d, design,
+                                     resolve)
+from hamrgen.ident.identification import Identification
+from hamrgen.sil.experiments import BOUNDS, channel_pair, cycle_metric, run_experiments
+
+PROCESS_NOISE_GRID = (1e6, 1e7, 1e8, 1e9, 1e10)
+K_P_FACTORS = (10 ** -0.5, 1.0, 10 ** 0.5, 10.0)
+#: The gate's margin over the largest nominal innovation: nominal operation never gates,
+#: and a stuck or railed channel is caught early (on the default robot a stuck V^m peaks
+#: at 22 % tracking error with 1.6 x, 79 % with 2 x: docs/design.md, "Tuning").
+GATE_MARGIN = 1.6
+SEED = 11
+#: Noise realisations per experiment: one 15-cycle trial's E_cont moves by a point or two
+#: between realisations, more than the candidates differ; the mean of several does not.
+REPLICAS = 4
+
+Progress = Callable[[str], None]
+
+
+class _InnovationLoop(FloatLoop):
+    """The float loop, keeping the largest innovation it has seen."""
+
+    max_innovation_V = 0.0
+
+    def step(self, *args, **kwargs):
+        out = super().step(*args, **kwargs)
+        inn = np.abs(np.stack([self.sig["inn0"], self.sig["inn1"]]))
+        self.max_innovation_V = max(self.max_innovation_V, float(inn.max()))
+        return out
+
+
+def evaluate(des: Design) -> dict:
+    """The float loop's validation metrics of ``des`` (every experiment of the reference
+    set, batched per frequency), its worst margin and its largest innovation."""
+    gaits = des.reference_set.gaits
+    conditions = [(c, g) for g in (None, *gaits) for c in (False, True)]
+    metrics: dict = {"E_est": {}, "E_cont": {}}
+    worst, where, max_inn = 0.0, "", 0.0
+    for f in des.reference_set.freqs_Hz:
+        batch = [cond for cond in conditions for _ in range(REPLICAS)]
+        loop = _InnovationLoop.of(des, len(batch))
+        runs = run_experiments(des, f, batch, SEED, loop)
+        max_inn = max(max_inn, loop.max_innovation_V)
+        for i, (contact, gait) in enumerate(conditions):
+            group = runs[i * REPLICAS:(i + 1) * REPLICAS]
+            env = "contact" if contact else "air"
+            if gait is None:
+                name = "E_est"
+                val = channel_pair(np.mean([cycle_metric(r.q_hat, r.q, r.q, r.t_s, f)
+                                            for r in group], axis=0))
+                path = (name, env, f"{f:g}")
+            else:
+                name = "E_cont"
+                val = channel_pair(np.mean([cycle_metric(r.q_hat, r.q_ref, r.q_ref, r.t_s, f)
+                                            for r in group], axis=0))
+                path = (name, env, gait, f"{f:g}")
+            node = metrics
+            for p in path[:-1]:
+                node = node.setdefault(p, {})
+            node[path[-1]] = val
+            for side, v in val.items():
+                ratio = v / BOUNDS[name][env][side]
+                if ratio > worst:
+                    worst, where = ratio, ".".join(path) + f".{side} = {v:.2f} %"
+    return {"objective": worst, "worst": where, "max_innovation_V": max_inn, "metrics": metrics}
+
+
+def _evaluate(args: tuple[Identification, DesignOptions, ReferenceSet, Design]) -> dict:
+    ident, opts, refset, base = args
+    return evaluate(design(ident, opts, refset, reuse=base))
+
+
+def _run(jobs: list, workers: int) -> list[dict]:
+    if workers <= 1 or len(jobs) == 1:
+        return [_evaluate(j) for j in jobs]
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+        return list(pool.map(_evaluate, jobs))
+
+
+def tune(ident: Identification, options: DesignOptions, reference_set: ReferenceSet,
+         base: Design | None = None, progress: Progress | None = None,
+         workers: int | None = None) -> tuple[DesignOptions, dict]:
+    """Resolve ``options``' automatic values for ``ident`` (module docstring); returns
+    the options to design with (every value a number) and the record of the choice."""
+    say = progress or (lambda s: None)
+    workers = workers or os.cpu_count() or 1
+    t0 = time.perf_counter()
+    if not reference_set.gaits or not reference_set.freqs_Hz:
+        opts, sources = resolve(ident, options, reference_set)
+        return opts, {"sources": sources, "search": [], "note": "no references: nominal values"}
+    nominal, sources = resolve(ident, replace(options, innovation_gate_V=options.innovation_gate_V
+                                              or float("inf")), reference_set)
+    base = base or design(ident, nominal, reference_set, progress=progress)
+    record: list[dict] = []
+    evaluated: list[tuple[DesignOptions, dict]] = []
+
+    def search(name: str, cands: list[DesignOptions]) -> DesignOptions:
+        """Evaluate the candidates not yet evaluated; the best of ``cands`` wins."""
+        new = [c for c in cands if all(c != e for e, _ in evaluated)]
+        say(f"tuning: {name}, {len(new)} candidates on {min(workers, max(len(new), 1))} cores")
+        for c, r in zip(new, _run([(ident, c, reference_set, base) for c in new], workers)):
+            evaluated.append((c, r))
+            record.append({"searched": name, "k_p": c.k_p, "k_d": c.k_d,
+                           "process_noise_scale": c.process_noise_scale,
+                           "objective": r["objective"], "worst": r["worst"],
+                           "max_innovation_V": r["max_innovation_V"]})
+        scores = [next(r["objective"] for e, r in evaluated if e == c) for c in cands]
+        return cands[min(range(len(cands)), key=lambda i: (scores[i], i))]
+
+    chosen = nominal
+    if options.process_noise_scale is None:
+        chosen = search("process_noise_scale",
+                        [replace(chosen, process_noise_scale=v) for v in PROCESS_NOISE_GRID])
+        sources["process_noise_scale"] = "search"
+    if options.k_p is None:
+        period = ident.robot.period_s
+
+        def with_k_p(k_p: float) -> DesignOptions:
+            k_d = options.k_d if options.k_d is not None else derived_k_d(k_p, period)
+            return replace(chosen, k_p=k_p, k_d=k_d)
+        chosen = search("k_p", [with_k_p(nominal.k_p * f) for f in K_P_FACTORS])
+        sources["k_p"] = "search"
+    best = next((r for e, r in evaluated if e == chosen), None)
+    if options.innovation_gate_V is None:
+        max_inn = best["max_innovation_V"] if best else evaluate(
+            design(ident, chosen, reference_set, reuse=base))["max_innovation_V"]
+        gate = float(GATE_MARGIN * max_inn)
+        chosen = replace(chosen, innovation_gate_V=gate)
+        sources["innovation_gate_V"] = "derived"
+        derivation = {"max_nominal_innovation_V": max_inn, "margin": GATE_MARGIN}
+    else:
+        derivation = {}
+    return chosen, {"sources": sources, "search": record,
+                    "objective": "max over E_est, E_cont of metric / bound (worst leg)",
+                    "chosen_objective": best["objective"] if best else None,
+                    "chosen_worst": best["worst"] if best else None,
+                    "gate": derivation, "seconds": round(time.perf_counter() - t0, 1)}
+
+
+def tuned_design(ident: Identification, options: DesignOptions = DesignOptions(),
+                 reference_set: ReferenceSet = ReferenceSet(), say: Progress | None = None,
+                 reuse: Design | None = None) -> Design:
+    """The design of ``ident`` with its automatic options chosen for the robot (the
+    module docstring); the search's record is in ``Design.tuning``."""
+    base = design(ident, options, reference_set, progress=say, reuse=reuse)
+    if options.resolved:
+        return base
+    chosen, record = tune(ident, options, reference_set, base, progress=say)
+    return design(ident, chosen, reference_set, progress=say, reuse=base, tuning=record,
+                  requested=options)

@@ -1,0 +1,67 @@
+"""Designs that hold on robots the defaults were not tuned on (issue 11): the coarse-ADC
+calibration fix, the tuning search and the derived values."""
+
+from __future__ import annotations
+
+import re
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from hamrgen.design.pipeline import DesignOptions, ReferenceSet, design, derived_k_d
+from hamrgen.ident.fits import sensing_limit
+from hamrgen.ident.identification import identify
+from hamrgen.robot.load import embedded_text, load, parse
+from hamrgen.sil.experiments import channel_pair, cycle_metric, run_experiment
+from hamrgen.sil.tuning import GATE_MARGIN, PROCESS_NOISE_GRID, K_P_FACTORS, tune, tuned_design
+
+REFS = ReferenceSet(gaits=("pronk",), freqs_Hz=(30.0,))
+
+
+@pytest.fixture(scope="module")
+def ident():
+    return identify(load())
+
+
+def test_a_coarse_adc_no_longer_drifts_the_estimate():
+    """With a 10-bit ADC the rest record's mean is biased by up to half an LSB (noise below
+    an LSB does not dither a constant input); integrated by the estimator, that offset
+    drifted the estimate by 180 um (E_est 107 %). The moving record's constant term
+    corrects it."""
+    text = re.sub(r"(?m)^bits = 12", "bits = 10", embedded_text("hamr"))
+    robot = parse(text, "10-bit hamr")
+    ident10 = identify(robot)
+    des = design(ident10, DesignOptions(), ReferenceSet(gaits=()))
+    r = run_experiment(des, 10.0, False, None)
+    e = channel_pair(cycle_metric(r.q_hat, r.q, r.q, r.t_s, 10.0))
+    assert max(e.values()) < 20, e
+    corr = [c.offset_vm_motion_V for c in ident10.calibration]
+    assert max(abs(x) for x in corr) > 0.01   # the correction is real at 10 bits
+    lim = sensing_limit(ident10, (10.0,))
+    assert lim["adc_lsb_V"] == pytest.approx(250 / 1023) and lim["signal_to_noise"] > 1
+
+
+def test_the_search_is_deterministic_and_recorded(ident):
+    a_opts, a = tune(ident, DesignOptions(), REFS, workers=2)
+    b_opts, b = tune(ident, DesignOptions(), REFS, workers=1)
+    assert a_opts == b_opts
+    assert [r["objective"] for r in a["search"]] == [r["objective"] for r in b["search"]]
+    assert len(a["search"]) == len(PROCESS_NOISE_GRID) + len(K_P_FACTORS) - 1
+    assert a_opts.process_noise_scale in PROCESS_NOISE_GRID
+    assert a["sources"]["process_noise_scale"] == "search" and a["sources"]["k_p"] == "search"
+    assert a["sources"]["innovation_gate_V"] == "derived"
+    assert a_opts.innovation_gate_V == pytest.approx(GATE_MARGIN * a["gate"]["max_nominal_innovation_V"])
+    assert a_opts.k_d == pytest.approx(derived_k_d(a_opts.k_p, ident.robot.period_s))
+    best = min(r["objective"] for r in a["search"])
+    assert a["chosen_objective"] == best
+
+
+def test_explicit_options_override_and_skip_the_search(ident):
+    given = DesignOptions(k_p=2e11, process_noise_scale=1e9, innovation_gate_V=25.0)
+    opts, rec = tune(ident, given, REFS, workers=1)
+    assert (opts.k_p, opts.process_noise_scale, opts.innovation_gate_V) == (2e11, 1e9, 25.0)
+    assert rec["search"] == []
+    des = tuned_design(ident, replace(given, recovery_s=0.2, k_d=1e3), REFS)
+    assert des.options.recovery_s == 0.2 and des.tuning["sources"]["k_p"] == "option"
+    assert np.all(np.isfinite(des.controllers[0].L))

@@ -1,0 +1,295 @@
+"""Issue 11: a failed verdict is a failed build (exit 3), Ctrl-C during the feed-forward
+solves, and the small defects (empty description, v_max_V above the bias, the
+no-permission message, the two kinds of modes)."""
+
+from __future__ import annotations
+
+import copy
+import json
+import signal
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+
+from conftest import set_key
+from hamrgen import atomic
+from hamrgen.api import BuildResult
+from hamrgen.cli import build_parser, verdict_exit_code
+from hamrgen.design.pipeline import DesignOptions
+from hamrgen.errors import RobotError, UserError
+from hamrgen.report.build import (BOUNDS, checks, design_limits, failed_metric_lines,
+                                  identification_lines, markdown, report_document)
+from hamrgen.report.design import format_tables
+from hamrgen.report.robot import derived_comments
+from hamrgen.robot.load import load, parse
+
+REPO = Path(__file__).resolve().parents[1]
+FREQS = ("10", "20", "30", "40", "50")
+GAITS = ("trot", "pronk")
+
+
+def _pair(v: float) -> dict:
+    return {"swing": v, "lift": v}
+
+
+def synthetic_sil(est: float = 5.0, cont: float = 8.0, diff: float = 0.2) -> dict:
+    """A SIL document of the shape `hamrgen.sil.validation` writes, every metric equal."""
+    e_est = {env: {f: _pair(est) for f in FREQS} for env in ("air", "contact")}
+    e_cont = {env: {g: {f: _pair(cont) for f in FREQS} for g in GAITS} for env in ("air", "contact")}
+    d_est = {env: {f: _pair(diff) for f in FREQS} for env in ("air", "contact")}
+    d_cont = {env: {g: {f: _pair(diff) for f in FREQS} for g in GAITS} for env in ("air", "contact")}
+    fixed = {"E_est": e_est, "E_cont": e_cont, "E_track": copy.deepcopy(e_cont)}
+    return {"fixed": fixed, "float": copy.deepcopy(fixed),
+            "fixed_minus_float": {"E_est": d_est, "E_cont": d_cont, "E_track": copy.deepcopy(d_cont)},
+            "bit_exact": True, "dac_in_range": True, "max_dq_percent_p2p": 0.001,
+            "ticks_simulated": 1000, "replicas": 8, "mismatched_ticks": 0, "seconds": 1.0,
+            "gated_ticks": 0}
+
+
+def failing_sil() -> dict:
+    sil = synthetic_sil()
+    sil["fixed"]["E_cont"]["contact"]["pronk"]["50"]["lift"] = 16.3
+    sil["fixed_minus_float"]["E_est"]["air"]["10"]["swing"] = -1.25
+    return sil
+
+
+# ---------------------------------------------------------------------------- verdict
+
+
+def test_checks_name_each_failing_metric_with_its_margin():
+    ok = checks(synthetic_sil())
+    assert ok["within_bounds"] and ok["fixed_minus_float_within_budget"]
+    assert failed_metric_lines(ok) == []
+    c = checks(failing_sil())
+    assert not c["within_bounds"] and not c["fixed_minus_float_within_budget"]
+    assert c["over_bounds"] == ["E_cont.contact.pronk.50.lift = 16.30 % > 16 % (by 0.30 points)"]
+    assert len(c["over_budget"]) == 1 and "E_est.air.10.swing = -1.25 points" in c["over_budget"][0]
+    assert "(by 0.25 points)" in c["over_budget"][0]
+    assert failed_metric_lines(c) == c["over_bounds"] + c["over_budget"]
+    # at the bound is within it
+    sil = synthetic_sil()
+    sil["fixed"]["E_est"]["contact"]["30"]["lift"] = BOUNDS["E_est"]["contact"]["lift"]
+    assert checks(sil)["within_bounds"]
+    # a report.json from before `over_budget` still gives a line
+    old = {k: v for k, v in c.items() if k != "over_budget"}
+    assert "largest |fixed - float| = 1.25 points" in failed_metric_lines(old)[-1]
+
+
+@pytest.mark.parametrize("edit, allow, code", [
+    ({}, False, 0),
+    ({"within_bounds": False}, False, 3),
+    ({"within_bounds": False}, True, 0),
+    ({"fixed_minus_float_within_budget": False}, False, 3),
+    ({"fixed_minus_float_within_budget": False}, True, 0),
+    ({"bit_exact": False}, False, 1),
+    ({"bit_exact": False, "within_bounds": False}, True, 1),
+    ({"dac_in_range": False}, True, 1),
+])
+def test_verdict_exit_code(edit, allow, code):
+    c = {"bit_exact": True, "dac_in_range": True, "within_bounds": True,
+         "fixed_minus_float_within_budget": True, **edit}
+    assert verdict_exit_code(c, allow) == code
+
+
+def test_build_help_documents_exit_codes_and_the_flag():
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    text = sub.choices["build"].format_help()
+    assert "--allow-out-of-bounds" in text
+    for code in ("0 ", "1 ", "2 ", "3 ", "130 "):
+        assert f"\n  {code}" in text, code
+    args = build_parser().parse_args(["build", "--allow-out-of-bounds"])
+    assert args.allow_out_of_bounds
+    doc = (REPO / "docs" / "sil.md").read_text()
+    assert "--allow-out-of-bounds" in doc and "| 3 |" in doc and "| 130 |" in doc
+
+
+def _report_doc(sil: dict, limits=None) -> dict:
+    robot = SimpleNamespace(name="hamr", loop_hz=2500.0)
+    des = SimpleNamespace(robot=robot, tuning={"sources": {}}, options=DesignOptions(
+        k_p=1e11, k_d=1e3, process_noise_scale=1e8, innovation_gate_V=30.0))
+    core = SimpleNamespace(design_hash="0" * 64, refs=[{"key": "trot-10Hz"}])
+    ident = {"FL": {"modes": [{"freq_Hz": 87.4, "damping": 0.035}],
+                    "sine_fit_percent": {"10": {"q_s": 90.0, "q_l": 88.0}}}}
+    return report_document(des, core, ident, sil, {}, {}, limits)
+
+
+def test_report_md_verdict_lists_failing_metrics_and_physical_limits():
+    limits = [{"name": "ADC LSB against the motional signal", "value": 0.061, "unit": "V",
+               "against": "0.02 V", "verdict": "too coarse"}, "free text limit"]
+    doc = _report_doc(failing_sil(), limits)
+    assert doc["limits"] == limits
+    json.dumps(doc, allow_nan=False)
+    verdict = markdown(doc, [], {"design": "designed"}).split("## Verdict")[1].split("## Estimator")[0]
+    assert "**Verdict: failed**" in verdict and "exit 3" in verdict
+    assert "  * E_cont.contact.pronk.50.lift = 16.30 % > 16 % (by 0.30 points)" in verdict
+    assert "E_est.air.10.swing = -1.25 points" in verdict
+    assert "### Physical limits" in verdict
+    assert ("* ADC LSB against the motional signal: 0.061 V against 0.02 V: **too coarse**"
+            in verdict)
+    assert "* free text limit" in verdict
+
+    good = _report_doc(synthetic_sil())
+    assert "limits" not in good
+    text = markdown(good, [], {})
+    assert "**Verdict: passed.**" in text and "Physical limits" not in text
+
+
+def test_design_limits_come_from_the_design_files_report(tmp_path):
+    f = tmp_path / "design.json"
+    f.write_text(json.dumps({"report": {"identification": {}, "limits": ["x"]}}))
+    assert design_limits(f) == ["x"]
+    f.write_text(json.dumps({"report": {"identification": {}}}))
+    assert design_limits(f) is None
+    assert design_limits(tmp_path / "missing.json") is None
+
+
+def test_build_result_failed_metrics():
+    res = BuildResult(Path("build/x"), {"checks": checks(failing_sil())})
+    assert res.failed_metrics[0] == "E_cont.contact.pronk.50.lift = 16.30 % > 16 % (by 0.30 points)"
+    assert not res.ok
+    assert BuildResult(Path("build/x"), {"checks": checks(synthetic_sil())}).failed_metrics == []
+
+
+# ---------------------------------------------------------------------------- Ctrl-C
+
+
+def _interrupt_in_feedforward(args: list[str], delay_s: float) -> tuple[int, str]:
+    """Run ``hamrgen ARGS``, send SIGINT ``delay_s`` after its first "reference and
+    feed-forward" progress line; (exit status, stderr)."""
+    # SIGINT at its default in the child, as under a shell (a test runner may ignore it)
+    proc = subprocess.Popen([sys.executable, "-m", "hamrgen", *args], cwd=REPO,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    lines = []
+    for line in proc.stderr:
+        lines.append(line)
+        if "reference and feed-forward" in line and delay_s is not None:
+            time.sleep(delay_s)
+            proc.send_signal(signal.SIGINT)
+            delay_s = None
+    try:
+        proc.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        raise
+    return proc.returncode, "".join(lines)
+
+
+def test_ctrl_c_during_feedforward_is_an_interrupt_and_leaves_nothing(tmp_path):
+    """Two runs side by side: `build` interrupted as the first reference starts (inside
+    CasADi's kinematics, which catches the KeyboardInterrupt), `design` 0.8 s later (in
+    IPOPT's solve). Both: exit 130, "interrupted", no traceback, nothing written."""
+    out_build = tmp_path / "b" / "new"
+    out_design = tmp_path / "d" / "D.json"
+    out_build.parent.mkdir()
+    out_design.parent.mkdir()
+    jobs = [(["build", "--out", str(out_build)], 0.0), (["design", "--out", str(out_design)], 0.8)]
+    with ThreadPoolExecutor(2) as pool:
+        results = list(pool.map(lambda job: _interrupt_in_feedforward(*job), jobs))
+    for code, err in results:
+        assert "reference and feed-forward" in err, err
+        assert code == 130, err
+        assert "hamrgen: interrupted" in err and "Traceback" not in err, err
+        assert "hamrgen: error" not in err and "infeasible" not in err, err
+    assert list(out_build.parent.iterdir()) == []      # neither DIR nor .new.build-*
+    assert list(out_design.parent.iterdir()) == []     # neither D.json nor its temporary
+
+
+# ---------------------------------------------------------------------------- defects
+
+
+def _robot_error(text: str) -> str:
+    with pytest.raises(RobotError) as exc:
+        parse(text, "r.toml")
+    return str(exc.value)
+
+
+@pytest.mark.parametrize("value, word", [('""', "must not be empty"), ('"  "', "must not be blank")])
+def test_empty_description_is_rejected(hamr_text, value, word):
+    text = hamr_text.replace(
+        'description = "HAMR quadruped (1.43 g, 8 piezo bimorphs), default hamrgen robot"',
+        f"description = {value}")
+    assert text != hamr_text
+    msg = _robot_error(text)
+    problems = [ln for ln in msg.splitlines() if "r.toml" in ln]
+    assert problems == [f"  r.toml: description: {word}; allowed: a non-empty string"], msg
+
+
+def test_empty_description_one_line_error_from_the_cli(hamr_text, write_robot):
+    path = write_robot(hamr_text.replace(
+        'description = "HAMR quadruped (1.43 g, 8 piezo bimorphs), default hamrgen robot"',
+        'description = ""'))
+    proc = subprocess.run([sys.executable, "-m", "hamrgen", "robot", "show", "--robot", str(path)],
+                          capture_output=True, text=True, cwd=REPO)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr and proc.stdout == ""
+    problems = [ln for ln in proc.stderr.splitlines() if str(path) in ln]
+    assert len(problems) == 1 and "description: must not be empty" in problems[0], proc.stderr
+
+
+@pytest.mark.parametrize("key, value, blamed, words", [
+    ("v_max_V", "240.0", "drive.v_max_V", ["240 V is above bias_V = 225 V", "v_max_V <= bias_V"]),
+    ("v_min_V", "-5.0", "drive.v_min_V", ["-5 V is below 0", "0 <= v_min_V"]),
+    ("v_min_V", "225.0", "drive.v_min_V", ["not below v_max_V = 225 V", "v_min_V < v_max_V"]),
+])
+def test_drive_limits_blame_the_key_at_fault(hamr_text, key, value, blamed, words):
+    msg = _robot_error(set_key(hamr_text, "drive", key, value))
+    problems = [ln for ln in msg.splitlines() if "r.toml" in ln]
+    assert len(problems) == 1, msg
+    assert problems[0].startswith(f"  r.toml: {blamed}: "), msg
+    for w in words:
+        assert w in problems[0], (w, msg)
+
+
+def test_no_permission_message_names_the_folder(tmp_path, monkeypatch):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    real = atomic.os.access
+    monkeypatch.setattr(atomic.os, "access", lambda p, mode: Path(p) != ro and real(p, mode))
+    with pytest.raises(UserError) as exc:          # an existing folder
+        atomic.check_folder(ro)
+    assert str(exc.value) == f"{ro}: no permission to write in this folder"
+    with pytest.raises(UserError) as exc:          # a folder to create inside it
+        atomic.check_folder(ro / "a" / "b")
+    assert str(exc.value) == f"{ro / 'a' / 'b'}: no permission to create this folder in {ro}"
+    with pytest.raises(UserError) as exc:          # replaced beside its siblings
+        (ro / "c").mkdir()
+        atomic.check_folder(ro / "c")
+    assert str(exc.value) == f"{ro / 'c'}: no permission to replace this folder in {ro}"
+    for e in (exc,):
+        assert "/x" not in str(e.value)
+    atomic.check_folder(tmp_path / "ok" / "new")   # writable: no error
+    (tmp_path / "f").write_text("")
+    with pytest.raises(UserError, match="is a file, not a folder"):
+        atomic.check_folder(tmp_path / "f" / "sub")
+
+
+def test_both_kinds_of_modes_are_labelled():
+    ident = {"FL": {"modes": [{"freq_Hz": 87.4, "damping": 0.035}],
+                    "validation_fit_percent": {"q_s": 93.0},
+                    "sine_fit_percent": {"10": {"q_s": 90.0, "q_l": 88.0}}}}
+    label = "modes of the identified V-input model (actuator voltage as input)"
+    assert label in "\n".join(identification_lines(ident))
+    assert label in format_tables(ident, {})
+    comments = derived_comments(load())
+    text = comments["legs.FL"][0]
+    assert "modes of the plant linearised at u_0 with the drive circuit (DAC command as input)" in text
+
+
+def test_a_failed_verdict_names_the_limit_it_met():
+    from hamrgen.report.build import limits_met
+
+    sensing = {"name": "sensing signal / noise per tick (10 Hz, FL.swing)", "value": 2.9,
+               "text": "the motional signal is 2.4 V per tick against 0.8 V"}
+    drive = {"name": "drive used by the feed-forward (pronk-50Hz, RL.lift)", "value": 1.0,
+             "text": "the feed-forward drives RL.lift to 100 %"}
+    c = {"over_bounds": ["E_est.air.10.swing = 13.60 % > 10 % (by 3.60 points)",
+                         "E_cont.contact.pronk.50.lift = 16.7 % > 16 % (by 0.70 points)"]}
+    got = limits_met(c, [sensing, drive])
+    assert any("E_est" in x and "sensing" in x and "2.4 V" in x for x in got)
+    assert any("E_cont" in x and "drive" in x for x in got)
+    assert limits_met({"over_bounds": []}, [sensing, drive]) == []
