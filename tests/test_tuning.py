@@ -14,7 +14,8 @@ from hamrgen.ident.fits import sensing_limit
 from hamrgen.ident.identification import identify
 from hamrgen.robot.load import embedded_text, load, parse
 from hamrgen.sil.experiments import channel_pair, cycle_metric, run_experiment
-from hamrgen.sil.tuning import GATE_MARGIN, PROCESS_NOISE_GRID, K_P_FACTORS, tune, tuned_design
+from hamrgen.sil.tuning import (GATE_MARGIN, K_P_FACTORS, PROCESS_NOISE_GRID, SEARCH_MARGIN, tune,
+                                 tuned_design)
 
 REFS = ReferenceSet(gaits=("pronk",), freqs_Hz=(30.0,))
 
@@ -54,7 +55,7 @@ def test_the_search_is_deterministic_and_recorded(ident):
     assert a_opts.innovation_gate_V == pytest.approx(GATE_MARGIN * a["gate"]["max_nominal_innovation_V"])
     assert a_opts.k_d == pytest.approx(derived_k_d(a_opts.k_p, ident.robot.period_s))
     best = min(r["objective"] for r in a["search"])
-    assert a["chosen_objective"] == best
+    assert best <= a["chosen_objective"] <= best / (1 - SEARCH_MARGIN)
 
 
 def test_explicit_options_override_and_skip_the_search(ident):

@@ -6,8 +6,11 @@ What is searched, what is derived (docs/design.md, "Tuning"):
   against tracking in contact) and ``k_p`` (the LQR position weight) are **searched**:
   first the process-noise scale over ``PROCESS_NOISE_GRID`` with k_p at its nominal
   value (Bryson's rule, :func:`hamrgen.design.pipeline.nominal_k_p`), then k_p over
-  ``K_P_FACTORS`` times that nominal with the chosen scale: a fixed budget of
+  ``K_P_FACTORS`` times that nominal (at and below it) with the chosen scale: a fixed
+  budget of
   ``len(PROCESS_NOISE_GRID) + len(K_P_FACTORS) - 1`` evaluations.
+* A candidate replaces the current choice only when it beats it by more than
+  ``SEARCH_MARGIN`` (the objective's noise between realisations).
 * The objective of a candidate is its worst margin: the largest ratio of a validation
   metric (E_est and E_cont, swing and lift, air and contact, every gait and frequency of
   the reference set, worst leg) to its bound (the paper's hardware figures,
@@ -41,11 +44,19 @@ from hamrgen.ident.identification import Identification
 from hamrgen.sil.experiments import BOUNDS, channel_pair, cycle_metric, run_experiments
 
 PROCESS_NOISE_GRID = (1e6, 1e7, 1e8, 1e9, 1e10)
-K_P_FACTORS = (10 ** -0.5, 1.0, 10 ** 0.5, 10.0)
+#: k_p is searched at and below its nominal value only. Stiffer gains score better on the
+#: nominal metrics but break fault recovery, which the objective does not see: on the
+#: default robot k_p = 3.16e11 left a 20 ms ADC noise burst unrecovered after 60 s, and
+#: dropped ticks took 22-54 s, against 14 ms at the nominal 1e11 (docs/design.md, "Tuning").
+K_P_FACTORS = (10 ** -0.5, 1.0)
 #: The gate's margin over the largest nominal innovation: nominal operation never gates,
 #: and a stuck or railed channel is caught early (on the default robot a stuck V^m peaks
 #: at 22 % tracking error with 1.6 x, 79 % with 2 x: docs/design.md, "Tuning").
 GATE_MARGIN = 1.6
+#: A candidate replaces the current choice only when its objective is lower by more than
+#: this fraction: between noise realisations the objective moves by a few percent, so a
+#: smaller gain is noise, not a better design.
+SEARCH_MARGIN = 0.02
 SEED = 11
 #: Noise realisations per experiment: one 15-cycle trial's E_cont moves by a point or two
 #: between realisations, more than the candidates differ; the mean of several does not.
@@ -142,7 +153,10 @@ def tune(ident: Identification, options: DesignOptions, reference_set: Reference
                            "objective": r["objective"], "worst": r["worst"],
                            "max_innovation_V": r["max_innovation_V"]})
         scores = [next(r["objective"] for e, r in evaluated if e == c) for c in cands]
-        return cands[min(range(len(cands)), key=lambda i: (scores[i], i))]
+        best = min(range(len(cands)), key=lambda i: (scores[i], i))
+        if chosen in cands and scores[best] > (1 - SEARCH_MARGIN) * scores[cands.index(chosen)]:
+            return chosen
+        return cands[best]
 
     chosen = nominal
     if options.process_noise_scale is None:
