@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from hamrgen.api import build
+from hamrgen.report.build import limits_met
 from hamrgen.robot.load import embedded_text, parse
 from hamrgen.robot.variants import Variant, apply, family
 
@@ -36,8 +37,7 @@ def build_variant(v: Variant | None, root: Path) -> dict:
     return {"variant": name, "change": "none" if v is None else v.description,
             "worst_E_est": worst(doc["E_est"]), "worst_E_cont": worst(doc["E_cont"]),
             "ok": res.ok, "failed": res.failed_metrics,
-            "limits": [lim.get("text", str(lim)) if isinstance(lim, dict) else str(lim)
-                       for lim in doc.get("limits", [])],
+            "limits": limits_met(res.checks, doc.get("limits", [])),
             "seconds": round(seconds, 1)}
 
 
