@@ -196,8 +196,9 @@ def test_a_different_robot_builds_and_validates(tmp_path):
     proc = cli("build", "--robot", str(VARIANT), "--out", str(out), "--quiet")
     # 3: the build is complete but a metric is out of bounds, named with its margin and
     # the physical limits it met (this robot's contact pronk asks for more than it has)
-    assert proc.returncode in (0, 3), proc.stderr[-3000:]
-    if proc.returncode == 3:
+    verdict = proc.returncode
+    assert verdict in (0, 3), proc.stderr[-3000:]
+    if verdict == 3:
         assert "the verdict failed" in proc.stderr and "Traceback" not in proc.stderr
         assert "### Physical limits" in (out / "report.md").read_text()
     doc = json.loads((out / "report.json").read_text())
@@ -221,7 +222,7 @@ def test_a_different_robot_builds_and_validates(tmp_path):
     # a second run reuses every stage
     proc = cli("build", "--robot", str(VARIANT), "--out", str(out), "--quiet")
     doc2 = json.loads((out / "report.json").read_text())
-    assert proc.returncode == 0 and all(s["status"] == "reused" for k, s in doc2["stages"].items()
+    assert proc.returncode == verdict and all(s["status"] == "reused" for k, s in doc2["stages"].items()
                                         if k in ("design", "codegen", "sil", "bench")), doc2["stages"]
     (out / "design.json").write_text("{ not json")
     before = snapshot(out)
