@@ -66,3 +66,22 @@ def test_explicit_options_override_and_skip_the_search(ident):
     des = tuned_design(ident, replace(given, recovery_s=0.2, k_d=1e3), REFS)
     assert des.options.recovery_s == 0.2 and des.tuning["sources"]["k_p"] == "option"
     assert np.all(np.isfinite(des.controllers[0].L))
+
+
+def test_recovery_duration_is_derived_from_the_recovery_filter_and_the_gate(ident):
+    """recovery_s = tau ln(gate / LSB) in whole ticks: the recovery filter's slowest error
+    mode brings the largest error the gate admits down to one ADC LSB."""
+    from hamrgen.design.pipeline import derived_recovery_s, recovery_time_constants_s
+    h, lsb = ident.robot.period_s, ident.board.adc_lsb_V
+    tau = recovery_time_constants_s(ident, 1.0).max()
+    assert 1e-3 < tau < 20e-3            # milliseconds, where the nominal filter takes ~20 s
+    rec_s, rec = derived_recovery_s(ident, 30.0, 1.0)
+    assert rec["ticks"] == int(np.ceil(tau / h * np.log(30.0 / lsb)))
+    assert rec_s == pytest.approx(rec["ticks"] * h)
+    # a lower gate lets less through: a shorter recovery; an open gate: the ADC's full scale
+    assert derived_recovery_s(ident, 3.0, 1.0)[0] < rec_s < derived_recovery_s(ident, np.inf, 1.0)[0]
+    des = design(ident, DesignOptions(innovation_gate_V=30.0), ReferenceSet(gaits=()))
+    assert des.options.recovery_s == pytest.approx(rec_s)
+    assert des.tuning["sources"]["recovery_s"] == "derived"
+    assert design(ident, DesignOptions(innovation_gate_V=30.0, recovery_s=0.1),
+                  ReferenceSet(gaits=())).tuning["sources"]["recovery_s"] == "option"

@@ -49,11 +49,12 @@ class DesignOptions:
     process_noise_scale: float | None = None  # multiplier of W^p (searched)
     innovation_gate_V: float | None = None    # innovations beyond skip the update (derived)
     recovery_process_noise_scale: float = 1.0  # after a gated tick: the identified W^p itself
-    recovery_s: float = 0.2   # how long the recovery gain is used (docs/design.md: not derived yet)
+    recovery_s: float | None = None  # how long the recovery gain is used, s (derived)
 
     @property
     def resolved(self) -> bool:
-        return None not in (self.k_p, self.k_d, self.process_noise_scale, self.innovation_gate_V)
+        return None not in (self.k_p, self.k_d, self.process_noise_scale, self.innovation_gate_V,
+                            self.recovery_s)
 
 
 #: Starting values where nothing searched or derived them (docs/design.md, "Tuning"):
@@ -78,6 +79,34 @@ def derived_k_d(k_p: float, period_s: float) -> float:
     return k_p * (period_s / 4.0) ** 2
 
 
+def recovery_time_constants_s(ident: Identification, recovery_process_noise_scale: float
+                              ) -> np.ndarray:
+    """Time constant (s) of the recovery filter's slowest error mode, per transmission:
+    -h / ln(rho) with rho the spectral radius of (I - K H) A of the recovery gain."""
+    h = ident.robot.period_s
+    out = []
+    for i, m in enumerate(ident.models):
+        e = design_estimator(m, *ident.leg_calibration(i), recovery_process_noise_scale)
+        rho = float(np.max(np.abs(np.linalg.eigvals((np.eye(e.A.shape[0]) - e.K @ e.H) @ e.A))))
+        out.append(-h / np.log(rho))
+    return np.array(out)
+
+
+def derived_recovery_s(ident: Identification, gate_V: float,
+                       recovery_process_noise_scale: float) -> tuple[float, dict]:
+    """How long the recovery gain is used after the last gated tick: long enough for the
+    recovery filter's slowest error mode to bring the largest error the gate lets through
+    (an innovation of ``gate_V``; the ADC's full scale when the gate is open) down to one
+    ADC LSB, i.e. tau ln(gate / LSB), rounded up to whole ticks. Returns the duration and
+    the derivation's figures (docs/design.md, "Innovation gate")."""
+    board, h = ident.board, ident.robot.period_s
+    largest_V = min(gate_V, board.adc_max * board.adc_lsb_V)
+    tau = float(recovery_time_constants_s(ident, recovery_process_noise_scale).max())
+    ticks = int(np.ceil(tau / h * np.log(max(largest_V / board.adc_lsb_V, np.e))))
+    return ticks * h, {"tau_ms": 1e3 * tau, "largest_error_V": largest_V,
+                       "adc_lsb_V": board.adc_lsb_V, "ticks": ticks}
+
+
 def resolve(ident: Identification, options: DesignOptions,
             reference_set: "ReferenceSet") -> tuple[DesignOptions, dict[str, str]]:
     """``options`` with every ``None`` filled by its nominal or derived value, and where
@@ -92,7 +121,13 @@ def resolve(ident: Identification, options: DesignOptions,
         src[name] = "option" if given is not None else "nominal"
     vals["k_d"] = options.k_d if options.k_d is not None else derived_k_d(vals["k_p"], ident.robot.period_s)
     src["k_d"] = "option" if options.k_d is not None else "derived"
-    src["k_u"] = src["recovery_process_noise_scale"] = src["recovery_s"] = "option"
+    if options.recovery_s is not None:
+        vals["recovery_s"] = options.recovery_s
+    else:
+        vals["recovery_s"] = derived_recovery_s(ident, vals["innovation_gate_V"],
+                                                options.recovery_process_noise_scale)[0]
+    src["recovery_s"] = "option" if options.recovery_s is not None else "derived"
+    src["k_u"] = src["recovery_process_noise_scale"] = "option"
     return replace(options, **vals), src
 
 

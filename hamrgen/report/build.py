@@ -265,6 +265,13 @@ def tuning_lines(tuning: dict) -> list[str]:
     if gate:
         lines += ["", f"The innovation gate is {gate['margin']:g} x the largest innovation of the "
                   f"chosen candidate's nominal experiments ({gate['max_nominal_innovation_V']:.2f} V)."]
+    rec = tuning.get("recovery") or {}
+    if rec:
+        lines += ["", f"The recovery gain is used for {rec['ticks']} ticks after the last gated "
+                  f"tick: the recovery filter's slowest error mode (tau = {rec['tau_ms']:.2f} ms) "
+                  f"takes that long to bring the largest error the gate lets through "
+                  f"({rec['largest_error_V']:.3g} V) down to one ADC LSB "
+                  f"({rec['adc_lsb_V']:.3g} V): tau ln(gate / LSB)."]
     search = tuning.get("search") or []
     if search:
         lines += ["", f"Search ({len(search)} evaluations of the float loop's validation metrics, "

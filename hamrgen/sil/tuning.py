@@ -23,6 +23,8 @@ What is searched, what is derived (docs/design.md, "Tuning"):
   times the largest innovation of any transmission over the chosen candidate's nominal
   experiments (run with the gate open), so that nominal operation never gates and a
   stuck, railed or glitching ADC does.
+* ``recovery_s`` is **derived** from the chosen gate and the recovery filter's slowest
+  error mode (:func:`hamrgen.design.pipeline.derived_recovery_s`).
 
 An option given explicitly is used as given and skips its part of the search.
 """
@@ -38,8 +40,8 @@ from typing import Callable
 import numpy as np
 
 from hamrgen.codegen.floatloop import FloatLoop
-from hamrgen.design.pipeline import (Design, DesignOptions, ReferenceSet, derived_k_d, design,
-                                     resolve)
+from hamrgen.design.pipeline import (Design, DesignOptions, ReferenceSet, derived_k_d,
+                                     derived_recovery_s, design, resolve)
 from hamrgen.ident.identification import Identification
 from hamrgen.sil.experiments import BOUNDS, channel_pair, cycle_metric, run_experiments
 
@@ -181,11 +183,17 @@ def tune(ident: Identification, options: DesignOptions, reference_set: Reference
         derivation = {"max_nominal_innovation_V": max_inn, "margin": GATE_MARGIN}
     else:
         derivation = {}
+    rec_derivation: dict = {}
+    if options.recovery_s is None:
+        rec_s, rec_derivation = derived_recovery_s(ident, chosen.innovation_gate_V,
+                                                   chosen.recovery_process_noise_scale)
+        chosen = replace(chosen, recovery_s=rec_s)
+        sources["recovery_s"] = "derived"
     return chosen, {"sources": sources, "search": record,
                     "objective": "max over E_est, E_cont of metric / bound (worst leg)",
                     "chosen_objective": best["objective"] if best else None,
                     "chosen_worst": best["worst"] if best else None,
-                    "gate": derivation, "seconds": round(time.perf_counter() - t0, 1)}
+                    "gate": derivation, "recovery": rec_derivation, "seconds": round(time.perf_counter() - t0, 1)}
 
 
 def tuned_design(ident: Identification, options: DesignOptions = DesignOptions(),
