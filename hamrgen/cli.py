@@ -331,6 +331,31 @@ def cmd_sil(args: argparse.Namespace) -> int:
         return 0 if doc["bit_exact"] else 1
 
 
+def cmd_pil(args: argparse.Namespace) -> int:
+    from hamrgen.sil import pil
+    des, _ = artifact.load(args.design)
+    missing = pil.tools_missing()
+    if missing:
+        raise UserError(f"hamrgen pil needs {', '.join(missing)} on PATH (Debian: apt-get install "
+                        "gcc gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)")
+    if args.replicas is not None and args.replicas < 1:
+        raise UserError(f"--replicas {args.replicas}: must be at least 1")
+    say = _say(args.quiet)
+    with tempfile.TemporaryDirectory() as tmp:
+        fw = (open_folder(Path(args.firmware), des) if args.firmware
+              else generate(des, Path(tmp) / "firmware")).compile()
+        res = pil.run(des, fw.core, fw.library, fw.folder, replicas=args.replicas, progress=say)
+    print(pil.format_table(res))
+    if args.figure:
+        pil.figure(res, Path(args.figure))
+    if args.json:
+        Path(args.json).write_text(json.dumps(res.document(), indent=1) + "\n")
+    if not res.ok:
+        print(f"hamrgen: error: processor-in-the-loop mismatch: {res.first_failure()}", file=sys.stderr)
+        return 1
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="hamrgen",
@@ -461,6 +486,24 @@ def build_parser() -> argparse.ArgumentParser:
                         faults.FAULTS))
     sl.add_argument("--quiet", action="store_true")
     sl.set_defaults(func=cmd_sil)
+
+    pl = sub.add_parser(
+        "pil", help="processor-in-the-loop: the SIL's input streams through Cortex-M3/M4 under QEMU",
+        description="Record the SIL's input streams (the validation experiments' and the fault "
+                    "campaign's ADC counts per tick, commands, missed ticks), replay them "
+                    "through Cortex-M3 and Cortex-M4 images (arm-none-eabi-gcc -O2 and -Os) "
+                    "under QEMU, compare every DAC count and telemetry byte with the host "
+                    "build, and print per-tick emulated instruction counts (not cycles). "
+                    "Exit 1 on any mismatch (the first is named).")
+    pl.add_argument("--design", required=True, metavar="DESIGN", help="design file (.json)")
+    pl.add_argument("--firmware", default=None, metavar="DIR",
+                    help="generated firmware folder of this design (default: generate one)")
+    pl.add_argument("--replicas", type=int, default=None, metavar="N",
+                    help="noise realisations per experiment to replay (default: all the SIL runs)")
+    pl.add_argument("--figure", default=None, metavar="PNG", help="write the histogram figure")
+    pl.add_argument("--json", default=None, metavar="FILE", help="write the figures as JSON")
+    pl.add_argument("--quiet", action="store_true")
+    pl.set_defaults(func=cmd_pil)
     return ap
 
 

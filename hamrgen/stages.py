@@ -12,10 +12,14 @@ Stages (each reuses an up-to-date artefact of a previous run in the same folder)
 4. **SIL** (``sil.json``, ``sil-traces.npz``): the paper's experiments with the compiled
    core in the loop, the twin check of every tick, and the float loop on the same plant
    and noise seed (:mod:`hamrgen.sil.validation`).
-5. **benchmarks** (``bench.json``): Cortex-M3/M4 instructions per tick under QEMU and the
-   firmware's flash/RAM (``arm-none-eabi-size``); skipped with a note when the cross
-   tools are not installed.
-6. **report**: ``report.json``, ``report.md`` and the PNG figures.
+5. **benchmarks** (``bench.json``): the firmware's flash/RAM (``arm-none-eabi-size``) and
+   the comparison with CasADi-generated float C under QEMU; skipped with a note when the
+   cross tools are not installed.
+6. **PIL** (``pil.json``, ``pil_instructions.png``): the SIL's recorded input streams
+   replayed through Cortex-M3/M4 images at -O2 and -Os under QEMU, every DAC count and
+   telemetry byte compared with the host, per-tick instruction counts
+   (:mod:`hamrgen.sil.pil`); a mismatch fails the build (exit 1), naming the first.
+7. **report**: ``report.json``, ``report.md`` and the PNG figures.
 
 Everything is built in a staging folder beside DIR that replaces DIR only when every stage
 succeeded: a failed or interrupted run leaves DIR as it was.
@@ -78,6 +82,14 @@ class BuildPaths:
     @property
     def bench(self) -> Path:
         return self.root / "bench.json"
+
+    @property
+    def pil(self) -> Path:
+        return self.root / "pil.json"
+
+    @property
+    def pil_figure(self) -> Path:
+        return self.root / "pil_instructions.png"
 
 
 def check_out_dir(out: Path) -> None:
@@ -232,6 +244,34 @@ def stage_bench(des, core, paths: BuildPaths, say) -> tuple[dict, str]:
     return doc, "ran"
 
 
+def stage_pil(des, core, lib: Path, paths: BuildPaths, say) -> tuple[dict, str]:
+    """Processor-in-the-loop on the SIL's streams (see :mod:`hamrgen.sil.pil`)."""
+    from hamrgen.sil import pil
+    key = {"design_sha256": core.design_hash, "sources_sha256": sources_hash(), "seed": SIL_SEED,
+           "icount_shift": pil.ICOUNT_SHIFT}
+    prev = _read_json(paths.pil)
+    if prev and prev.get("key") == key and (not prev.get("images") or paths.pil_figure.exists()):
+        say("PIL: up to date (pil.json)")
+        return prev, "reused"
+    missing = pil.tools_missing()
+    if missing:
+        doc = {"key": key, "images": [], "notes": [f"{', '.join(missing)} not installed: no PIL run"]}
+        write_json(paths.pil, doc)
+        return doc, "skipped"
+    try:
+        res = pil.run(des, core, lib, paths.firmware, progress=say)
+    except (RuntimeError, subprocess.TimeoutExpired) as exc:
+        raise UserError(f"the PIL run failed: {exc}") from None
+    if not res.ok:
+        raise pil.PilMismatch(f"processor-in-the-loop: {res.first_failure()}; reproduce with "
+                              f"`hamrgen pil --design {paths.design} --firmware {paths.firmware}`")
+    pil.figure(res, paths.pil_figure)
+    doc = {"key": key, **res.document(), "figure": paths.pil_figure.name, "notes": []}
+    write_json(paths.pil, doc)
+    say(f"PIL: {res.ticks} ticks on {len(res.images)} images, 0 mismatches, {res.seconds:.0f} s")
+    return doc, "ran"
+
+
 def run(robot: Robot | str | None, out: Path | None, options: DesignOptions = DesignOptions(),
         ident_options: IdentOptions = IdentOptions(),
         reference_set: ReferenceSet = ReferenceSet(), replicas: int | None = None,
@@ -264,6 +304,8 @@ def run(robot: Robot | str | None, out: Path | None, options: DesignOptions = De
         lib = timed("compile", build_host, paths.firmware)
         sil_doc, how["sil"] = timed("sil", stage_sil, des, core, lib, paths, say, replicas)
         bench, how["bench"] = timed("bench", stage_bench, des, core, paths, say)
+        pil_doc, how["pil"] = timed("pil", stage_pil, des, core, lib, paths, say)
+        bench = {**bench, "pil": pil_doc}
         say("report: report.json, report.md, figures")
         timed("report", write_report, des, core, ident, sil_doc, bench, paths, how)
         doc = json.loads((stage / "report.json").read_text())

@@ -70,8 +70,10 @@ def parse(names: list[str]) -> list[str]:
     return out
 
 
-def _run(des, core, lib, name: str | None, seed: int = 5, like: str | None = None):
-    """A faulted run of ``name``, or (``name`` None) the nominal run as long as ``like``'s."""
+def _run(des, core, lib, name: str | None, seed: int = 5, like: str | None = None,
+         after_s: float = AFTER_SECONDS):
+    """A faulted run of ``name``, or (``name`` None) the nominal run as long as ``like``'s;
+    ``after_s`` seconds after the fault (a shorter run is a prefix of the longer one)."""
     toggling = (name or like) == "contact-toggle"
     trial = Trial(FREQ_HZ, toggling, "trot")
     plant = make_plant(des, [trial], seed)
@@ -83,7 +85,7 @@ def _run(des, core, lib, name: str | None, seed: int = 5, like: str | None = Non
     plant.reset()
     loop = Lockstep(plant, host)
     n0 = int(round(FAULT_START_CYCLES / FREQ_HZ * des.robot.loop_hz))
-    n2 = int(round(AFTER_SECONDS * des.robot.loop_hz))
+    n2 = int(round(after_s * des.robot.loop_hz))
     segs = [loop.run(n0)]
     # the nominal run has no fault window: it continues straight on
     n1 = FAULTS[name or like].ticks

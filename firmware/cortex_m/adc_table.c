@@ -1,0 +1,13 @@
+/* adc_table.c - ADC counts the QEMU skeleton replays (QEMU models no ADC; hal_qemu.h).
+   This default holds one row at mid-scale; `hamrgen.sil.link.write_adc_table` writes a
+   table of recorded counts (a SIL stream) in the same form. */
+#include <stdint.h>
+#include "hal_qemu.h"
+
+const uint32_t hal_qemu_adc_rows = 1u;
+const uint16_t hal_qemu_adc_vm[1][8] = {
+    {2048u, 2048u, 2048u, 2048u, 2048u, 2048u, 2048u, 2048u},
+};
+const uint16_t hal_qemu_adc_v[1][8] = {
+    {2048u, 2048u, 2048u, 2048u, 2048u, 2048u, 2048u, 2048u},
+};

@@ -1,0 +1,256 @@
+/*
+ * skel_main.c - a firmware skeleton that boots without a debugger on QEMU mps2-an386
+ * (Cortex-M4) and mps2-an385 (Cortex-M3): reset (skel_startup.c), a timer interrupt at
+ * the loop rate (SysTick) that runs the control tick (hamr_fw_tick() of hamr_fw.c over the HAL of
+ * hal_qemu.c), and a serial link on UART 0 carrying telemetry out and commands in, framed
+ * by hamr_link.c (COBS + CRC-16). No semihosting, no C library start-up, no heap.
+ *
+ * Contexts: SysTick_Handler (priority 0) runs the tick and takes the telemetry snapshot;
+ * UART0RX_Handler (priority 1) only moves received bytes into a ring; main() decodes
+ * frames, applies commands and sends telemetry. A command is applied with interrupts
+ * masked for the few instructions of the core's command call, so it never lands inside a
+ * tick (the core's own mailbox makes that redundant, not wrong). The snapshot is a
+ * sequence-counted copy: main() retries when a tick interrupted its read.
+ *
+ * Payload types (first byte; then a frame counter byte; little endian):
+ *   target -> host
+ *     0x80 boot:      uint32 0x524D4148 ("HAMR", an initialised variable: proves the
+ *                     .data copy from flash), uint32 telemetry bytes, uint32 loop rate
+ *                     Hz, uint16 DAC u_0 count
+ *     0x81 telemetry: uint32 period, uint32 ticks run, uint32 ticks missed,
+ *                     uint32 bad frames received, uint16 dac[8], the core's telemetry
+ *                     struct as bytes (every SKEL_TELEMETRY_DIV ticks)
+ *     0x82 ack:       uint8 type acknowledged, uint8 status (0 done, 1 rejected by the
+ *                     core, 2 bad length, 3 unknown type), uint32 ticks run when applied
+ *   host -> target
+ *     0x01 command:   uint8 reference index, uint8 enable (0/1)
+ *     0x02 stall:     uint16 n (1..999): the next tick's interrupt overruns so that n
+ *                     ticks are missed (test of hal_missed_ticks; a diagnostic, remove
+ *                     it from a flight build)
+ */
+#include <stdint.h>
+#include <string.h>
+#include "mps2.h"
+#include "hal_qemu.h"
+#include "hamr_link.h"
+#include "hamr_fw.h"
+
+#ifndef SKEL_PREFIX
+#define SKEL_PREFIX hamr
+#endif
+#define SKEL_CAT2(a, b) a##b
+#define SKEL_CAT(a, b) SKEL_CAT2(a, b)
+#define SKEL_SYM(name) SKEL_CAT(SKEL_PREFIX, name)
+#ifndef SKEL_DAC_U0
+#define SKEL_DAC_U0 HAMR_DAC_U0
+#endif
+#ifndef SKEL_TELEMETRY_DIV
+#define SKEL_TELEMETRY_DIV 25u   /* 100 Hz at 2.5 kHz: ~21 kB/s of the 92 kB/s at 921600 baud */
+#endif
+#define SKEL_BAUDDIV (MPS2_SYSCLK_HZ / 921600u)
+/* Idle between interrupts: WFI on a board. Under `qemu-system-arm -icount ...,sleep=off`
+   a WFI wakes one loop period late (measured: every interrupt comes 2 periods apart, each
+   reported as one missed tick), so QEMU runs build with -DSKEL_IDLE_BUSY=1. */
+#ifndef SKEL_IDLE_BUSY
+#define SKEL_IDLE_BUSY 0
+#endif
+
+void SysTick_Handler(void);
+void UART0RX_Handler(void);
+extern uint32_t skel_boot_magic;
+
+typedef struct {
+    uint32_t period, ticks, missed, bad_frames;
+    uint16_t dac[8];
+    SKEL_SYM(_telemetry_t) tel;
+} skel_snapshot_t;
+
+#define SKEL_TEL_PAYLOAD (2u + 16u + 16u + (uint32_t)sizeof(SKEL_SYM(_telemetry_t)))
+typedef char skel_telemetry_fits_a_frame[(SKEL_TEL_PAYLOAD <= HAMR_LINK_MAX_PAYLOAD) ? 1 : -1];
+
+static volatile uint32_t ticks_run;
+static volatile uint32_t stall_periods;
+static volatile uint32_t snap_seq;            /* odd while the ISR writes snap */
+static skel_snapshot_t snap;
+static volatile uint32_t bad_frames;
+static volatile uint8_t rx_ring[256];
+static volatile uint32_t rx_head, rx_tail;   /* ISR writes head, main() tail */
+static uint8_t tx_seq;
+uint32_t skel_boot_magic = 0x524D4148u;   /* in .data (external: not folded): copied from flash at reset */
+
+#define SKEL_BARRIER() __asm volatile ("" ::: "memory")
+
+static uint32_t irq_save(void)
+{
+    uint32_t primask;
+    __asm volatile ("mrs %0, primask\n cpsid i" : "=r" (primask) :: "memory");
+    return primask;
+}
+
+static void irq_restore(uint32_t primask)
+{
+    __asm volatile ("msr primask, %0" :: "r" (primask) : "memory");
+}
+
+static void put_u32(uint8_t *p, uint32_t x)
+{
+    p[0] = (uint8_t)(x & 0xFFu);
+    p[1] = (uint8_t)((x >> 8) & 0xFFu);
+    p[2] = (uint8_t)((x >> 16) & 0xFFu);
+    p[3] = (uint8_t)(x >> 24);
+}
+
+static void uart_send(const uint8_t *p, uint32_t n)
+{
+    uint32_t i;
+    for (i = 0; i < n; ++i) {
+        while ((MPS2_UART0->state & MPS2_UART_TXFULL) != 0u) { }
+        MPS2_UART0->data = p[i];
+    }
+}
+
+static void send_payload(uint8_t *payload, uint32_t n)
+{
+    uint8_t frame[HAMR_LINK_MAX_FRAME];
+    uint32_t len;
+    payload[1] = tx_seq++;
+    len = hamr_link_encode(payload, n, frame);
+    uart_send(frame, len);
+}
+
+void SysTick_Handler(void)
+{
+    uint32_t t;
+    hamr_fw_tick();
+    t = ticks_run + 1u;
+    ticks_run = t;
+    if (t % SKEL_TELEMETRY_DIV == 0u) {
+        snap_seq = snap_seq + 1u;
+        SKEL_BARRIER();
+        snap.period = hal_qemu_period();
+        snap.ticks = t;
+        snap.missed = hal_qemu_missed_total();
+        snap.bad_frames = bad_frames;
+        hal_qemu_dac(snap.dac);
+        memset(&snap.tel, 0, sizeof snap.tel);   /* padding bytes compare equal */
+        SKEL_SYM(_ctrl_telemetry)(&hamr_fw_ctrl, &snap.tel);
+        SKEL_BARRIER();
+        snap_seq = snap_seq + 1u;
+    }
+    if (stall_periods != 0u) {
+        hal_qemu_overrun(stall_periods);   /* the next n ticks pass unserved */
+        stall_periods = 0u;
+    }
+}
+
+void UART0RX_Handler(void)
+{
+    while ((MPS2_UART0->state & MPS2_UART_RXFULL) != 0u) {
+        uint32_t h = rx_head;
+        uint8_t b = (uint8_t)(MPS2_UART0->data & 0xFFu);
+        if ((uint32_t)(h - rx_tail) < sizeof rx_ring) {   /* else the byte is lost */
+            rx_ring[h % sizeof rx_ring] = b;
+            rx_head = h + 1u;
+        }
+    }
+    MPS2_UART0->intstatus = MPS2_UART_INT_RX;
+}
+
+static void send_ack(uint8_t type, uint8_t status, uint32_t ticks)
+{
+    uint8_t p[8];
+    p[0] = 0x82u;
+    p[2] = type;
+    p[3] = status;
+    put_u32(p + 4, ticks);
+    send_payload(p, sizeof p);
+}
+
+static void handle(const uint8_t *p, uint32_t n)
+{
+    uint32_t primask, t;
+    int rc;
+    if (p[0] == 0x01u) {
+        if (n != 3u) { send_ack(p[0], 2u, ticks_run); return; }
+        primask = irq_save();
+        rc = SKEL_SYM(_ctrl_command)(&hamr_fw_ctrl, p[1], p[2]);
+        t = ticks_run;
+        irq_restore(primask);
+        send_ack(p[0], (uint8_t)((rc == 0) ? 0u : 1u), t);
+    } else if (p[0] == 0x02u) {
+        if (n != 3u) { send_ack(p[0], 2u, ticks_run); return; }
+        t = (uint32_t)p[1] | ((uint32_t)p[2] << 8);
+        if (t == 0u || t > 999u) { send_ack(p[0], 1u, ticks_run); return; }
+        stall_periods = t;
+        send_ack(p[0], 0u, ticks_run);
+    } else {
+        send_ack(p[0], 3u, ticks_run);
+    }
+}
+
+static void send_telemetry(const skel_snapshot_t *s)
+{
+    uint8_t p[SKEL_TEL_PAYLOAD];
+    uint32_t c;
+    p[0] = 0x81u;
+    put_u32(p + 2, s->period);
+    put_u32(p + 6, s->ticks);
+    put_u32(p + 10, s->missed);
+    put_u32(p + 14, s->bad_frames);
+    for (c = 0; c < 8u; ++c) {
+        p[18u + 2u * c] = (uint8_t)(s->dac[c] & 0xFFu);
+        p[19u + 2u * c] = (uint8_t)(s->dac[c] >> 8);
+    }
+    memcpy(p + 34, &s->tel, sizeof s->tel);
+    send_payload(p, sizeof p);
+}
+
+int main(void)
+{
+    static hamr_link_rx_t rx;
+    static uint8_t payload[HAMR_LINK_MAX_PAYLOAD + 2u];
+    static skel_snapshot_t copy;
+    uint32_t sent_seq = 0, len;
+    uint8_t boot[16];
+
+    MPS2_UART0->bauddiv = SKEL_BAUDDIV;
+    MPS2_UART0->ctrl = MPS2_UART_TX_EN | MPS2_UART_RX_EN | MPS2_UART_RX_INTEN;
+    hamr_link_rx_init(&rx);
+    hamr_fw_init();
+    boot[0] = 0x80u;
+    put_u32(boot + 2, skel_boot_magic);
+    put_u32(boot + 6, (uint32_t)sizeof(SKEL_SYM(_telemetry_t)));
+    put_u32(boot + 10, HAL_QEMU_LOOP_HZ);
+    boot[14] = (uint8_t)((uint32_t)SKEL_DAC_U0 & 0xFFu);
+    boot[15] = (uint8_t)((uint32_t)SKEL_DAC_U0 >> 8);
+    send_payload(boot, sizeof boot);
+
+    SCB_SHPR3 = SCB_SHPR3 & 0x00FFFFFFu;   /* SysTick priority 0: the tick preempts all */
+    NVIC_IPR[MPS2_IRQ_UART0_RX] = 0x80u;
+    NVIC_ISER0 = 1u << MPS2_IRQ_UART0_RX;
+    hal_qemu_start();
+
+    for (;;) {
+        uint32_t s1, s2;
+        while (rx_tail != rx_head) {
+            uint8_t b = rx_ring[rx_tail % sizeof rx_ring];
+            rx_tail = rx_tail + 1u;
+            if (hamr_link_rx_byte(&rx, b, payload, &len) != 0) { handle(payload, len); }
+            bad_frames = rx.bad_frames;
+        }
+        do {
+            s1 = snap_seq;
+            SKEL_BARRIER();
+            copy = snap;
+            SKEL_BARRIER();
+            s2 = snap_seq;
+        } while (s1 != s2 || (s1 & 1u) != 0u);
+        if (s1 != sent_seq) {
+            sent_seq = s1;
+            send_telemetry(&copy);
+        }
+#if SKEL_IDLE_BUSY == 0
+        __asm volatile ("wfi");
+#endif
+    }
+}

@@ -1,0 +1,442 @@
+"""Processor-in-the-loop: the SIL's recorded input streams through Cortex-M images.
+
+The host run records, per tick, what the firmware read (ADC counts of V^m and V of the 8
+channels) and the events around it (the command of the experiment, ticks the firmware
+missed). :func:`run` replays those streams through one harness (``cortex_m/pil_main.c``)
+built for the host with gcc and for Cortex-M3 (mps2-an385) and Cortex-M4 (mps2-an386)
+with arm-none-eabi-gcc at -O2 and -Os, run under ``qemu-system-arm -icount``. Every DAC
+count and every telemetry byte of every stepped tick is compared with the host build's,
+and the host build's DAC counts with the closed-loop SIL run's; the first difference is
+named. SysTick around each tick gives its emulated instruction count (QEMU counts
+instructions, not cycles: one instruction advances virtual time by 2^shift ns).
+
+The stage is generic in the plant: its input is streams of ADC counts and events, however
+they were recorded (:func:`nominal_streams`, :func:`fault_streams` record today's rig
+experiments; any other recorder may build :class:`Stream` objects).
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from hamrgen.errors import UserError
+
+N_CH = 8
+REC_BYTES = 36                 # one input record (pil_main.c)
+OP_STEP, OP_MISSED, OP_COMMAND, OP_RESET = 0, 1, 2, 3
+MAGIC = 0x4C495048             # "HPIL"
+#: one instruction = 2^10 ns of virtual time = 25.6 SysTick counts at 25 MHz: a tick's
+#: count of instructions is exact after rounding (reads are 1/25.6 instruction apart)
+ICOUNT_SHIFT = 10
+SYSTICK_HZ = 25_000_000
+BOARDS = {"cortex-m3": "mps2-an385", "cortex-m4": "mps2-an386"}
+CPU_FLAGS = {"cortex-m3": ["-mcpu=cortex-m3", "-mthumb", "-mfloat-abi=soft"],
+             "cortex-m4": ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]}
+OPT_LEVELS = ("-O2", "-Os")
+WARN = "-std=c99 -Wall -Wextra -Wconversion -Wsign-conversion -Wshadow -pedantic -Werror".split()
+QEMU_TIMEOUT_S = 600
+
+
+class PilMismatch(UserError):
+    """A Cortex-M image's output differs from the host run's (exit 1, like a SIL mismatch)."""
+
+    exit_code = 1
+
+
+@dataclass(frozen=True)
+class Stream:
+    """One recorded input stream: per tick ``ops`` (OP_STEP, OP_MISSED, OP_COMMAND), the
+    ADC counts read ``vm``, ``v`` (n, 8) and, per stepped tick, the DAC counts the SIL
+    run's firmware wrote ``sil_dac`` (steps, 8); ``ref``/``enable`` of OP_COMMAND."""
+
+    name: str
+    kind: str                  # "nominal" or "fault"
+    ops: np.ndarray
+    vm: np.ndarray
+    v: np.ndarray
+    sil_dac: np.ndarray
+    ref: int = 0
+    enable: int = 0
+
+    @property
+    def steps(self) -> int:
+        return int(np.count_nonzero(self.ops != OP_MISSED))
+
+    def records(self) -> bytes:
+        """OP_RESET, then one 36-byte record per tick (pil_main.c's format)."""
+        n = len(self.ops)
+        rec = np.zeros((n + 1, REC_BYTES), np.uint8)
+        rec[0, 0] = OP_RESET
+        rec[1:, 0] = self.ops
+        rec[1:, 1] = self.ref
+        rec[1:, 2] = self.enable
+        rec[1:, 4:20] = np.ascontiguousarray(self.vm, "<u2").view(np.uint8).reshape(n, 16)
+        rec[1:, 20:36] = np.ascontiguousarray(self.v, "<u2").view(np.uint8).reshape(n, 16)
+        return rec.tobytes()
+
+
+def nominal_streams(des, core, lib: Path, replicas: int | None = None) -> list[Stream]:
+    """The SIL validation's streams: every experiment (:func:`validation.validate`'s
+    batches, same plant seed, so the very ticks the SIL stage ran) and the first
+    ``replicas`` of its noise realisations (default: all)."""
+    from hamrgen.sil.host import HostCore
+    from hamrgen.sil.lockstep import Lockstep
+    from hamrgen.sil.validation import (REPLICAS, Trial, make_plant, open_loop_drive, ref_index,
+                                        trial_ticks)
+    from hamrgen.stages import SIL_SEED
+    keep = REPLICAS if replicas is None else min(int(replicas), REPLICAS)
+    out: list[Stream] = []
+    for f in des.reference_set.freqs_Hz:
+        conditions = [Trial(f, c, g) for g in (None, *des.reference_set.gaits) for c in (False, True)]
+        trials = [t for t in conditions for _ in range(REPLICAS)]
+        n = trial_ticks(f, des.robot.loop_hz)
+        plant = make_plant(des, trials, SIL_SEED)
+        drive = open_loop_drive(plant, trials, n, des.u0_V)
+        host = HostCore(lib, len(trials))
+        refs = [ref_index(core, t.gait, t.freq_Hz) if t.gait else 0 for t in trials]
+        for b, t in enumerate(trials):
+            if t.gait is not None:
+                host.command(refs[b], True, which=[b])
+        plant.reset()
+        seg = Lockstep(plant, host).run(n, dac_override=drive)
+        for b, t in enumerate(trials):
+            r = b % REPLICAS
+            if r >= keep:
+                continue
+            ops = np.zeros(n, np.uint8)
+            if t.gait is not None:
+                ops[0] = OP_COMMAND
+            out.append(Stream(f"{t.label} #{r}", "nominal", ops, seg.vm_counts[:, b].copy(),
+                              seg.v_counts[:, b].copy(), seg.fw_dac[:, b].copy(),
+                              refs[b], int(t.gait is not None)))
+    return out
+
+
+def fault_streams(des, core, lib: Path, names: list[str] | None = None,
+                  after_s: float | None = None) -> list[Stream]:
+    """The fault campaign's faulted runs (:mod:`hamrgen.sil.faults`), up to ``after_s``
+    after the fault (default: the campaign's own twin and sanitizer window)."""
+    from hamrgen.sil import faults
+    after = faults.CHECK_SECONDS if after_s is None else after_s
+    out = []
+    for name in names or list(faults.FAULTS):
+        r = faults._run(des, core, lib, name, after_s=after)
+        dropped = np.asarray(r["dropped"], bool)
+        ops = np.where(dropped, OP_MISSED, OP_STEP).astype(np.uint8)
+        ops[np.argmax(~dropped)] = OP_COMMAND      # the trot command before the first step
+        out.append(Stream(f"fault {name}", "fault", ops, r["vm"].astype(np.uint16),
+                          r["v"].astype(np.uint16), r["fw"][~dropped].astype(np.uint16),
+                          int(r["ref"]), 1))
+    return out
+
+
+def _run(cmd: list[str], cwd: Path | None = None, timeout: float | None = None) -> str:
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, timeout=timeout)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stdout[-2000:]}{proc.stderr[-2000:]}")
+    return proc.stdout + proc.stderr
+
+
+def _core_sources(fw: Path) -> list[Path]:
+    """The generated core's C files: those carrying the generator's banner (the support
+    files copied beside them have their own main() or HAL)."""
+    return sorted(p for p in Path(fw).glob("*.c")
+                  if p.read_text(errors="replace")[:200].startswith("/* Generated by hamrgen"))
+
+
+def _defines(core) -> list[str]:
+    prefix = getattr(core, "prefix", "hamr")
+    return [f"-DPIL_PREFIX={prefix}", f'-DPIL_HEADER="{prefix}_ctrl.h"']
+
+
+def build_host_harness(fw: Path, core, out: Path) -> Path:
+    """pil_main.c with the core for the host (gcc -O2)."""
+    exe = out / "pil_host"
+    _run(["gcc", *WARN, "-O2", *_defines(core), f"-I{fw}", "-o", str(exe),
+          *map(str, _core_sources(fw)), str(fw / "cortex_m/pil_main.c")])
+    return exe
+
+
+def build_image(fw: Path, core, target: str, opt: str, out: Path) -> Path:
+    """pil_main.c with the core for ``target`` at ``opt`` (semihosting: newlib's rdimon)."""
+    elf = out / f"pil_{target}{opt}.elf"
+    _run(["arm-none-eabi-gcc", *WARN, opt, *CPU_FLAGS[target], *_defines(core), f"-I{fw}",
+          f"-I{fw}/cortex_m", "-o", str(elf), *map(str, _core_sources(fw)),
+          str(fw / "cortex_m/pil_main.c"), str(fw / "cortex_m/startup.c"),
+          "-T", str(fw / "cortex_m/link.ld"), "--specs=rdimon.specs", "-lc", "-lrdimon"])
+    return elf
+
+
+@dataclass(frozen=True)
+class Output:
+    """Per stepped tick: DAC counts (N, 8), raw telemetry bytes (N, T), SysTick counts (N,)."""
+
+    dac: np.ndarray
+    tel: np.ndarray
+    counts: np.ndarray
+    base: int
+
+
+def read_output(path: Path) -> Output:
+    raw = np.fromfile(path, np.uint8)
+    head = raw[:16].view("<u4")
+    if len(head) < 4 or head[0] != MAGIC:
+        raise RuntimeError(f"{path}: not a PIL output file")
+    rec, tel = int(head[1]), int(head[2])
+    body = raw[16:]
+    if len(body) % rec:
+        raise RuntimeError(f"{path}: truncated ({len(body)} bytes is not a multiple of {rec})")
+    body = body.reshape(-1, rec)
+    return Output(body[:, :16].copy().view("<u2"), body[:, 20:20 + tel],
+                  body[:, 16:20].copy().view("<u4")[:, 0], int(head[3]))
+
+
+def run_host(exe: Path, inp: Path, work: Path) -> Output:
+    work.mkdir(parents=True, exist_ok=True)
+    _run([str(exe), str(inp), str(work / "pil_out.bin")])
+    return read_output(work / "pil_out.bin")
+
+
+def run_qemu(elf: Path, board: str, inp: Path, work: Path) -> Output:
+    """The image under QEMU with semihosting; files are named relative to ``work``."""
+    work.mkdir(parents=True, exist_ok=True)
+    link = work / "pil_in.bin"
+    if not link.exists():
+        link.symlink_to(inp)
+    _run(["qemu-system-arm", "-M", board, "-nographic", "-monitor", "none",
+          "-semihosting-config", "enable=on,target=native",
+          "-icount", f"shift={ICOUNT_SHIFT},sleep=off", "-kernel", str(elf)],
+         cwd=work, timeout=QEMU_TIMEOUT_S)
+    return read_output(work / "pil_out.bin")
+
+
+def instructions(out: Output) -> np.ndarray:
+    """Emulated instructions of each tick: SysTick counts (less an empty measurement's)
+    x 2^-shift ns per instruction, exact to the instruction."""
+    ns_per_count = 1e9 / SYSTICK_HZ
+    return np.rint((out.counts.astype(np.int64) - out.base) * ns_per_count
+                   / 2 ** ICOUNT_SHIFT).astype(np.int64)
+
+
+def _locate(streams: list[Stream], i: int) -> str:
+    """Stepped tick ``i`` of the concatenation -> 'stream name, tick k'."""
+    for s in streams:
+        if i < s.steps:
+            k = int(np.flatnonzero(s.ops != OP_MISSED)[i])
+            return f"{s.name}, tick {k}"
+        i -= s.steps
+    return f"stepped tick {i} past the end"
+
+
+def first_difference(streams: list[Stream], a: Output, b: Output, what: str) -> tuple[int, str | None]:
+    """(ticks that differ, the first difference named) between host ``a`` and ``b``."""
+    if a.dac.shape != b.dac.shape or a.tel.shape != b.tel.shape:
+        return max(len(a.dac), len(b.dac)), (f"{what}: {len(b.dac)} ticks of {b.tel.shape[1]} "
+                                             f"telemetry bytes, host {len(a.dac)} of {a.tel.shape[1]}")
+    bad_dac = np.any(a.dac != b.dac, axis=1)
+    bad = bad_dac | np.any(a.tel != b.tel, axis=1)
+    n = int(np.count_nonzero(bad))
+    if n == 0:
+        return 0, None
+    i = int(np.argmax(bad))
+    if bad_dac[i]:
+        c = int(np.argmax(a.dac[i] != b.dac[i]))
+        detail = f"DAC channel {c}: host {a.dac[i, c]}, {what} {b.dac[i, c]}"
+    else:
+        j = int(np.argmax(a.tel[i] != b.tel[i]))
+        detail = f"telemetry byte {j}: host {a.tel[i, j]}, {what} {b.tel[i, j]}"
+    return n, f"{_locate(streams, i)}: {detail}"
+
+
+@dataclass(frozen=True)
+class ImageResult:
+    target: str
+    opt: str
+    board: str
+    ticks: int
+    mismatches: int
+    first_mismatch: str | None
+    mean: float
+    median: float
+    max: int
+    p99: float
+    worst_tick: str            # where the maximum occurred
+    mean_by_kind: dict         # "nominal" / "fault" -> mean instructions
+    text_bytes: int            # .text of the whole image (core, harness, newlib)
+    qemu_seconds: float
+
+    @property
+    def label(self) -> str:
+        return f"{self.target} {self.opt}"
+
+
+@dataclass(frozen=True)
+class PilResult:
+    streams: tuple[tuple[str, str, int, int], ...]   # (name, kind, ticks, stepped ticks)
+    host_vs_sil_mismatches: int
+    host_vs_sil_first: str | None
+    images: tuple[ImageResult, ...]
+    subsample: str
+    seconds: float
+    instructions: dict = field(default_factory=dict, repr=False, compare=False)  # label -> (N,)
+
+    @property
+    def ticks(self) -> int:
+        return sum(s[3] for s in self.streams)
+
+    @property
+    def ok(self) -> bool:
+        return self.host_vs_sil_mismatches == 0 and all(i.mismatches == 0 for i in self.images)
+
+    def first_failure(self) -> str | None:
+        if self.host_vs_sil_mismatches:
+            return f"host replay vs SIL run: {self.host_vs_sil_first}"
+        for im in self.images:
+            if im.mismatches:
+                return f"{im.label}: {im.mismatches} ticks differ; first at {im.first_mismatch}"
+        return None
+
+    def document(self) -> dict:
+        return {"ticks": self.ticks, "streams": len(self.streams),
+                "nominal_streams": sum(s[1] == "nominal" for s in self.streams),
+                "fault_streams": sum(s[1] == "fault" for s in self.streams),
+                "missed_ticks": sum(s[2] - s[3] for s in self.streams),
+                "host_vs_sil_mismatches": self.host_vs_sil_mismatches,
+                "subsample": self.subsample, "icount_shift": ICOUNT_SHIFT,
+                "seconds": round(self.seconds, 1), "ok": self.ok,
+                "first_failure": self.first_failure(),
+                "images": [{"target": i.target, "opt": i.opt, "board": i.board, "ticks": i.ticks,
+                            "mismatches": i.mismatches, "first_mismatch": i.first_mismatch,
+                            "instructions": {"mean": round(i.mean, 1), "median": i.median,
+                                             "max": i.max, "p99": i.p99,
+                                             "mean_by_kind": {k: round(v, 1)
+                                                              for k, v in i.mean_by_kind.items()}},
+                            "worst_tick": i.worst_tick, "image_text_bytes": i.text_bytes,
+                            "qemu_seconds": round(i.qemu_seconds, 1)} for i in self.images]}
+
+
+def tools_missing() -> list[str]:
+    return [t for t in ("gcc", "arm-none-eabi-gcc", "qemu-system-arm") if shutil.which(t) is None]
+
+
+def run(des, core, lib: Path, fw: Path, replicas: int | None = None,
+        fault_names: list[str] | None = None, after_s: float | None = None,
+        targets: tuple[str, ...] = ("cortex-m3", "cortex-m4"), opts: tuple[str, ...] = OPT_LEVELS,
+        streams: list[Stream] | None = None,
+        progress: Callable[[str], None] | None = None) -> PilResult:
+    """Record (unless ``streams`` are given), replay on the host and on every image, compare."""
+    say = progress or (lambda s: None)
+    t_start = time.perf_counter()
+    fw = Path(fw)
+    if streams is None:
+        say("PIL: recording the SIL's input streams (nominal experiments, fault campaign)")
+        streams = nominal_streams(des, core, lib, replicas) + fault_streams(des, core, lib,
+                                                                             fault_names, after_s)
+    if not streams:
+        raise UserError("PIL: no input streams to replay")
+    with tempfile.TemporaryDirectory(prefix="hamr-pil-") as tmp:
+        work = Path(tmp)
+        inp = work / "streams.bin"
+        with open(inp, "wb") as fh:
+            for s in streams:
+                fh.write(s.records())
+        say(f"PIL: building the harness for the host and {len(targets) * len(opts)} Cortex-M images")
+        jobs = [(t, o) for t in targets for o in opts]
+        with ThreadPoolExecutor(max_workers=2) as ex:
+            host_exe = ex.submit(build_host_harness, fw, core, work)
+            elfs = dict(zip(jobs, ex.map(lambda j: build_image(fw, core, j[0], j[1], work), jobs)))
+            host_exe = host_exe.result()
+        host = run_host(host_exe, inp, work / "host")
+        sil_dac = np.concatenate([s.sil_dac for s in streams]).astype(np.uint16)
+        n_sil, first_sil = 0, None
+        if host.dac.shape != sil_dac.shape:
+            n_sil, first_sil = len(sil_dac), (f"host replay stepped {len(host.dac)} ticks, "
+                                              f"the SIL run {len(sil_dac)}")
+        elif np.any(host.dac != sil_dac):
+            bad = np.any(host.dac != sil_dac, axis=1)
+            n_sil = int(bad.sum())
+            i = int(np.argmax(bad))
+            c = int(np.argmax(host.dac[i] != sil_dac[i]))
+            first_sil = (f"{_locate(streams, i)}: DAC channel {c}: SIL {sil_dac[i, c]}, "
+                         f"host replay {host.dac[i, c]}")
+        kinds = np.concatenate([np.full(s.steps, s.kind) for s in streams])
+        say(f"PIL: {len(host.dac)} ticks of {len(streams)} streams through "
+            + ", ".join(f"{t} {o}" for t, o in jobs) + " under QEMU")
+
+        def one(job):
+            t, o = job
+            t0 = time.perf_counter()
+            out = run_qemu(elfs[job], BOARDS[t], inp, work / f"q_{t}{o}")
+            secs = time.perf_counter() - t0
+            n_bad, first = first_difference(streams, host, out, f"{t} {o}")
+            ins = instructions(out) if len(out.counts) == len(host.dac) else np.zeros(0, np.int64)
+            (work / f"q_{t}{o}" / "pil_out.bin").unlink()
+            size = _run(["arm-none-eabi-size", str(elfs[job])]).splitlines()[1].split()
+            return job, n_bad, first, ins, secs, int(size[0])
+
+        images, arrays = [], {}
+        with ThreadPoolExecutor(max_workers=2) as ex:
+            for (t, o), n_bad, first, ins, secs, text in ex.map(one, jobs):
+                if len(ins):
+                    w = int(np.argmax(ins))
+                    stats = dict(mean=float(ins.mean()), median=float(np.median(ins)),
+                                 max=int(ins.max()), p99=float(np.percentile(ins, 99)),
+                                 worst_tick=_locate(streams, w),
+                                 mean_by_kind={k: float(ins[kinds == k].mean())
+                                               for k in ("nominal", "fault") if np.any(kinds == k)})
+                else:
+                    stats = dict(mean=0.0, median=0.0, max=0, p99=0.0, worst_tick="-", mean_by_kind={})
+                im = ImageResult(t, o, BOARDS[t], len(host.dac), n_bad, first, text_bytes=text,
+                                 qemu_seconds=secs, **stats)
+                images.append(im)
+                arrays[im.label] = ins
+    sub = ("every stream of the SIL validation" if replicas is None
+           else f"the first {replicas} noise realisation(s) of each SIL experiment")
+    from hamrgen.sil.faults import CHECK_SECONDS
+    sub += (f"; fault runs up to {CHECK_SECONDS if after_s is None else after_s:g} s after the "
+            "fault (the campaign's twin/sanitizer window)")
+    return PilResult(tuple((s.name, s.kind, len(s.ops), s.steps) for s in streams), n_sil, first_sil,
+                     tuple(images), sub, time.perf_counter() - t_start, arrays)
+
+
+def format_table(res: PilResult) -> str:
+    lines = [f"# PIL: {res.ticks} stepped ticks of {len(res.streams)} recorded streams ({res.subsample}); "
+             f"host replay vs SIL: {res.host_vs_sil_mismatches} mismatches",
+             "# per-tick emulated instructions (QEMU -icount, not cycles) of hamr_ctrl_missed + hamr_ctrl_step",
+             f"{'target':10} {'opt':4} {'mismatches':>10} {'mean':>8} {'median':>7} {'p99':>7} {'max':>6}  worst tick"]
+    for i in res.images:
+        lines.append(f"{i.target:10} {i.opt:4} {i.mismatches:10d} {i.mean:8.1f} {i.median:7.0f} "
+                     f"{i.p99:7.0f} {i.max:6d}  {i.worst_tick}")
+    return "\n".join(lines)
+
+
+def figure(res: PilResult, path: Path) -> None:
+    """Histogram of per-tick instructions, one line per image (log count axis)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(7.5, 4))
+    arrays = [a for a in res.instructions.values() if len(a)]
+    if arrays:
+        lo, hi = min(int(a.min()) for a in arrays), max(int(a.max()) for a in arrays)
+        bins = np.arange(lo - lo % 10, hi + 20, 10)
+        for label, a in res.instructions.items():
+            if len(a):
+                ax.hist(a, bins=bins, histtype="step", label=f"{label} (mean {a.mean():.0f}, max {a.max()})")
+    ax.set_yscale("log")
+    ax.set_xlabel("emulated instructions per tick (QEMU -icount; not cycles)")
+    ax.set_ylabel("ticks")
+    ax.set_title(f"PIL: {res.ticks} recorded ticks (SIL experiments and fault campaign)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

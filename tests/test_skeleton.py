@@ -1,0 +1,117 @@
+"""The drop-in firmware skeleton (firmware/cortex_m/skel_*.c): built with arm-none-eabi-gcc
+without semihosting, booted under QEMU mps2-an386 (and mps2-an385), driven over its UART
+link (COBS + CRC-16, hamrgen.sil.link) and checked tick by tick against the host build."""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hamrgen.sil import link, pil
+from hamrgen.sil.host import HostCore, HostFirmware
+from hamrgen.sil.lockstep import Lockstep
+from hamrgen.sil.validation import Trial, make_plant, ref_index
+from pil_fixtures import trot30  # noqa: F401  (session fixture shared with test_pil.py)
+
+pytestmark = pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None
+                                or shutil.which("qemu-system-arm") is None,
+                                reason="needs arm-none-eabi-gcc and qemu-system-arm")
+
+
+def test_link_framing_round_trip_and_rejects_corruption():
+    rng = np.random.default_rng(3)
+    dec = link.Decoder()
+    for n in (1, 2, 3, 200, 250):
+        p = bytes([link.ACK, 7]) + bytes(rng.integers(0, 3, n + 6, dtype=np.uint8))   # many zeros
+        wire = link.frame(p[:8])
+        assert 0 not in wire[:-1] and wire[-1] == 0
+        assert link.cobs_decode(wire[:-1])[:-2] == p[:8]
+        raw = bytes(rng.integers(0, 256, n, dtype=np.uint8))
+        assert link.cobs_decode(link.cobs_encode(raw)) == raw
+    assert link.crc16(b"123456789") == 0x29B1        # the CRC-16/CCITT-FALSE check value
+    good = link.frame(bytes([link.ACK, 1, 1, 0, 5, 0, 0, 0]))
+    bad = bytearray(good)
+    bad[3] ^= 0x10
+    frames = dec.feed(bytes(bad) + good)
+    assert dec.bad_frames == 1 and len(frames) == 1 and frames[0] == link.Ack(1, 1, 0, 5)
+
+
+@pytest.fixture(scope="module")
+def setup(trot30):
+    des, core, out, lib = trot30
+    # 160 ticks of ADC counts the firmware read in a closed-loop trot with contact
+    trial = Trial(30.0, True, "trot")
+    plant = make_plant(des, [trial], 11)
+    host = HostCore(lib, 1)
+    host.command(ref_index(core, "trot", 30.0), True)
+    plant.reset()
+    seg = Lockstep(plant, host).run(160)
+    table = link.write_adc_table(out / "adc_recorded.c", seg.vm_counts[:, 0], seg.v_counts[:, 0])
+    return des, core, out, lib, seg.vm_counts[:, 0], seg.v_counts[:, 0], table
+
+
+def _telemetry(frames):
+    return [f for f in frames if isinstance(f, link.Telemetry)]
+
+
+@pytest.mark.parametrize("target,board", [("cortex-m4", "mps2-an386"), ("cortex-m3", "mps2-an385")])
+def test_skeleton_boots_without_debugger_and_obeys_the_link(setup, target, board):
+    des, core, fw, lib, vm, v, table = setup
+    elf = link.build_skeleton(fw, target, table, pil._core_sources(fw))
+    dis = subprocess.run(["arm-none-eabi-objdump", "-d", str(elf)], capture_output=True, text=True,
+                         check=True).stdout
+    assert "bkpt\t0x00ab" not in dis and "bkpt" not in dis            # no semihosting call
+    syms = subprocess.run(["arm-none-eabi-nm", str(elf)], capture_output=True, text=True,
+                          check=True).stdout
+    for s in ("initialise_monitor_handles", "_start", "__semihost"):
+        assert f" {s}\n" not in syms, s
+    heads = subprocess.run(["arm-none-eabi-objdump", "-h", str(elf)], capture_output=True, text=True,
+                           check=True).stdout
+    data = next(line.split() for line in heads.splitlines() if " .data " in line)
+    assert int(data[3], 16) >= 0x20000000 and int(data[4], 16) < 0x00400000   # VMA RAM, LMA flash
+
+    ref = ref_index(core, "trot", 30.0)
+    with link.QemuSession(elf, board) as q:
+        q.read_until(lambda f: len(_telemetry(f)) >= 3)
+        boot = q.frames[0]
+        assert isinstance(boot, link.Boot) and boot.magic == link.BOOT_MAGIC   # .data copied
+        tel = _telemetry(q.frames)
+        assert [t.ticks for t in tel] == [25, 50, 75] and all(t.period == t.ticks for t in tel)
+        assert all(t.dac == (core.u0_counts,) * 8 for t in tel)           # disabled: u_0
+        assert boot.telemetry_bytes == len(tel[0].core) == HostCore(lib, 1).tel_size
+
+        q.send(b"\x03\x81\x01\x02\x00")                                   # a corrupt frame
+        q.send(link.command_frame(ref, True))
+        q.read_until(lambda f: any(isinstance(x, link.Ack) for x in f)
+                     and len(_telemetry(f)) >= 16)
+        ack = next(x for x in q.frames if isinstance(x, link.Ack))
+        assert ack.ok and ack.of_type == link.COMMAND
+        tel = _telemetry(q.frames)
+        assert tel[-1].bad_frames == 1 and tel[-1].missed == 0
+        assert any(t.dac != (core.u0_counts,) * 8 for t in tel if t.ticks > ack.ticks + 25)
+
+        # every telemetry frame equals the host build fed the same counts and command
+        hf = HostFirmware(lib)
+        buf = (ctypes.c_uint8 * len(tel[0].core))()
+        by_tick = {t.ticks: t for t in tel}
+        for k in range(1, max(by_tick) + 1):
+            if k == ack.ticks + 1:
+                assert hf.command(ref, True) == 0
+            dac = hf.tick(vm[(k - 1) % len(vm)], v[(k - 1) % len(vm)])
+            if k in by_tick:
+                ctypes.memset(buf, 0, len(buf))
+                hf.lib.hamr_ctrl_telemetry(hf.core, buf)
+                assert tuple(int(d) for d in dac) == by_tick[k].dac, k
+                assert bytes(buf) == by_tick[k].core, k
+
+        # an overrun of the tick ISR: hal_missed_ticks reports exactly the ticks lost
+        n = len(q.frames)
+        q.send(link.stall_frame(7))
+        q.read_until(lambda f: any(isinstance(x, link.Telemetry) and x.missed for x in f[n:]))
+        t = next(x for x in q.frames[n:] if isinstance(x, link.Telemetry) and x.missed)
+        assert t.missed == 7 and t.period == t.ticks + 7
