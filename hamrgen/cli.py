@@ -36,7 +36,7 @@ from hamrgen.report.design import figures, format_tables, validation_report
 from hamrgen.report.plots import plot_trajectory
 from hamrgen.report.robot import render
 from hamrgen.robot.load import load
-from hamrgen.sil import faults
+from hamrgen.sil import faults, pil
 from hamrgen.sil.tuning import tuned_design
 from hamrgen.trajectory import save
 
@@ -332,7 +332,6 @@ def cmd_sil(args: argparse.Namespace) -> int:
 
 
 def cmd_pil(args: argparse.Namespace) -> int:
-    from hamrgen.sil import pil
     des, _ = artifact.load(args.design)
     missing = pil.tools_missing()
     if missing:

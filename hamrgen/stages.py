@@ -53,10 +53,11 @@ from hamrgen.robot.load import Robot, load
 from hamrgen.sil.cortexm import TARGETS, benchmark, size_of
 from hamrgen.sil.cortexm import run as run_tool
 from hamrgen.sil.tuning import tuned_design
-from hamrgen.sil.validation import REPLICAS, validate
+from hamrgen.sil import pil
+from hamrgen.sil.validation import REPLICAS, SEED, validate
 
 MARKER = "build.json"   # identifies a folder written by `hamrgen build`
-SIL_SEED = 11
+SIL_SEED = SEED
 
 
 @dataclass(frozen=True)
@@ -246,7 +247,6 @@ def stage_bench(des, core, paths: BuildPaths, say) -> tuple[dict, str]:
 
 def stage_pil(des, core, lib: Path, paths: BuildPaths, say) -> tuple[dict, str]:
     """Processor-in-the-loop on the SIL's streams (see :mod:`hamrgen.sil.pil`)."""
-    from hamrgen.sil import pil
     key = {"design_sha256": core.design_hash, "sources_sha256": sources_hash(), "seed": SIL_SEED,
            "icount_shift": pil.ICOUNT_SHIFT}
     prev = _read_json(paths.pil)

@@ -29,6 +29,12 @@ from typing import Callable
 import numpy as np
 
 from hamrgen.errors import UserError
+from hamrgen.sil import faults
+from hamrgen.sil.faults import CHECK_SECONDS
+from hamrgen.sil.host import HostCore
+from hamrgen.sil.lockstep import Lockstep
+from hamrgen.sil.validation import (REPLICAS, SEED, Trial, make_plant, open_loop_drive, ref_index,
+                                    trial_ticks)
 
 N_CH = 8
 REC_BYTES = 36                 # one input record (pil_main.c)
@@ -88,18 +94,13 @@ def nominal_streams(des, core, lib: Path, replicas: int | None = None) -> list[S
     """The SIL validation's streams: every experiment (:func:`validation.validate`'s
     batches, same plant seed, so the very ticks the SIL stage ran) and the first
     ``replicas`` of its noise realisations (default: all)."""
-    from hamrgen.sil.host import HostCore
-    from hamrgen.sil.lockstep import Lockstep
-    from hamrgen.sil.validation import (REPLICAS, Trial, make_plant, open_loop_drive, ref_index,
-                                        trial_ticks)
-    from hamrgen.stages import SIL_SEED
     keep = REPLICAS if replicas is None else min(int(replicas), REPLICAS)
     out: list[Stream] = []
     for f in des.reference_set.freqs_Hz:
         conditions = [Trial(f, c, g) for g in (None, *des.reference_set.gaits) for c in (False, True)]
         trials = [t for t in conditions for _ in range(REPLICAS)]
         n = trial_ticks(f, des.robot.loop_hz)
-        plant = make_plant(des, trials, SIL_SEED)
+        plant = make_plant(des, trials, SEED)
         drive = open_loop_drive(plant, trials, n, des.u0_V)
         host = HostCore(lib, len(trials))
         refs = [ref_index(core, t.gait, t.freq_Hz) if t.gait else 0 for t in trials]
@@ -125,7 +126,6 @@ def fault_streams(des, core, lib: Path, names: list[str] | None = None,
                   after_s: float | None = None) -> list[Stream]:
     """The fault campaign's faulted runs (:mod:`hamrgen.sil.faults`), up to ``after_s``
     after the fault (default: the campaign's own twin and sanitizer window)."""
-    from hamrgen.sil import faults
     after = faults.CHECK_SECONDS if after_s is None else after_s
     out = []
     for name in names or list(faults.FAULTS):
@@ -401,7 +401,6 @@ def run(des, core, lib: Path, fw: Path, replicas: int | None = None,
                 arrays[im.label] = ins
     sub = ("every stream of the SIL validation" if replicas is None
            else f"the first {replicas} noise realisation(s) of each SIL experiment")
-    from hamrgen.sil.faults import CHECK_SECONDS
     sub += (f"; fault runs up to {CHECK_SECONDS if after_s is None else after_s:g} s after the "
             "fault (the campaign's twin/sanitizer window)")
     return PilResult(tuple((s.name, s.kind, len(s.ops), s.steps) for s in streams), n_sil, first_sil,

@@ -261,6 +261,8 @@ def _put(tree: dict, path: tuple, value) -> None:
 #: random walk of signal-dependent ADC quantisation, so one 15-cycle trial's E_cont moves
 #: by ~1 percentage point when a single DAC count differs; averaging replicas measures the
 #: loop, not one realisation.
+#: The noise seed of the SIL validation (the build's, and the PIL streams').
+SEED = 11
 REPLICAS = 8
 
 
