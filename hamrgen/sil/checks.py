@@ -1,0 +1,356 @@
+"""Static and dynamic checks of a generated firmware folder beyond the SIL.
+
+* libFuzzer (``fuzz/`` of the folder, from ``firmware/fuzz/``): :func:`encode_ops` writes the
+  harness's input format, :func:`closed_loop_seed` records a realistic seed from the SIL,
+  :func:`build_fuzzer` and :func:`run_fuzzer` build and run the harness and parse its figures.
+* MISRA-style gate: :func:`misra_findings` runs cppcheck's MISRA addon, :func:`load_deviations`
+  reads the checked-in deviation list, :func:`gate` splits findings into deviated and new.
+
+``python -m hamrgen.sil.checks misra FOLDER`` runs the gate (exit 1 on a new finding);
+docs/firmware-checks.md describes both checks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import fnmatch
+import gzip
+import os
+import re
+import shutil
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from hamrgen.design import artifact
+from hamrgen.errors import UserError
+from hamrgen.sil.host import HostCore
+from hamrgen.sil.lockstep import Lockstep
+from hamrgen.sil.validation import Trial, dac_range, make_plant, ref_index
+
+N_CH = 8
+OP_STEP, OP_COMMAND, OP_MISSED, OP_TELEMETRY = 0, 1, 2, 3
+CLANG = "clang-14"
+REPO = Path(__file__).resolve().parents[2]
+DEVIATIONS = REPO / "misra-deviations.txt"
+
+
+TEST_DESIGN = REPO / "tests" / "data" / "design-trot30.json.gz"
+
+
+def load_design(path: Path = TEST_DESIGN):
+    """A design file, gzip-compressed (``.gz``) or not. The default is the checked-in
+    design of the default robot with one reference (trot 30 Hz): designing takes ~30 s,
+    too long for the checks' tests, which only need some generated core."""
+    path = Path(path)
+    if path.suffix != ".gz":
+        return artifact.load(path)[0]
+    with tempfile.TemporaryDirectory() as tmp:
+        plain = Path(tmp) / path.stem
+        try:
+            plain.write_bytes(gzip.decompress(path.read_bytes()))
+        except (OSError, gzip.BadGzipFile) as exc:
+            raise UserError(f"{path}: not a readable gzip design file ({exc})") from None
+        return artifact.load(plain)[0]
+
+
+# ---------------------------------------------------------------- fuzzing
+
+def encode_ops(ops: Iterable[tuple]) -> bytes:
+    """Fuzz input of a sequence of operations (firmware/fuzz/fuzz_core.c's format):
+    ``("step", vm[8], v[8])``, ``("command", ref, enable)``, ``("missed", n)``, ``("telemetry",)``."""
+    out = bytearray()
+    for op in ops:
+        kind = op[0]
+        if kind == "step":
+            vm, v = (np.asarray(a).astype("<u2").reshape(N_CH) for a in op[1:3])
+            out += bytes([OP_STEP]) + vm.tobytes() + v.tobytes()
+        elif kind == "command":
+            out += bytes([OP_COMMAND, op[1] & 0xFF, op[2] & 0xFF])
+        elif kind == "missed":
+            out += bytes([OP_MISSED]) + struct.pack("<I", op[1] & 0xFFFFFFFF)
+        elif kind == "telemetry":
+            out += bytes([OP_TELEMETRY])
+        else:
+            raise ValueError(f"unknown fuzz operation {kind!r}")
+    return bytes(out)
+
+
+def closed_loop_seed(des, core, lib: Path, ticks: int = 300, gait: str = "trot",
+                     freq_Hz: float = 30.0, telemetry_every: int = 25, seed: int = 5) -> bytes:
+    """A realistic seed: the ADC counts a closed-loop ``gait`` at ``freq_Hz`` (in air) feeds
+    the core from init, as recorded by the SIL (compiled core ``lib`` in the loop), with
+    the enabling command first and a telemetry read every ``telemetry_every`` ticks."""
+    plant = make_plant(des, [Trial(freq_Hz, False, gait)], seed)
+    host = HostCore(lib, 1)
+    ref = ref_index(core, gait, freq_Hz)
+    host.command(ref, True)
+    plant.reset()
+    seg = Lockstep(plant, host).run(ticks)
+    ops: list[tuple] = [("command", ref, 1)]
+    for k in range(ticks):
+        ops.append(("step", seg.vm_counts[k, 0], seg.v_counts[k, 0]))
+        if (k + 1) % telemetry_every == 0:
+            ops.append(("telemetry",))
+    return encode_ops(ops)
+
+
+@dataclass(frozen=True)
+class FuzzRun:
+    """Figures of one libFuzzer run (its own ``stat::`` and status lines)."""
+
+    executions: int
+    exec_per_s: float
+    seconds: float
+    cov: int                 # covered code edges (libFuzzer's ``cov:``)
+    ft: int                  # features (``ft:``)
+    corpus_units: int
+    finding: str | None      # the sanitizer or harness message, None if clean
+    crash_input: Path | None
+    log: str
+
+
+def have_clang() -> bool:
+    return shutil.which(CLANG) is not None
+
+
+def build_fuzzer(folder: Path, dac_lo: int | None = None, dac_hi: int | None = None) -> Path:
+    """``make`` the harness in ``folder/fuzz`` (copied there by codegen) with the DAC
+    limits ``[dac_lo, dac_hi]`` (None: the generated header's); returns the executable."""
+    fz = Path(folder) / "fuzz"
+    if not (fz / "fuzz_core.c").exists():
+        raise UserError(f"{folder}: no fuzz/fuzz_core.c; regenerate the folder with this hamrgen")
+    limits = [f"DAC_MIN={dac_lo}"] if dac_lo is not None else []
+    limits += [f"DAC_MAX={dac_hi}"] if dac_hi is not None else []
+    proc = subprocess.run(["make", "-s", "-C", str(fz), "-B", "fuzz_core", f"CLANG={CLANG}", *limits],
+                          capture_output=True, text=True)
+    if proc.returncode != 0:
+        hint = "" if dac_hi is not None else " (no <PREFIX>_DAC_MAX in the header? pass the DAC limits)"
+        raise RuntimeError(f"building the fuzz harness failed{hint}:\n{proc.stderr[-2000:]}")
+    return fz / "fuzz_core"
+
+
+def build_for_core(folder: Path, core) -> Path:
+    lo, hi = dac_range(core)
+    return build_fuzzer(folder, lo, hi)
+
+
+def run_fuzzer(exe: Path, corpus: Path, runs: int | None = None, seconds: float | None = None,
+               seed: int = 1, work: Path | None = None, max_len: int | None = None) -> FuzzRun:
+    """Run the harness from the seeds in ``corpus`` (read only: new units go to a scratch
+    folder) for ``runs`` executions or ``seconds``; crash inputs land in ``work``."""
+    work = Path(work or tempfile.mkdtemp(prefix="fuzz-"))
+    new = work / "new"
+    new.mkdir(parents=True, exist_ok=True)
+    args = [str(exe), f"-seed={seed}", "-print_final_stats=1", f"-artifact_prefix={work}/",
+            str(new), str(corpus)]
+    if runs is not None:
+        args.insert(1, f"-runs={runs}")
+    if seconds is not None:
+        args.insert(1, f"-max_total_time={int(seconds)}")
+    if max_len is not None:
+        args.insert(1, f"-max_len={max_len}")
+    t0 = time.perf_counter()
+    proc = subprocess.run(args, capture_output=True, text=True,
+                          env={**os.environ, "ASAN_OPTIONS": "detect_leaks=0"})
+    wall = time.perf_counter() - t0
+    log = proc.stderr
+    stat = dict(re.findall(r"^stat::(\w+):\s*(\S+)", log, re.M))
+    status = re.findall(r"cov: (\d+) ft: (\d+) corp: (\d+)/", log)
+    cov, ft, units = (int(x) for x in status[-1]) if status else (0, 0, 0)
+    finding = None
+    crash = None
+    if proc.returncode != 0:
+        msg = [ln for ln in log.splitlines()
+               if "runtime error:" in ln or ln.startswith("==") and "ERROR" in ln
+               or ln.startswith("fuzz_core:") or "deadly signal" in ln]
+        finding = "\n".join(msg[:3]) or log[-800:]
+        m = re.search(r"Test unit written to (\S+)", log)
+        crash = Path(m.group(1)) if m else None
+    execs = int(stat.get("number_of_executed_units", 0))
+    return FuzzRun(executions=execs, exec_per_s=execs / wall if wall > 0 else 0.0, seconds=wall,
+                   cov=cov, ft=ft, corpus_units=units, finding=finding, crash_input=crash, log=log)
+
+
+# ---------------------------------------------------------------- MISRA-style gate
+
+@dataclass(frozen=True)
+class Finding:
+    rule: str        # "10.1"
+    file: str        # path relative to the analysed folder, "hamr_ctrl.c"
+    line: int
+    code: str        # the source line, stripped (what deviation patterns may match)
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}: misra {self.rule}: {self.code}"
+
+
+@dataclass(frozen=True)
+class Deviation:
+    rule: str        # rule number, or a glob ("2.*")
+    file: str        # glob on the finding's file
+    code: str        # glob on the finding's source line ("*" for any)
+    reason: str
+    line_no: int     # where the entry sits in the list file
+
+    def matches(self, f: Finding) -> bool:
+        return (fnmatch.fnmatchcase(f.rule, self.rule) and fnmatch.fnmatchcase(f.file, self.file)
+                and fnmatch.fnmatchcase(f.code, self.code))
+
+
+#: What the gate analyses in a generated folder: the core and the hand-written support
+#: (on-board and host), each file a translation unit; headers come in through them.
+GATE_SOURCES = ("*.c", "cortex_m/*.c")
+
+
+def gate_sources(folder: Path, patterns: Sequence[str] = GATE_SOURCES) -> list[str]:
+    folder = Path(folder)
+    out: list[str] = []
+    for p in patterns:
+        out += sorted(str(f.relative_to(folder)) for f in folder.glob(p) if f.is_file())
+    return out
+
+
+def misra_findings(folder: Path, sources: Sequence[str] | None = None,
+                   cppcheck: str = "cppcheck") -> list[Finding]:
+    """cppcheck's MISRA C:2012 addon over ``sources`` (relative to ``folder``; default
+    :data:`GATE_SOURCES`), findings deduplicated (a header seen from two files counts once)."""
+    if shutil.which(cppcheck) is None:
+        raise UserError(f"{cppcheck}: not installed; install cppcheck (Debian: apt-get install cppcheck)")
+    folder = Path(folder)
+    srcs = list(sources) if sources is not None else gate_sources(folder)
+    if not srcs:
+        raise UserError(f"{folder}: no C sources to analyse; is it a generated firmware folder?")
+    with tempfile.TemporaryDirectory(prefix="misra-") as tmp:
+        # the dump files go to a scratch build dir, not into the firmware folder
+        proc = subprocess.run(
+            [cppcheck, "--addon=misra", "--std=c99", "-q", "--inline-suppr",
+             f"--cppcheck-build-dir={tmp}", "-I.", "-Icortex_m",
+             "--template={file}\t{line}\t{id}", *srcs],
+            cwd=folder, capture_output=True, text=True)
+    seen: set[tuple[str, int, str]] = set()
+    lines_of: dict[str, list[str]] = {}
+    out: list[Finding] = []
+    for ln in proc.stderr.splitlines():
+        parts = ln.split("\t")
+        if len(parts) != 3 or not parts[2].startswith("misra-c2012-"):
+            continue
+        file, line, rule = os.path.normpath(parts[0]), int(parts[1]), parts[2][len("misra-c2012-"):]
+        if (file, line, rule) in seen:
+            continue
+        seen.add((file, line, rule))
+        if file not in lines_of:
+            p = folder / file
+            lines_of[file] = p.read_text(errors="replace").splitlines() if p.exists() else []
+        src = lines_of[file]
+        code = src[line - 1].strip() if 0 < line <= len(src) else ""
+        out.append(Finding(rule, file, line, code))
+    if proc.returncode != 0 and not out:
+        raise RuntimeError(f"cppcheck failed ({proc.returncode}): {proc.stderr[-1000:]}")
+    return sorted(out, key=lambda f: (f.file, f.line, f.rule))
+
+
+def load_deviations(path: Path = DEVIATIONS) -> list[Deviation]:
+    """The deviation list: one entry a line, ``rule | file glob | code glob | reason``;
+    ``#`` starts a comment line. A malformed line is a UserError naming it."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise UserError(f"deviation list {path}: cannot read it ({exc.strerror})") from None
+    out: list[Deviation] = []
+    for no, raw in enumerate(text.splitlines(), 1):
+        s = raw.strip()
+        if not s or s.startswith("#"):
+            continue
+        parts = [p.strip() for p in s.split("|", 3)]
+        if len(parts) != 4 or not all(parts):
+            raise UserError(f"{path}:{no}: a deviation is 'rule | file glob | code glob | "
+                            f"reason', got {s!r}")
+        if not re.fullmatch(r"[0-9*]+(\.[0-9*]+)?", parts[0]):
+            raise UserError(f"{path}:{no}: rule {parts[0]!r} is not a MISRA rule number like 10.1")
+        out.append(Deviation(parts[0], parts[1], parts[2], parts[3], no))
+    return out
+
+
+@dataclass(frozen=True)
+class GateResult:
+    findings: tuple[Finding, ...]
+    deviated: tuple[tuple[Finding, Deviation], ...]
+    new: tuple[Finding, ...]              # findings no deviation covers: the gate fails
+    unused: tuple[Deviation, ...]         # entries that matched nothing (stale)
+
+    @property
+    def ok(self) -> bool:
+        return not self.new
+
+
+def gate(findings: Sequence[Finding], deviations: Sequence[Deviation]) -> GateResult:
+    deviated, new, used = [], [], set()
+    for f in findings:
+        d = next((d for d in deviations if d.matches(f)), None)
+        if d is None:
+            new.append(f)
+        else:
+            deviated.append((f, d))
+            used.add(d.line_no)
+    return GateResult(tuple(findings), tuple(deviated), tuple(new),
+                      tuple(d for d in deviations if d.line_no not in used))
+
+
+def per_rule(findings: Iterable[Finding]) -> dict[str, int]:
+    """Count per rule, most frequent first."""
+    counts: dict[str, int] = {}
+    for f in findings:
+        counts[f.rule] = counts.get(f.rule, 0) + 1
+    return dict(sorted(counts.items(), key=lambda kv: (-kv[1], [int(x) for x in kv[0].split(".")])))
+
+
+def _rule_table(findings: Sequence[Finding]) -> str:
+    return ", ".join(f"{r} x{n}" for r, n in per_rule(findings).items()) or "none"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m hamrgen.sil.checks",
+                                 description="MISRA-style gate of a generated firmware folder")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    m = sub.add_parser("misra", help="cppcheck MISRA addon against the deviation list")
+    m.add_argument("folder", type=Path)
+    m.add_argument("--deviations", type=Path, default=DEVIATIONS)
+    m.add_argument("--sources", nargs="*", help=f"files or globs in FOLDER (default {' '.join(GATE_SOURCES)})")
+    m.add_argument("--list", action="store_true", help="print every finding, deviated or not")
+    args = ap.parse_args(argv)
+    try:
+        if not args.folder.is_dir():
+            raise UserError(f"{args.folder}: no such folder; pass a generated firmware folder")
+        devs = load_deviations(args.deviations)
+        srcs = gate_sources(args.folder, args.sources) if args.sources else None
+        res = gate(misra_findings(args.folder, srcs), devs)
+    except UserError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    by_file: dict[str, list[Finding]] = {}
+    for f in res.findings:
+        by_file.setdefault(f.file, []).append(f)
+    for file, fs in by_file.items():
+        print(f"{file}: {len(fs)} findings ({_rule_table(fs)})")
+    print(f"total {len(res.findings)}: {len(res.deviated)} deviated, {len(res.new)} new")
+    if args.list:
+        for f, d in res.deviated:
+            print(f"  deviated  {f}  [{args.deviations.name}:{d.line_no}]")
+    for f in res.new:
+        print(f"  NEW  {f}")
+    for d in res.unused:
+        print(f"  unused deviation {args.deviations.name}:{d.line_no}: {d.rule} {d.file} {d.code}")
+    return 0 if res.ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
