@@ -49,6 +49,10 @@ def main() -> int:
     try:
         if args.firmware:
             fw = args.firmware
+            if not (fw / "core.json").is_file():
+                print(f"error: {fw}: not a generated firmware folder (no core.json); generate one "
+                      "with `hamrgen codegen`", file=sys.stderr)
+                return 2
             if not (fw / "fuzz").is_dir():   # a folder generated before fuzz/ existed
                 shutil.copytree(REPO / "firmware" / "fuzz", fw / "fuzz")
             exe = build_fuzzer(fw, args.dac_min, args.dac_max)
