@@ -1,6 +1,9 @@
-# Builds the generated core (hamr_ctrl.c, hamr_tables.c) with the hand-written firmware:
+# Builds the generated core (<prefix>_ctrl.c, <prefix>_tables.c, listed in core.mk) with
+# the hand-written firmware:
 #   make                 host shared library for software-in-the-loop (libhamr_ctrl.so)
-#   make sanitize        long random-input run under ASan/UBSan on the host
+#   make sanitize        random, rail, realistic and out-of-range (any uint16_t) input
+#                        run under ASan/UBSan on the host
+#   make test_command    the command/tick interleaving test (no tear of ref and enable)
 #   make replay_san      replayer of recorded SIL input streams under ASan/UBSan
 #   make m3 m4           bare-metal benchmark images for QEMU mps2-an385 / mps2-an386
 #   make bench           run both images under QEMU and print instructions per tick
@@ -10,7 +13,7 @@ ARMCC ?= arm-none-eabi-gcc
 QEMU ?= qemu-system-arm
 WARN = -std=c99 -Wall -Wextra -Wconversion -Wsign-conversion -Wshadow -pedantic -Werror
 CFLAGS ?= -O2
-CORE = hamr_ctrl.c hamr_tables.c
+include core.mk
 FW = hamr_fw.c
 M3 = -mcpu=cortex-m3 -mthumb -mfloat-abi=soft
 M4 = -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard
@@ -19,15 +22,20 @@ QFLAGS = -nographic -semihosting-config enable=on,target=native -icount shift=6,
 
 all: libhamr_ctrl.so
 
-libhamr_ctrl.so: $(CORE) $(FW) hal_host.c hamr_ctrl.h hamr_fw.h hamr_hal.h
+libhamr_ctrl.so: $(CORE) $(CORE_H) $(FW) hal_host.c hamr_fw.h hamr_hal.h
 	$(CC) $(WARN) $(CFLAGS) -fPIC -shared -o $@ $(CORE) $(FW) hal_host.c
 
-sanitize: $(CORE) hamr_ctrl.h test_random.c
-	$(CC) $(WARN) -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all \
-	    -o test_random_san $(CORE) test_random.c
+sanitize: $(CORE) $(CORE_H) test_random.c
+	$(CC) $(WARN) -O1 -g -fsanitize=address,undefined,signed-integer-overflow \
+	    -fno-sanitize-recover=all -o test_random_san $(CORE) test_random.c
 	./test_random_san
 
-replay_san: $(CORE) hamr_ctrl.h replay.c
+test_command: $(CORE) $(CORE_H) test_command.c
+	$(CC) $(WARN) -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all \
+	    -o test_command_bin $(CORE) test_command.c
+	./test_command_bin
+
+replay_san: $(CORE) $(CORE_H) replay.c
 	$(CC) $(WARN) -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all \
 	    -o $@ $(CORE) replay.c
 
@@ -46,15 +54,15 @@ bench: bench_m3.elf bench_m4.elf
 	@printf 'cortex-m3 '; $(QEMU) -M mps2-an385 $(QFLAGS) -kernel bench_m3.elf
 	@printf 'cortex-m4 '; $(QEMU) -M mps2-an386 $(QFLAGS) -kernel bench_m4.elf
 
-hamr_ctrl_m4.o: hamr_ctrl.c hamr_ctrl.h
-	$(ARMCC) $(WARN) -O2 $(M4) -c -o $@ hamr_ctrl.c
-hamr_tables_m4.o: hamr_tables.c hamr_ctrl.h
-	$(ARMCC) $(WARN) -O2 $(M4) -c -o $@ hamr_tables.c
+$(PREFIX)_ctrl_m4.o: $(PREFIX)_ctrl.c $(CORE_H)
+	$(ARMCC) $(WARN) -O2 $(M4) -D$(PREFIX_UC)_NO_HOST_API -c -o $@ $(PREFIX)_ctrl.c
+$(PREFIX)_tables_m4.o: $(PREFIX)_tables.c $(CORE_H)
+	$(ARMCC) $(WARN) -O2 $(M4) -c -o $@ $(PREFIX)_tables.c
 
-size: hamr_ctrl_m4.o hamr_tables_m4.o
-	arm-none-eabi-size hamr_ctrl_m4.o hamr_tables_m4.o
+size: $(PREFIX)_ctrl_m4.o $(PREFIX)_tables_m4.o
+	arm-none-eabi-size $^
 
 clean:
-	rm -f libhamr_ctrl.so test_random_san replay_san *.elf *.o
+	rm -f libhamr_ctrl.so test_random_san test_command_bin replay_san *.elf *.o
 
-.PHONY: all clean sanitize m3 m4 bench size
+.PHONY: all clean sanitize test_command m3 m4 bench size

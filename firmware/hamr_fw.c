@@ -2,7 +2,8 @@
 #include "hamr_fw.h"
 #include "hamr_hal.h"
 
-hamr_ctrl_t hamr_fw_ctrl;
+/* The one core; other contexts reach it only through the functions below. */
+static hamr_ctrl_t hamr_fw_ctrl;
 
 void hamr_fw_init(void)
 {
@@ -13,9 +14,20 @@ void hamr_fw_init(void)
 void hamr_fw_tick(void)
 {
     uint16_t vm[HAMR_N_CHANNELS], v[HAMR_N_CHANNELS], dac[HAMR_N_CHANNELS];
+    /* the tick is the only reporter of missed ticks here: a single writer */
     uint32_t missed = hal_missed_ticks();
     if (missed != 0u) { hamr_ctrl_missed(&hamr_fw_ctrl, missed); }
     hal_adc_read(vm, v);
     hamr_ctrl_step(&hamr_fw_ctrl, vm, v, dac);
     hal_dac_write(dac);
+}
+
+int hamr_fw_command(uint8_t ref, uint8_t enable)
+{
+    return hamr_ctrl_command(&hamr_fw_ctrl, ref, enable);
+}
+
+int hamr_fw_telemetry(hamr_telemetry_t *t)
+{
+    return hamr_ctrl_telemetry(&hamr_fw_ctrl, t);
 }

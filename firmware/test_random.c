@@ -1,6 +1,8 @@
-/* Host check of the generated core: many ticks of pseudo-random, rail and alternating
-   ADC inputs with reference and enable changes; the DAC output must stay in range.
-   Built with -fsanitize=address,undefined by `make sanitize`, it must run cleanly. */
+/* Host check of the generated core: many ticks of pseudo-random, rail, alternating,
+   realistic and out-of-range (any uint16_t) ADC inputs with reference and enable changes
+   and missed ticks; the DAC output must stay in range and every count above the ADC full
+   scale must be counted. Built with -fsanitize=address,undefined (signed overflow
+   included, no recovery) by `make sanitize`, it must run cleanly. */
 #include <stdio.h>
 #include <stdlib.h>
 #include "hamr_ctrl.h"
@@ -13,37 +15,70 @@ static uint32_t lcg(uint32_t *s)
     return *s >> 8;
 }
 
+static int dac_ok(const uint16_t dac[HAMR_N_CHANNELS], uint32_t k)
+{
+    uint32_t c;
+    for (c = 0; c < HAMR_N_CHANNELS; ++c) {
+        if (dac[c] > HAMR_DAC_MAX) {
+            printf("DAC out of range at tick %lu\n", (unsigned long)k);
+            return 0;
+        }
+    }
+    return 1;
+}
+
 int main(int argc, char **argv)
 {
-    uint32_t seed = 12345u, k, c;
+    uint32_t seed = 12345u, k, c, over = 0u;
     uint32_t ticks = (argc > 1) ? (uint32_t)strtoul(argv[1], NULL, 10) : 200000u;
     uint16_t vm[HAMR_N_CHANNELS], v[HAMR_N_CHANNELS], dac[HAMR_N_CHANNELS];
+    hamr_telemetry_t tel;
+    hamr_ctrl_init(&ctrl);
+    /* the issue-12 case: two consecutive out-of-range V samples on FL.swing after init
+       overflowed int32 in the cubic-of-V difference before the input saturation */
+    for (c = 0; c < HAMR_N_CHANNELS; ++c) { vm[c] = 2048u; v[c] = 2048u; }
+    (void)hamr_ctrl_command(&ctrl, 0u, 1u);
+    v[0] = 9216u;
+    hamr_ctrl_step(&ctrl, vm, v, dac);
+    v[0] = 10240u;
+    hamr_ctrl_step(&ctrl, vm, v, dac);
+    over += 2u;
+    if (!dac_ok(dac, 1u)) { return 1; }
     hamr_ctrl_init(&ctrl);
     for (k = 0; k < ticks; ++k) {
+        uint32_t mode = (k / 1000u) % 5u;
         if (k % 5000u == 10u) {
             (void)hamr_ctrl_command(&ctrl, (uint8_t)(lcg(&seed) % HAMR_N_REFS), (uint8_t)(k % 3u != 0u));
         }
+        if (k % 7919u == 3u) { hamr_ctrl_missed(&ctrl, lcg(&seed) % 40u); }
         for (c = 0; c < HAMR_N_CHANNELS; ++c) {
-            uint32_t mode = (k / 1000u) % 3u;
             if (mode == 0u) {
-                vm[c] = (uint16_t)(lcg(&seed) % 4096u);
-                v[c] = (uint16_t)(lcg(&seed) % 4096u);
+                vm[c] = (uint16_t)(lcg(&seed) % (HAMR_ADC_MAX + 1u));
+                v[c] = (uint16_t)(lcg(&seed) % (HAMR_ADC_MAX + 1u));
             } else if (mode == 1u) {
-                vm[c] = (uint16_t)(((k + c) & 1u) ? 4095u : 0u);
-                v[c] = (uint16_t)(4095u - vm[c]);
-            } else {
+                vm[c] = (uint16_t)(((k + c) & 1u) ? HAMR_ADC_MAX : 0u);
+                v[c] = (uint16_t)(HAMR_ADC_MAX - vm[c]);
+            } else if (mode == 2u) {
                 vm[c] = (uint16_t)(1843u + lcg(&seed) % 64u);
                 v[c] = (uint16_t)(1843u + lcg(&seed) % 64u);
+            } else if (mode == 3u) {   /* any 16-bit count */
+                vm[c] = (uint16_t)(lcg(&seed) & 0xFFFFu);
+                v[c] = (uint16_t)(lcg(&seed) & 0xFFFFu);
+            } else {                   /* alternating rails of the 16-bit range */
+                vm[c] = (uint16_t)(((k + c) & 1u) ? 0xFFFFu : 0u);
+                v[c] = (uint16_t)(0xFFFFu - vm[c]);
             }
+            over += (vm[c] > HAMR_ADC_MAX) ? 1u : 0u;
+            over += (v[c] > HAMR_ADC_MAX) ? 1u : 0u;
         }
         hamr_ctrl_step(&ctrl, vm, v, dac);
-        for (c = 0; c < HAMR_N_CHANNELS; ++c) {
-            if (dac[c] > 4095u) {
-                printf("DAC out of range at tick %lu\n", (unsigned long)k);
-                return 1;
-            }
-        }
+        if (!dac_ok(dac, k)) { return 1; }
     }
-    printf("ok %lu ticks\n", (unsigned long)ticks);
+    if (hamr_ctrl_telemetry(&ctrl, &tel) != 0 || tel.tick != ticks || tel.clamped != over - 2u) {
+        printf("telemetry: tick %lu clamped %lu, expected %lu and %lu\n", (unsigned long)tel.tick,
+               (unsigned long)tel.clamped, (unsigned long)ticks, (unsigned long)(over - 2u));
+        return 1;
+    }
+    printf("ok %lu ticks, %lu samples clamped\n", (unsigned long)ticks, (unsigned long)over);
     return 0;
 }

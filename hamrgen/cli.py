@@ -269,7 +269,7 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     out = Path(args.out)
     check_folder(out)
     des, _ = artifact.load(args.design)
-    fw = generate(des, out, tuple(args.gait) if args.gait else None)
+    fw = generate(des, out, tuple(args.gait) if args.gait else None, args.prefix)
     if args.explain:
         print(explain(fw.core))
     if not args.quiet:
@@ -418,12 +418,16 @@ def build_parser() -> argparse.ArgumentParser:
         "codegen", help="emit the fixed-point C core of a design",
         description="Render the design's estimator, control law and reference/feed-forward "
                     "tables as integer-only C99 (templates/), with the firmware support files, "
-                    "into DIR (replaced as a whole). --explain prints every signal's format, "
-                    "bound and headroom.")
+                    "into DIR (only files hamrgen generated there before are replaced; others "
+                    "are kept). --explain prints every signal's format, bound and headroom.")
     cg.add_argument("--design", required=True, metavar="DESIGN", help="design file (.json)")
     cg.add_argument("--out", required=True, metavar="DIR", help="output folder")
     cg.add_argument("--gait", action="append", choices=("trot", "pronk", "sine"),
                     help="only these gaits' references (repeat; default: all in the design)")
+    cg.add_argument("--prefix", default=None, metavar="NAME",
+                    help="prefix of every generated C symbol and file, so that two cores link "
+                         "into one image (lower-case C identifier; default: from the robot's "
+                         "name, hamr for the default robot)")
     cg.add_argument("--explain", action="store_true", help="print formats, bounds, headroom")
     cg.add_argument("--quiet", action="store_true")
     cg.set_defaults(func=cmd_codegen)

@@ -37,7 +37,7 @@ import numpy as np
 from hamrgen._version import __version__
 from hamrgen.atomic import check_folder, replace_folder, write_json
 from hamrgen.codegen.firmware import build_host
-from hamrgen.codegen.render import build_core, sources_hash, write
+from hamrgen.codegen.render import build_core, core_sources, sources_hash, write
 from hamrgen.design import artifact
 from hamrgen.design.pipeline import Design, DesignOptions, ReferenceSet, drive_limit
 from hamrgen.errors import UserError
@@ -141,7 +141,7 @@ def stage_codegen(des, paths: BuildPaths, say):
     meta = _read_json(paths.firmware / "core.json") or {}
     if (meta.get("design_sha256") == core.design_hash
             and meta.get("sources_sha256") == sources_hash()
-            and (paths.firmware / "hamr_ctrl.c").exists()):
+            and all(f.exists() for f in core_sources(paths.firmware))):
         say("codegen: up to date (firmware/)")
         return core, "reused"
     say("codegen: fixed-point core -> firmware/")
@@ -202,7 +202,8 @@ def stage_bench(des, core, paths: BuildPaths, say) -> tuple[dict, str]:
     say("benchmarks: flash/RAM for Cortex-M4")
     sizes = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for src in ("hamr_ctrl.c", "hamr_tables.c", "hamr_fw.c"):
+        ctrl_c, tables_c = (f.name for f in core_sources(fw))
+        for src in (ctrl_c, tables_c, "hamr_fw.c"):
             obj = Path(tmp, src + ".o")
             try:
                 run_tool(["arm-none-eabi-gcc", "-std=c99", "-O2", *TARGETS["cortex-m4"][0], "-c",
@@ -212,7 +213,7 @@ def stage_bench(des, core, paths: BuildPaths, say) -> tuple[dict, str]:
             sizes[src] = size_of(obj)
     doc["flash_bytes"] = sum(s["text"] + s["data"] for s in sizes.values())
     doc["ram_bytes"] = sum(s["data"] + s["bss"] for s in sizes.values())
-    doc["flash_tables_bytes"] = sizes["hamr_tables.c"]["text"] + sizes["hamr_tables.c"]["data"]
+    doc["flash_tables_bytes"] = sizes[tables_c]["text"] + sizes[tables_c]["data"]
     doc["flash_code_bytes"] = doc["flash_bytes"] - doc["flash_tables_bytes"]
     doc["sizes"] = sizes
     if not _tool("qemu-system-arm"):

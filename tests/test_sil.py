@@ -212,8 +212,9 @@ def test_a_different_robot_builds_and_validates(tmp_path):
                 for g in ("trot", "pronk"):
                     assert 0 < doc["E_cont"][env][g][f][side] < 100
     for name in ("report.md", "frequency_response.png", "estimator_traces.png",
-                 "E_est_vs_frequency.png", "E_cont_vs_frequency.png", "firmware/hamr_ctrl.c",
-                 "firmware/Makefile", "design.json"):
+                 "E_est_vs_frequency.png", "E_cont_vs_frequency.png",
+                 "firmware/hamr_variant_ctrl.c",   # the prefix follows the robot's name
+                 "firmware/hamr_ctrl.h", "firmware/Makefile", "design.json"):
         assert (out / name).is_file(), name
     # the generated firmware folder builds on its own
     proc = subprocess.run(["make", "-s", "-C", str(out / "firmware"), "clean", "all"],

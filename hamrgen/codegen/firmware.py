@@ -4,12 +4,11 @@ the design it was generated from (it refuses to pair with any other)."""
 from __future__ import annotations
 
 import dataclasses
-import json
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
-from hamrgen.codegen.render import Core, build_core, design_hash, write
+from hamrgen.codegen.render import Core, build_core, design_hash, read_manifest, write
 from hamrgen.design.pipeline import Design
 from hamrgen.errors import CodegenError
 
@@ -56,10 +55,13 @@ class Firmware:
                                "from this design")
 
 
-def generate(des: Design, out: Path, gaits: tuple[str, ...] | None = None) -> Firmware:
+def generate(des: Design, out: Path, gaits: tuple[str, ...] | None = None,
+             prefix: str | None = None) -> Firmware:
     """Generate the fixed-point core of ``des`` (all its references, or only ``gaits``)
-    with the firmware support files into folder ``out`` (replaced as a whole)."""
-    core = build_core(des, gaits)
+    with the firmware support files into folder ``out``. ``prefix``: of every generated
+    symbol and file (default: from the robot's name, ``hamr`` for the default robot).
+    Only files hamrgen generated in ``out`` before are replaced; others are kept."""
+    core = build_core(des, gaits, prefix)
     paths = write(core, des, Path(out))
     return Firmware(Path(out), core, {p.name: p.read_text() for p in paths}, core.design_hash)
 
@@ -69,12 +71,12 @@ def open_folder(folder: Path, des: Design) -> Firmware:
     folder = Path(folder)
     if not folder.is_dir():
         raise CodegenError(f"firmware folder {folder}: no such folder")
-    try:
-        meta = json.loads((folder / "core.json").read_text())
-    except (OSError, ValueError):
+    meta = read_manifest(folder)
+    if not meta:
         raise CodegenError(f"firmware folder {folder}: not a generated firmware folder (no "
-                           "readable core.json); generate one from the design") from None
-    core = build_core(des, tuple(sorted({k.split("-")[0] for k in meta.get("refs", [])})) or None)
+                           "readable core.json); generate one from the design")
+    core = build_core(des, tuple(sorted({k.split("-")[0] for k in meta.get("refs", [])})) or None,
+                      meta.get("prefix"))
     fw = Firmware(folder, core, {}, meta.get("design_sha256", ""))
     fw.check(des)
     return fw

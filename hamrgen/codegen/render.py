@@ -1,16 +1,19 @@
 """Render a design's fixed-point core into C files through the jinja2 templates.
 
-``templates/<file>.j2`` produces ``<file>`` (acados' naming). The output folder also gets
-the hand-written firmware support from ``firmware/``. Rendering happens in a temporary
-folder that replaces the target only when everything succeeded; generation is
-deterministic (same design, same bytes).
+``templates/hamr_<file>.j2`` produces ``<prefix>_<file>`` (acados' naming: every generated
+symbol, macro and file carries the prefix, so two cores link into one image). The output
+folder also gets the hand-written firmware support from ``firmware/``. Generation is
+deterministic (same design and prefix, same bytes). Regenerating replaces only the files
+the folder's manifest (``core.json``) lists as generated and never touches other files.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import shutil
+import math
+import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,14 +21,69 @@ import jinja2
 import numpy as np
 
 from hamrgen._version import __version__
-from hamrgen.atomic import replace_folder
 from hamrgen.codegen.plan import Program, build_programs
+from hamrgen.codegen.telemetry import TELEMETRY_BYTES
 from hamrgen.design.artifact import to_document
 from hamrgen.design.pipeline import Design
 from hamrgen.design.references import TABLE_POINTS as DESIGN_POINTS
 from hamrgen.errors import CodegenError
 
-TEMPLATES = ("hamr_ctrl.h", "hamr_ctrl.c", "hamr_tables.c")
+#: template (for prefix ``hamr``) -> generated file suffix after ``<prefix>_``
+TEMPLATES = ("ctrl.h", "ctrl_host.h", "meta.h", "ctrl.c", "tables.c")
+MANIFEST = "core.json"
+DEFAULT_PREFIX = "hamr"
+PREFIX_RE = re.compile(r"[a-z][a-z0-9]*(_[a-z0-9]+)*")
+PREFIX_MAX = 24
+#: names the hand-written support code uses for itself: a prefix must not collide
+RESERVED_PREFIXES = ("hal", "hamr_fw", "hamr_core", "sil")
+
+
+def check_prefix(prefix: str, where: str = "--prefix") -> str:
+    """``prefix`` if it is a valid symbol prefix, else CodegenError (what, where, fix)."""
+    if not (isinstance(prefix, str) and PREFIX_RE.fullmatch(prefix) and len(prefix) <= PREFIX_MAX):
+        raise CodegenError(f"{where} {prefix!r}: not a usable C symbol prefix; use 1-{PREFIX_MAX} "
+                           "lower-case letters, digits and single underscores, starting with a "
+                           "letter (e.g. hamr or hamr_b)")
+    if any(prefix == r or prefix.startswith(r + "_") for r in RESERVED_PREFIXES):
+        raise CodegenError(f"{where} {prefix!r}: collides with the support code's own names "
+                           f"({', '.join(RESERVED_PREFIXES)}); choose another prefix")
+    return prefix
+
+
+def default_prefix(robot_name: str) -> str:
+    """The robot's name as a prefix: lower case, other characters as single underscores
+    (``hamr`` -> ``hamr``, ``hamr-variant`` -> ``hamr_variant``)."""
+    p = re.sub(r"[^a-z0-9]+", "_", robot_name.lower()).strip("_")
+    if p and not p[0].isalpha():
+        p = "r_" + p
+    p = p[:PREFIX_MAX].rstrip("_")
+    try:
+        return check_prefix(p)
+    except CodegenError:
+        return DEFAULT_PREFIX
+
+
+def generated_names(prefix: str) -> list[str]:
+    """Files rendered from the templates for ``prefix`` (the manifest adds the copied
+    support files)."""
+    names = [f"{prefix}_{t}" for t in TEMPLATES] + ["core.mk"]
+    if prefix != DEFAULT_PREFIX:
+        names.append("hamr_ctrl.h")   # the support code's names for this core
+    return names
+
+
+def core_sources(folder: Path) -> list[Path]:
+    """The generated C sources of a folder (``<prefix>_ctrl.c``, ``<prefix>_tables.c``)."""
+    prefix = read_manifest(Path(folder)).get("prefix", DEFAULT_PREFIX)
+    return [Path(folder) / f"{prefix}_ctrl.c", Path(folder) / f"{prefix}_tables.c"]
+
+
+def read_manifest(folder: Path) -> dict:
+    """The folder's ``core.json``, or {} when there is none or it is unreadable."""
+    try:
+        return json.loads((Path(folder) / MANIFEST).read_text())
+    except (OSError, ValueError):
+        return {}
 
 
 def table_points(des: Design) -> int:
@@ -36,7 +94,7 @@ def table_points(des: Design) -> int:
                 or [DESIGN_POINTS])
     return max(DESIGN_POINTS, 1 << (ticks - 1).bit_length())
 #: How the routine's arguments hold the IR's inputs (carried state lives in ``t->``).
-INPUT_C = {"resync": "resync{}", "vm_raw": "(int32_t)vm_raw[{}]", "v_raw": "(int32_t)v_raw[{}]",
+INPUT_C = {"resync": "resync{}", "vm_raw": "in_vm[{}]", "v_raw": "in_v[{}]",
            "xr": "xr[{}]", "uf": "uf[{}]"}
 
 
@@ -79,6 +137,8 @@ class Core:
     u0_counts: int
     design_hash: str
     table_points: int = DESIGN_POINTS
+    prefix: str = DEFAULT_PREFIX
+    adc_max: int = 4095       # ADC full scale: the step saturates counts above it
 
 
 def sources_hash() -> str:
@@ -117,8 +177,11 @@ def reference_tables(des: Design, key: str, points: int) -> tuple[np.ndarray, np
     return xr, uf
 
 
-def build_core(des: Design, gaits: tuple[str, ...] | None = None) -> Core:
-    """Integer programs and tables of a design (``gaits``: restrict the references)."""
+def build_core(des: Design, gaits: tuple[str, ...] | None = None,
+               prefix: str | None = None) -> Core:
+    """Integer programs and tables of a design (``gaits``: restrict the references;
+    ``prefix``: of the C symbols, default from the robot's name)."""
+    prefix = default_prefix(des.robot.name) if prefix is None else check_prefix(prefix)
     keys = sorted(des.references)
     if gaits:
         missing = [g for g in gaits if not any(k.startswith(g + "-") for k in keys)]
@@ -145,11 +208,12 @@ def build_core(des: Design, gaits: tuple[str, ...] | None = None) -> Core:
                 uf[leg, :, a] = np.floor(uf_V[leg, :, a] / prog.signals[f"uf{a}"].scale + 0.5)
         refs.append({
             "key": k, "cname": k.upper().replace("-", "_").replace(".", "_"),
-            "freq": f"{ref.spec.freq_Hz:g}",
+            "freq": f"{ref.spec.freq_Hz:g}", "freq_mHz": int(round(ref.spec.freq_Hz * 1000)),
             "dphase": int(round(ref.spec.freq_Hz / des.robot.loop_hz * 2 ** 32)),
             "offsets": [int(round(o * 2 ** 32)) % 2 ** 32 for o in ref.phase_offsets],
             "xr": xr.tolist(), "uf": uf.tolist()})
-    return Core(progs, refs, progs[0].u0_counts, design_hash(des), points)
+    return Core(progs, refs, progs[0].u0_counts, design_hash(des), points, prefix,
+                int(des.board.adc_max))
 
 
 def _shared_context(progs: list[Program]) -> dict:
@@ -235,9 +299,19 @@ def _shared_context(progs: list[Program]) -> dict:
     guarded = sorted({st.target for st in progs[0].stmts if st.guard})
     carried = [(c_name(state), c_name(src)) for state, src in progs[0].carried]
     outputs = [c_name(o) for o in progs[0].outputs]
-    return {"stmts": stmts, "locals": locals_, "guarded": guarded, "coef_k": coef_k, "coef_c": coef_c,
+    gate = next(st.target for st in progs[0].stmts if st.kind == "flag")
+    return {"gate_flag": c_name(gate), "stmts": stmts, "locals": locals_, "guarded": guarded, "coef_k": coef_k, "coef_c": coef_c,
             "carried": carried, "outputs": outputs,
             "n_k": max(n_k, 1), "n_c": max(n_c, 1), "legs": [p.leg for p in progs]}
+
+
+def ratio(scale: float) -> dict[str, int]:
+    """``scale`` as NUM / 2^SHIFT with 2^30 <= NUM < 2^31 (relative error < 2^-30)."""
+    m, e = math.frexp(scale)          # scale = m 2^e, 0.5 <= m < 1
+    num = int(round(m * 2 ** 31))
+    if num == 2 ** 31:
+        num, e = 2 ** 30, e + 1
+    return {"num": num, "shift": 31 - e}
 
 
 def render(core: Core, des: Design) -> dict[str, str]:
@@ -245,14 +319,32 @@ def render(core: Core, des: Design) -> dict[str, str]:
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(_source_dir("templates"))),
                              trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True,
                              undefined=jinja2.StrictUndefined, autoescape=False)
+    p = core.prefix
     banner = (f"Generated by hamrgen {__version__} from design {core.design_hash[:16]} "
               f"(robot '{des.robot.name}'). Do not edit: regenerate with `hamrgen codegen`.")
-    ctx = {"banner": banner, "robot": des.robot.name, "refs": core.refs,
+    prog = core.programs[0]
+    ctx = {"banner": banner, "robot": des.robot.name, "refs": core.refs, "p": p, "PU": p.upper(),
+           "version": __version__, "design_hash": core.design_hash,
            "table_points": core.table_points,
            "table_bits": core.table_points.bit_length() - 1, "u0_counts": core.u0_counts,
+           "adc_max": core.adc_max, "adc_pow2": (core.adc_max & (core.adc_max + 1)) == 0,
+           "dac_max": prog.dac_max,
+           "dac_lo": prog.dac_limits[0], "dac_hi": prog.dac_limits[1],
+           "adc_lsb": ratio(des.board.adc_lsb_V), "dac_lsb": ratio(prog.dac_lsb_V),
+           "loop_hz": int(round(des.robot.loop_hz)),
            "period_us": f"{des.robot.period_s * 1e6:g}",
+           "period_us_int": int(round(des.robot.period_s * 1e6)),
+           "x_scales": [[ratio(q.signals[f"x{i}"].scale) for i in range(6)] for q in core.programs],
+           "telemetry_bytes": TELEMETRY_BYTES,
            "tx": _shared_context(core.programs)}
-    return {name: env.get_template(name + ".j2").render(**ctx) for name in TEMPLATES}
+    if len({q.dac_limits for q in core.programs}) != 1 or len({q.dac_lsb_V for q in core.programs}) != 1:
+        raise CodegenError("the transmissions have different DAC limits or scales; one board "
+                           "drives all of them")
+    out = {f"{p}_{t}": env.get_template(f"hamr_{t}.j2").render(**ctx) for t in TEMPLATES}
+    out["core.mk"] = env.get_template("core.mk.j2").render(**ctx)
+    if p != DEFAULT_PREFIX:
+        out["hamr_ctrl.h"] = env.get_template("hamr_compat.h.j2").render(**ctx)
+    return out
 
 
 def explain(core: Core) -> str:
@@ -268,26 +360,62 @@ def explain(core: Core) -> str:
     return "\n".join(lines)
 
 
+def _sha(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _write_file(path: Path, data: bytes) -> None:
+    """Write beside, then rename over: a reader sees the old or the new file, whole."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.hamrgen-tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
 def write(core: Core, des: Design, out: Path) -> list[Path]:
-    """Render into a temporary folder beside ``out``, then replace ``out`` as a whole."""
-    files = render(core, des)
+    """Write the generated core and the support files into ``out``.
+
+    Only files hamrgen generated there before (listed in the manifest) are replaced or,
+    when no longer generated (another prefix), removed if unchanged since; every other
+    file stays. A file to write that exists but is not in the manifest is someone
+    else's: CodegenError, nothing written.
+    """
+    files = {n: t.encode() for n, t in render(core, des).items()}
+    fw = _source_dir("firmware")
+    for src in sorted(fw.rglob("*")):
+        if src.is_file() and src.name != "README.md" and "__pycache__" not in src.parts:
+            files[src.relative_to(fw).as_posix()] = src.read_bytes()
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise CodegenError(f"{out}: exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()) and not (out / "core.json").exists():
-        raise CodegenError(f"{out}: is a non-empty folder that hamrgen did not generate; "
-                        "choose a new or empty folder (a generated one is replaced as a whole)")
-    with replace_folder(out) as tmp:
-        for name, text in files.items():
-            (tmp / name).write_text(text)
-        fw = _source_dir("firmware")
-        for src in sorted(fw.rglob("*")):
-            if src.is_file() and src.name != "README.md" and "__pycache__" not in src.parts:
-                dst = tmp / src.relative_to(fw)
-                dst.parent.mkdir(parents=True, exist_ok=True)
-                shutil.copyfile(src, dst)
-        (tmp / "core.json").write_text(json.dumps(
-            {"design_sha256": core.design_hash, "generator": f"hamrgen {__version__}",
-             "sources_sha256": sources_hash(),
-             "refs": [r["key"] for r in core.refs]}, indent=1, sort_keys=True) + "\n")
-    return [out / n for n in sorted(files)]
+    old = read_manifest(out) if out.is_dir() else {}
+    if out.is_dir() and (out / MANIFEST).exists() and "files" not in old:
+        if old:   # an older hamrgen's folder, no file list: it owned the names it writes
+            old = {"files": {n: _sha((out / n).read_bytes()) for n in files if (out / n).is_file()}}
+        else:
+            raise CodegenError(f"{out / MANIFEST}: not a readable hamrgen manifest; delete it "
+                               "if the folder is yours, or choose another folder")
+    owned: dict[str, str] = old.get("files", {})
+    clash = sorted(n for n in [*files, MANIFEST] if (out / n).exists() and n not in owned
+                   and not (n == MANIFEST and old))
+    if clash:
+        raise CodegenError(f"{out}: holds {', '.join(clash[:4])}{' ...' if len(clash) > 4 else ''} "
+                           "that hamrgen did not generate; move them, or choose another folder "
+                           "(hamrgen never overwrites files it did not write)")
+    for name, data in files.items():
+        if not (out / name).is_file() or (out / name).read_bytes() != data:
+            _write_file(out / name, data)
+    for name, sha in sorted(owned.items()):
+        stale = out / name
+        if name not in files and stale.is_file() and _sha(stale.read_bytes()) == sha:
+            stale.unlink()   # generated before (another prefix), unchanged since
+    manifest = {"design_sha256": core.design_hash, "generator": f"hamrgen {__version__}",
+                "sources_sha256": sources_hash(), "prefix": core.prefix,
+                "refs": [r["key"] for r in core.refs],
+                "files": {n: _sha(d) for n, d in sorted(files.items())}}
+    _write_file(out / MANIFEST, (json.dumps(manifest, indent=1, sort_keys=True) + "\n").encode())
+    return [out / n for n in sorted(files) if n in render_names(core)]
+
+
+def render_names(core: Core) -> list[str]:
+    return generated_names(core.prefix)

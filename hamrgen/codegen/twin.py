@@ -11,6 +11,7 @@ import numpy as np
 
 from hamrgen.codegen.fixedpoint import round_shift, to_int32
 from hamrgen.codegen.plan import Program
+from hamrgen.codegen.telemetry import TELEMETRY_DTYPE
 
 class TransmissionTwin:
     """Integer state and tick of one transmission for a batch of ``n`` instances."""
@@ -92,8 +93,9 @@ class TransmissionTwin:
 
 
 class Sequencer:
-    """The core's reference sequencing (``hamr_ctrl_step``'s phase, command and table
-    index logic) for ``n`` instances: shared by the twin and the float core."""
+    """The core's reference sequencing (``<prefix>_ctrl_step``'s mailbox, missed-tick
+    counter, phase and table index logic) for ``n`` instances: shared by the twin and the
+    float core."""
 
     def __init__(self, dphase: np.ndarray, offsets: np.ndarray, table_points: int, n: int):
         self.dphase = np.asarray(dphase, np.uint64)       # (R,)
@@ -108,34 +110,43 @@ class Sequencer:
         self.phase = np.zeros(n, np.uint64)
         self.ref = np.zeros(n, np.int64)
         self.enabled = np.zeros(n, bool)
+        # the mailbox word: ref | enable << 8 | sequence << 16
         self.next_ref = np.zeros(n, np.int64)
         self.next_enabled = np.zeros(n, bool)
+        self.next_seq = np.zeros(n, np.int64)
+        self.cmd_seq = np.zeros(n, np.int64)        # sequence last taken at a boundary
+        self.missed_pending = np.zeros(n, np.uint64)  # missed_in - missed_seen, mod 2^32
+        self.resync = np.zeros(n, bool)             # this tick was preceded by missed ticks
 
     def command(self, ref: int, enable: bool, which=slice(None)) -> int:
         if not 0 <= ref < self.n_refs:
             return -1
         self.next_ref[which] = ref
         self.next_enabled[which] = bool(enable)
+        self.next_seq[which] = (self.next_seq[which] + 1) & 0xFFFF
         return 0
 
     def advance(self) -> None:
-        """The start of a tick: advance the phase, apply a waiting command at a boundary."""
+        """The start of a tick: take the missed ticks reported since the last one, advance
+        the phase, take the mailbox's command at a boundary."""
         mask = np.uint64(2 ** 32 - 1)
+        m = self.missed_pending
+        self.resync = m != 0
+        step = (m * self.dphase[self.ref]) & mask
+        self.phase = np.where(self.resync & self.enabled, (self.phase + step) & mask, self.phase)
+        self.missed_pending = np.zeros(self.n, np.uint64)
         nxt = (self.phase + self.dphase[self.ref]) & mask
         boundary = (nxt < self.phase) | ~self.enabled
         change = boundary & ((self.next_ref != self.ref) | (self.next_enabled != self.enabled))
         self.ref = np.where(change, self.next_ref, self.ref)
         self.enabled = np.where(change, self.next_enabled, self.enabled)
+        self.cmd_seq = np.where(boundary, self.next_seq, self.cmd_seq)
         self.phase = np.where(change, np.uint64(0), nxt)
 
     def missed(self, n_ticks: int, which=slice(None)) -> None:
-        """``hamr_ctrl_missed``: enabled instances move on by ``n_ticks`` ticks of phase."""
+        """``<prefix>_ctrl_missed``: ``n_ticks`` more for the next tick to take (mod 2^32)."""
         mask = np.uint64(2 ** 32 - 1)
-        sel = np.zeros(self.n, bool)
-        sel[which] = True
-        sel &= self.enabled
-        step = (np.uint64(n_ticks) * self.dphase[self.ref]) & mask
-        self.phase = np.where(sel, (self.phase + step) & mask, self.phase)
+        self.missed_pending[which] = (self.missed_pending[which] + np.uint64(n_ticks)) & mask
 
     def index(self, leg: int) -> np.ndarray:
         """Table index of ``leg`` at the current phase, (n,) int64."""
@@ -144,8 +155,9 @@ class Sequencer:
 
 
 class CoreTwin:
-    """The whole generated core (4 transmissions, phase, references, command) in numpy,
-    for ``n`` independent instances; mirrors ``hamr_ctrl_step`` of the generated C."""
+    """The whole generated core (4 transmissions, phase, references, mailbox, input
+    saturation, telemetry) in numpy, for ``n`` independent instances; mirrors
+    ``<prefix>_ctrl_step`` of the generated C."""
 
     def __init__(self, core, n: int = 1):
         self.core = core
@@ -155,6 +167,7 @@ class CoreTwin:
         self.seq = Sequencer([r["dphase"] for r in core.refs], [r["offsets"] for r in core.refs],
                              self.xr_table.shape[2], n)
         self.tx = [TransmissionTwin(p, n) for p in core.programs]
+        self.gate_flag = next(st.target for st in core.programs[0].stmts if st.kind == "flag")
         self.init()
 
     def init(self) -> None:
@@ -162,19 +175,27 @@ class CoreTwin:
             t.reset()
         self.seq.init()
         self.xr = np.zeros((self.n, 4, 4), np.int64)
-        self.resync = np.zeros(self.n, bool)
+        self.ticks = np.zeros(self.n, np.uint64)
+        self.clamped = np.zeros(self.n, np.uint64)
+        self.gate_open = np.ones((self.n, 4), np.uint8)
 
     def missed(self, n_ticks: int, which=slice(None)) -> None:
-        """Mirror of ``hamr_ctrl_missed``."""
-        if n_ticks:
-            self.seq.missed(n_ticks, which)
-            self.resync[which] = True
+        """Mirror of ``<prefix>_ctrl_missed``."""
+        self.seq.missed(n_ticks, which)
 
     def command(self, ref: int, enable: bool, which=slice(None)) -> int:
         return self.seq.command(ref, enable, which)
 
     def step(self, vm: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """``vm``, ``v`` (n, 8) ADC counts -> DAC counts (n, 8)."""
+        """``vm``, ``v`` (n, 8) ADC counts (as the C's uint16_t: taken modulo 2^16) ->
+        DAC counts (n, 8)."""
+        adc_max = self.core.adc_max
+        vm16 = np.asarray(vm).astype(np.uint16)
+        v16 = np.asarray(v).astype(np.uint16)
+        over = (vm16 > adc_max).sum(axis=1) + (v16 > adc_max).sum(axis=1)
+        self.clamped = np.minimum(self.clamped + over.astype(np.uint64), np.uint64(2 ** 32 - 1))
+        vm_c = np.minimum(vm16, adc_max).astype(np.int32)
+        v_c = np.minimum(v16, adc_max).astype(np.int32)
         seq = self.seq
         seq.advance()
         dac = np.empty((self.n, 8), np.int32)
@@ -183,12 +204,29 @@ class CoreTwin:
             xr = self.xr_table[seq.ref, leg, idx]
             uf = self.uf_table[seq.ref, leg, idx]
             self.xr[:, leg] = xr
-            out = t.step(vm[:, 2 * leg:2 * leg + 2], v[:, 2 * leg:2 * leg + 2], xr, uf, self.resync)
+            out = t.step(vm_c[:, 2 * leg:2 * leg + 2], v_c[:, 2 * leg:2 * leg + 2], xr, uf, seq.resync)
+            self.gate_open[:, leg] = (t.sig[self.gate_flag] != 0)
             dac[:, 2 * leg:2 * leg + 2] = np.where(seq.enabled[:, None], out,
                                                     self.core.u0_counts)
-        self.resync[:] = False
+        self.ticks = (self.ticks + np.uint64(1)) & np.uint64(2 ** 32 - 1)
         return dac
 
     def x_hat(self) -> np.ndarray:
         """Estimates (n, 4, 6) as integers."""
         return np.stack([np.stack([t.sig[f"x{i}"] for i in range(6)], axis=1) for t in self.tx], axis=1)
+
+    def telemetry(self) -> np.ndarray:
+        """The telemetry records (n,) of :data:`~hamrgen.codegen.telemetry.TELEMETRY_DTYPE`
+        the C core gives after the same ticks."""
+        out = np.zeros(self.n, TELEMETRY_DTYPE)
+        out["tick"] = self.ticks
+        out["clamped"] = self.clamped
+        out["phase"] = self.seq.phase
+        out["x_hat"] = self.x_hat()
+        out["x_ref"] = self.xr
+        out["rec_left"] = np.stack([t.sig["rec_p0"] for t in self.tx], axis=1)
+        out["gate_open"] = self.gate_open
+        out["ref"] = self.seq.ref
+        out["enabled"] = self.seq.enabled
+        out["cmd_seq"] = self.seq.cmd_seq
+        return out

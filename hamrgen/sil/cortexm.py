@@ -26,7 +26,7 @@ from pathlib import Path
 import casadi as ca
 
 from hamrgen.codegen.casadi_tick import casadi_tick, ref_size, state_size
-from hamrgen.codegen.render import build_core
+from hamrgen.codegen.render import build_core, core_sources
 
 QFLAGS = ["-nographic", "-semihosting-config", "enable=on,target=native", "-icount", "shift=6,sleep=off"]
 TARGETS = {"cortex-m3": (["-mcpu=cortex-m3", "-mthumb", "-mfloat-abi=soft"], "mps2-an385"),
@@ -100,16 +100,17 @@ def benchmark(des, fw: Path, ticks: int = 500) -> list[dict]:
     bt = f"-DBENCH_TICKS={ticks}u"
     warn = "-std=c99 -Wall -Wextra -Wconversion -Wsign-conversion -Wshadow -pedantic -Werror".split()
     ld = ["-T", str(fw / "cortex_m/link.ld"), "--specs=rdimon.specs", "-lc", "-lrdimon", "-lm"]
+    ctrl_c, tables_c = core_sources(fw)
     with tempfile.TemporaryDirectory(prefix="hamr-bench-") as tmp:
         work = Path(tmp)
         for tgt, (flags, board) in TARGETS.items():
             elf = work / f"core_{tgt}.elf"
             run(["arm-none-eabi-gcc", *warn, "-O2", *flags, bt, f"-I{fw}", f"-I{fw}/cortex_m", "-o", str(elf),
-                 str(fw / "hamr_ctrl.c"), str(fw / "hamr_tables.c"), str(fw / "cortex_m/bench_main.c"),
+                 str(ctrl_c), str(tables_c), str(fw / "cortex_m/bench_main.c"),
                  str(fw / "cortex_m/startup.c"), *ld])
             core_o, tab_o = work / f"ctrl_{tgt}.o", work / f"tab_{tgt}.o"
-            run(["arm-none-eabi-gcc", *warn, "-O2", *flags, "-c", "-o", str(core_o), str(fw / "hamr_ctrl.c")])
-            run(["arm-none-eabi-gcc", *warn, "-O2", *flags, "-c", "-o", str(tab_o), str(fw / "hamr_tables.c")])
+            run(["arm-none-eabi-gcc", *warn, "-O2", *flags, "-c", "-o", str(core_o), str(ctrl_c)])
+            run(["arm-none-eabi-gcc", *warn, "-O2", *flags, "-c", "-o", str(tab_o), str(tables_c)])
             fl, ram = size([core_o])
             rows.append({"name": "hamrgen fixed-point", "target": tgt, "instructions_per_tick": qemu(elf, board),
                          "flash_bytes": fl, "ram_bytes": ram, "tables_bytes": size([tab_o])[0]})

@@ -25,7 +25,7 @@
 typedef int (*plant_tick_fn)(int n, const double *x, const double *u, const double *p, double *out);
 typedef void (*core_step_fn)(uint32_t n, void *c, const uint16_t *vm, const uint16_t *v,
                              uint16_t *dac);
-typedef void (*core_tel_fn)(const void *c, void *t);
+typedef int (*core_tel_fn)(const void *c, void *t);  /* 0: a consistent snapshot */
 
 typedef struct {
     int32_t n_robots;
@@ -58,7 +58,8 @@ static uint16_t adc_count(double v, double lsb, int32_t max)
  * the firmware's; stuck_vm, stuck_v (B, 8) or NULL, -1 = live; drop: 1 = the firmware is
  * not stepped (dropped ticks). Records (n_ticks, B, 8): what the firmware read, its output,
  * the applied DAC, the true deflections; rec_tel (n_ticks, B, tel_size). ubuf (4B, 2).
- * Returns 0, 1 if the plant failed, 2 if the firmware wrote a count above the DAC range.
+ * Returns 0, 1 if the plant failed, 2 if the firmware wrote a count above the DAC range,
+ * 3 if a telemetry snapshot failed.
  */
 int sil_run(const sil_spec_t *s, const sil_fns_t *f, int32_t n_ticks, double *x, double *xtmp,
             const double *params, const double *noise, uint8_t *cores, uint16_t *vm,
@@ -86,8 +87,11 @@ int sil_run(const sil_spec_t *s, const sil_fns_t *f, int32_t n_ticks, double *x,
             f->step((uint32_t)B, cores, rvm, rv, fw);
         }
         for (i = 0; i < B; ++i) {
-            f->telemetry(cores + (size_t)i * s->core_size,
-                         rec_tel + ((size_t)k * (size_t)B + (size_t)i) * s->tel_size);
+            /* no tick runs concurrently here: a failed snapshot is a broken core */
+            if (f->telemetry(cores + (size_t)i * s->core_size,
+                             rec_tel + ((size_t)k * (size_t)B + (size_t)i) * s->tel_size) != 0) {
+                return 3;
+            }
         }
         for (i = 0; i < nch; ++i) {
             int32_t b = i / N_CH;

@@ -66,7 +66,7 @@ class Segment:
     fw_dac: np.ndarray       # the firmware's output (held value on dropped ticks)
     dac: np.ndarray          # what drove the plant (override or firmware)
     q_m: np.ndarray          # true deflections at t_k
-    telemetry: np.ndarray    # (T, B, tel_size) raw hamr_telemetry_t after the tick
+    telemetry: np.ndarray    # (T, B, tel_size) raw <prefix>_telemetry_t after the tick
     dropped: bool
 
 
@@ -148,5 +148,7 @@ class Lockstep:
             raise RuntimeError("plant tick evaluation failed in the SIL loop")
         if rc == 2:
             raise RuntimeError("the firmware wrote a DAC count above the DAC range")
+        if rc == 3:
+            raise RuntimeError("the firmware's telemetry snapshot failed with no tick running")
         plant.advance_native(n_ticks, vm, v)
         return Segment(rec["vm"], rec["v"], rec["fw"], rec["dac"], q, tel, drop)

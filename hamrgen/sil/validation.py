@@ -29,7 +29,7 @@ from hamrgen.plant.drives import (MEASURE_CYCLES, SETTLE_CYCLES, SINE_AMPLITUDE_
                                   small_signal_drive_V)
 from hamrgen.plant.rig import RobotPlant
 from hamrgen.sil.experiments import channel_pair, cycle_metric, stance_ground_offset_m
-from hamrgen.sil.host import HostCore, parse_telemetry
+from hamrgen.sil.host import HostCore, as_records, parse_telemetry
 from hamrgen.sil.lockstep import Lockstep
 
 N_CH = 8
@@ -154,6 +154,7 @@ def run_batch(des, core, lib_path, trials: list[Trial], seed: int = 11) -> list[
     plant.reset()
     seg = Lockstep(plant, host).run(n, dac_override=drive)
     tel = parse_telemetry(seg.telemetry)
+    recs = as_records(seg.telemetry)
     q_hat_fixed = scales.q_hat(tel["x_hat"])
     q_ref_fixed = scales.q_ref(tel["x_ref"])
 
@@ -168,8 +169,8 @@ def run_batch(des, core, lib_path, trials: list[Trial], seed: int = 11) -> list[
         vm, v = seg.vm_counts[k].astype(np.int32), seg.v_counts[k].astype(np.int32)
         d = twin.step(vm, v)
         bad = ~np.all(d == seg.fw_dac[k], axis=1)
-        bad |= ~np.all(twin.x_hat() == tel["x_hat"][k], axis=(1, 2))
-        bad |= ~np.all(twin.xr == tel["x_ref"][k], axis=(1, 2))
+        # the whole telemetry record: estimate, reference, phase, gate, recovery, counters
+        bad |= twin.telemetry() != recs[k]
         mismatch += bad
         shadow.step(vm, v)
         gated += shadow.loop.gated.any(axis=1)
