@@ -286,10 +286,17 @@ def test_a_failed_verdict_names_the_limit_it_met():
     sensing = {"name": "sensing signal / noise per tick (10 Hz, FL.swing)", "value": 2.9,
                "text": "the motional signal is 2.4 V per tick against 0.8 V"}
     drive = {"name": "drive used by the feed-forward (pronk-50Hz, RL.lift)", "value": 1.0,
-             "text": "the feed-forward drives RL.lift to 100 %"}
+             "text": "the feed-forward drives RL.lift to 100 %", "headroom_V": 112.5,
+             "per_reference": {"pronk-50Hz": {"use": 1.0, "channel": "RL.lift"},
+                               "trot-20Hz": {"use": 0.6, "channel": "FL.swing"}}}
     c = {"over_bounds": ["E_est.air.10.swing = 13.60 % > 10 % (by 3.60 points)",
-                         "E_cont.contact.pronk.50.lift = 16.7 % > 16 % (by 0.70 points)"]}
+                         "E_cont.contact.pronk.50.lift = 16.7 % > 16 % (by 0.70 points)",
+                         "E_cont.air.trot.20.swing = 15.2 % > 15 % (by 0.20 points)"]}
     got = limits_met(c, [sensing, drive])
     assert any("E_est" in x and "sensing" in x and "2.4 V" in x for x in got)
-    assert any("E_cont" in x and "drive" in x for x in got)
+    # each E_cont failure is blamed on its own reference's drive use
+    assert ("E_cont.contact.pronk.50.lift: limited by the drive, the feed-forward of pronk-50Hz "
+            "drives RL.lift to 100 % of the 112.5 V range about u_0") in got
+    assert any(x.startswith("E_cont.air.trot.20.swing: no physical limit met") and "60 %" in x
+               for x in got)
     assert limits_met({"over_bounds": []}, [sensing, drive]) == []

@@ -277,15 +277,20 @@ def add_reference(des: Design, spec: GaitSpec) -> None:
 
 def drive_limit(des: Design) -> dict | None:
     """How much of the drive range about u_0 the feed-forward uses, worst reference and
-    actuator (near 1 the references ask for what the actuators can barely give)."""
+    actuator (near 1 the references ask for what the actuators can barely give), and per
+    reference its worst actuator (``per_reference``: key -> {use, channel})."""
     head = des.board.headroom_V
     rows = [(float(np.abs(ff.cmd_V[:, a] - des.u0_V).max()) / head, key, f"{leg}.{act}")
             for key, ffs in des.feedforward.items() for leg, ff in zip(des.robot.legs, ffs)
             for a, act in enumerate(("swing", "lift"))]
     if not rows:
         return None
+    per_ref: dict[str, dict] = {}
+    for use, key, channel in rows:
+        if use > per_ref.get(key, {}).get("use", -1.0):
+            per_ref[key] = {"use": use, "channel": channel}
     use, key, channel = max(rows)
     return {"name": f"drive used by the feed-forward ({key}, {channel})", "value": use,
-            "unit": "of the range about u_0",
+            "unit": "of the range about u_0", "headroom_V": head, "per_reference": per_ref,
             "text": f"the feed-forward of {key} drives {channel} to {100 * use:.0f} % of the "
                     f"{head:g} V available about u_0"}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -128,22 +129,37 @@ DRIVE_SATURATED = 0.95
 
 
 def limits_met(checks: dict, limits: list) -> list[str]:
-    """For a failed verdict: which physical limit the failing metrics ran into. E_est
+    """For a failed verdict: which physical limit each failing metric ran into. E_est
     fails on the sensing (signal per tick against its noise); E_cont on the drive when the
-    feed-forward already uses the whole range, else on the estimate it tracks with."""
+    feed-forward of that metric's own reference already uses the whole range; anything
+    else is named as a shortfall of the design, not of the physics."""
     by = {e.get("name", "").split(" (")[0]: e for e in limits if isinstance(e, dict)}
     sensing = next((e for k, e in by.items() if k.startswith("sensing")), None)
-    drive = next((e for k, e in by.items() if k.startswith("drive")), None)
+    drive = next((e for k, e in by.items() if k.startswith("drive")), None) or {}
+    per_ref = drive.get("per_reference") or {}
     out = []
     failed = checks.get("over_bounds", [])
     if any(x.startswith("E_est") for x in failed) and sensing:
         out.append(f"E_est out of bounds: limited by the sensing, {sensing.get('text', '')}")
-    if any(x.startswith("E_cont") for x in failed):
-        if drive and drive.get("value", 0) >= DRIVE_SATURATED:
-            out.append(f"E_cont out of bounds: limited by the drive, {drive.get('text', '')}")
+    for line in failed:
+        m = re.match(r"E_cont\.(\w+)\.(\w+)\.([\d.]+)\.(\w+)", line)
+        if not m:
+            continue
+        metric, key = line.split(" =")[0], f"{m.group(2)}-{m.group(3)}Hz"
+        ref = per_ref.get(key)
+        if ref is None and not per_ref and drive.get("value", 0) >= DRIVE_SATURATED:
+            ref = {"use": drive["value"], "channel": None}   # a report without per-reference figures
+        if ref is not None and ref["use"] >= DRIVE_SATURATED:
+            where = f"drives {ref['channel']} to" if ref["channel"] else "uses"
+            head = drive.get("headroom_V")
+            out.append(f"{metric}: limited by the drive, the feed-forward of {key} {where} "
+                       f"{100 * ref['use']:.0f} % of the "
+                       + (f"{head:g} V " if head else "") + "range about u_0")
+        elif ref is not None:
+            out.append(f"{metric}: no physical limit met (the feed-forward of {key} uses "
+                       f"{100 * ref['use']:.0f} % of the drive range): a shortfall of the design")
         elif sensing:
-            out.append(f"E_cont out of bounds: limited by the estimate it tracks, "
-                       f"{sensing.get('text', '')}")
+            out.append(f"{metric}: limited by the estimate it tracks, {sensing.get('text', '')}")
     return out
 
 
@@ -324,8 +340,14 @@ def tuning_lines(tuning: dict) -> list[str]:
                   "| searched | process_noise_scale | k_p | objective | worst metric |",
                   "|---|---|---|---|---|"]
         for r in search:
+            worst = r["worst"]
+            if "fault_check" in r:
+                fc = r["fault_check"]
+                took = "not within the horizon" if fc["worst_ms"] is None else f"{fc['worst_ms']:.0f} ms"
+                worst = (f"fault recovery {'holds' if fc['ok'] else 'FAILS'}: slowest {took} "
+                         f"({fc['worst']})")
             lines.append(f"| {r['searched']} | {r['process_noise_scale']:.3g} | {r['k_p']:.3g} | "
-                         f"{r['objective']:.3f} | {r['worst']} |")
+                         f"{r['objective']:.3f} | {worst} |")
     return lines
 
 

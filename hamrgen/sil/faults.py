@@ -34,6 +34,7 @@ FAULT_START_CYCLES = 8
 AFTER_SECONDS = 60.0     # the estimate's slowest error mode has a time constant of ~20 s
 CHECK_SECONDS = 2.0      # twin and sanitizer checks: up to this long after the fault
 FREQ_HZ = 30.0
+CHECK_GAIT = "trot"       # the reference every fault runs on
 RECOVERY_BAND = 0.01   # one percentage point of E_track
 
 
@@ -71,20 +72,21 @@ def parse(names: list[str]) -> list[str]:
 
 
 def _run(des, core, lib, name: str | None, seed: int = 5, like: str | None = None,
-         after_s: float = AFTER_SECONDS):
+         after_s: float = AFTER_SECONDS, start_cycles: float = FAULT_START_CYCLES):
     """A faulted run of ``name``, or (``name`` None) the nominal run as long as ``like``'s;
-    ``after_s`` seconds after the fault (a shorter run is a prefix of the longer one)."""
+    ``after_s`` seconds after the fault (a shorter run is a prefix of the longer one),
+    which starts ``start_cycles`` strides in."""
     toggling = (name or like) == "contact-toggle"
-    trial = Trial(FREQ_HZ, toggling, "trot")
+    trial = Trial(FREQ_HZ, toggling, CHECK_GAIT)
     plant = make_plant(des, [trial], seed)
     if toggling:
         plant.set_contact(False)   # the surface of the trot, but off until the fault
     host = HostCore(lib, 1)
-    ref = ref_index(core, "trot", FREQ_HZ)
+    ref = ref_index(core, CHECK_GAIT, FREQ_HZ)
     host.command(ref, True)
     plant.reset()
     loop = Lockstep(plant, host)
-    n0 = int(round(FAULT_START_CYCLES / FREQ_HZ * des.robot.loop_hz))
+    n0 = int(round(start_cycles / FREQ_HZ * des.robot.loop_hz))
     n2 = int(round(after_s * des.robot.loop_hz))
     segs = [loop.run(n0)]
     # the nominal run has no fault window: it continues straight on
@@ -173,6 +175,45 @@ def _sanitizer_replay(fw: Path, r, n: int) -> tuple[bool, str]:
     return True, ""
 
 
+def _recovery_ms(e_nom: np.ndarray, e_flt: np.ndarray, end: int, h: float) -> float | None:
+    """Time from the fault's end until the faulted run's error stays within
+    ``RECOVERY_BAND`` of the nominal run's to the end; None: not recovered."""
+    excess = (e_flt - e_nom)[end:]
+    outside = np.nonzero(excess > RECOVERY_BAND)[0]
+    if len(outside) and outside[-1] == len(excess) - 1:
+        return None
+    return 0.0 if len(outside) == 0 else float((outside[-1] + 1) * h * 1e3)
+
+
+#: Recovery check (the tuning's guard on gains stiffer than Bryson's rule): the faults,
+#: the stride phases they start at, the horizon after the fault and the longest recovery
+#: accepted. Recovery on a good design takes milliseconds; a broken one takes tens of
+#: seconds (the nominal filter's slow mode), so the verdict does not hinge on the numbers.
+CHECK_FAULTS = ("adc-stuck", "adc-rail-high", "dropped-ticks", "noise-burst", "contact-toggle")
+CHECK_PHASES_CYCLES = (8.0, 8.25, 8.5, 8.75)
+CHECK_AFTER_S = 5.0
+CHECK_LIMIT_MS = 500.0
+
+
+def recovery_check(des, core, lib, names: tuple[str, ...] = CHECK_FAULTS,
+                   phases: tuple[float, ...] = CHECK_PHASES_CYCLES,
+                   after_s: float = CHECK_AFTER_S) -> dict:
+    """Recovery times only (no twin or sanitizer check) of ``names``, each starting at
+    every phase of ``phases``: ``{"ok", "worst_ms" (None: not recovered), "worst"}``."""
+    h = des.robot.period_s
+    worst, where = 0.0, ""
+    for ph in phases:
+        for name in names:
+            nom = _run(des, core, lib, None, like=name, after_s=after_s, start_cycles=ph)
+            flt = _run(des, core, lib, name, after_s=after_s, start_cycles=ph)
+            rec = _recovery_ms(_window_error(nom), _window_error(flt), flt["n0"] + flt["n1"], h)
+            if rec is None or rec > worst:
+                worst, where = (float("inf") if rec is None else rec), f"{name} at {ph:g} strides"
+            if rec is None or rec > CHECK_LIMIT_MS:
+                return {"ok": False, "worst_ms": None if rec is None else rec, "worst": where}
+    return {"ok": True, "worst_ms": worst, "worst": where}
+
+
 def campaign(des, core, lib, names: list[str], fw: Path,
              progress: Callable[[str], None] | None = None) -> list[dict]:
     """Run each fault (see the module docstring); one result dict per fault."""
@@ -185,10 +226,8 @@ def campaign(des, core, lib, names: list[str], fw: Path,
         nom, flt = _run(des, core, lib, None, like=name), _run(des, core, lib, name)
         end = flt["n0"] + flt["n1"]
         e_nom, e_flt = _window_error(nom), _window_error(flt)
-        excess = e_flt - e_nom
-        outside = np.nonzero(excess[end:] > RECOVERY_BAND)[0]
-        recovered = len(outside) == 0 or outside[-1] < len(excess[end:]) - 1
-        rec_ms = 0.0 if len(outside) == 0 else (outside[-1] + 1) * h * 1e3
+        rec_ms = _recovery_ms(e_nom, e_flt, end, h)
+        recovered = rec_ms is not None
         span = slice(flt["n0"], end + int(des.robot.loop_hz))   # the fault and 1 s after
         peak = float(100 * e_flt[span].max())
         in_range = bool(np.all((flt["fw"] >= lo) & (flt["fw"] <= hi)))

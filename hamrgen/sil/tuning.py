@@ -23,6 +23,11 @@ What is searched, what is derived (docs/design.md, "Tuning"):
   times the largest innovation of any transmission over the chosen candidate's nominal
   experiments (run with the gate open), so that nominal operation never gates and a
   stuck, railed or glitching ADC does.
+* When the choice still fails its bounds (objective > 1), k_p is also tried at
+  ``K_P_STIFFER`` times its nominal value, best first; a stiffer candidate is taken only
+  when it beats the choice by ``SEARCH_MARGIN`` and its compiled core, with its own
+  derived gate and recovery duration, recovers from the fault campaign at every stride
+  phase (a stiffer loop on an estimate with a 20 s error mode can fail to: docs/design.md).
 * ``recovery_s`` is **derived** from the chosen gate and the recovery filter's slowest
   error mode (:func:`hamrgen.design.pipeline.derived_recovery_s`).
 
@@ -32,17 +37,21 @@ An option given explicitly is used as given and skips its part of the search.
 from __future__ import annotations
 
 import os
+import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
+from hamrgen.codegen.firmware import generate
 from hamrgen.codegen.floatloop import FloatLoop
 from hamrgen.design.pipeline import (Design, DesignOptions, ReferenceSet, derived_k_d,
                                      derived_recovery_s, design, resolve)
 from hamrgen.ident.identification import Identification
+from hamrgen.sil import faults
 from hamrgen.sil.experiments import BOUNDS, channel_pair, cycle_metric, run_experiments
 
 PROCESS_NOISE_GRID = (1e6, 1e7, 1e8, 1e9, 1e10)
@@ -51,6 +60,10 @@ PROCESS_NOISE_GRID = (1e6, 1e7, 1e8, 1e9, 1e10)
 #: default robot k_p = 3.16e11 left a 20 ms ADC noise burst unrecovered after 60 s, and
 #: dropped ticks took 22-54 s, against 14 ms at the nominal 1e11 (docs/design.md, "Tuning").
 K_P_FACTORS = (10 ** -0.5, 1.0)
+#: Stiffer k_p, tried only when the design at the search's choice fails its bounds, and
+#: accepted only when the compiled core recovers from every fault of the recovery check
+#: at every stride phase (:func:`hamrgen.sil.faults.recovery_check`).
+K_P_STIFFER = (10 ** 0.25, 10 ** 0.5)
 #: The gate's margin over the largest nominal innovation: nominal operation never gates,
 #: and a stuck or railed channel is caught early (on the default robot a stuck V^m peaks
 #: at 22 % tracking error with 1.6 x, 79 % with 2 x: docs/design.md, "Tuning").
@@ -173,6 +186,24 @@ def tune(ident: Identification, options: DesignOptions, reference_set: Reference
             return replace(chosen, k_p=k_p, k_d=k_d)
         chosen = search("k_p", [with_k_p(nominal.k_p * f) for f in K_P_FACTORS])
         sources["k_p"] = "search"
+        current = next(r for e, r in evaluated if e == chosen)
+        if current["objective"] > 1.0:
+            stiffer = [with_k_p(nominal.k_p * f) for f in K_P_STIFFER]
+            search("k_p (stiffer, fault-checked)", stiffer)
+            ranked = sorted(stiffer, key=lambda c: next(r["objective"] for e, r in evaluated if e == c))
+            for c in ranked:
+                r = next(r for e, r in evaluated if e == c)
+                if r["objective"] > (1 - SEARCH_MARGIN) * current["objective"]:
+                    break
+                say(f"tuning: fault recovery of k_p = {c.k_p:.3g}")
+                check = _recovery_check(ident, c, r, options, reference_set, base)
+                record.append({"searched": "k_p (fault check)", "k_p": c.k_p, "k_d": c.k_d,
+                               "process_noise_scale": c.process_noise_scale,
+                               "objective": r["objective"], "worst": r["worst"],
+                               "max_innovation_V": r["max_innovation_V"], "fault_check": check})
+                if check["ok"]:
+                    chosen = c
+                    break
     best = next((r for e, r in evaluated if e == chosen), None)
     if options.innovation_gate_V is None:
         max_inn = best["max_innovation_V"] if best else evaluate(
@@ -194,6 +225,22 @@ def tune(ident: Identification, options: DesignOptions, reference_set: Reference
                     "chosen_objective": best["objective"] if best else None,
                     "chosen_worst": best["worst"] if best else None,
                     "gate": derivation, "recovery": rec_derivation, "seconds": round(time.perf_counter() - t0, 1)}
+
+
+def _recovery_check(ident: Identification, cand: DesignOptions, result: dict,
+                    options: DesignOptions, reference_set: ReferenceSet, base: Design) -> dict:
+    """The fault campaign's recovery (compiled core, every stride phase) of candidate
+    ``cand`` with the gate and recovery duration it would get."""
+    gate = options.innovation_gate_V or float(GATE_MARGIN * result["max_innovation_V"])
+    rec_s = options.recovery_s or derived_recovery_s(ident, gate, cand.recovery_process_noise_scale)[0]
+    des = design(ident, replace(cand, innovation_gate_V=gate, recovery_s=rec_s), reference_set,
+                 reuse=base)
+    if f"{faults.CHECK_GAIT}-{faults.FREQ_HZ:g}Hz" not in des.references:
+        return {"ok": False, "worst_ms": None,
+                "worst": f"no {faults.CHECK_GAIT} reference at {faults.FREQ_HZ:g} Hz to run the faults on"}
+    with tempfile.TemporaryDirectory(prefix="hamrgen-tune-") as tmp:
+        fw = generate(des, Path(tmp) / "fw", gaits=(faults.CHECK_GAIT,)).compile()
+        return faults.recovery_check(des, fw.core, fw.library)
 
 
 def tuned_design(ident: Identification, options: DesignOptions = DesignOptions(),
