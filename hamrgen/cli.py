@@ -34,7 +34,7 @@ from hamrgen.plant.simulate import open_loop_sine
 from hamrgen.report.build import checks, failed_metric_lines
 from hamrgen.report.design import figures, format_tables, validation_report
 from hamrgen.report.plots import plot_trajectory
-from hamrgen.report.robot import render
+from hamrgen.report.robot import render, render_mjcf_text
 from hamrgen.robot.load import load
 from hamrgen.sil import faults
 from hamrgen.sil.tuning import tuned_design
@@ -92,6 +92,11 @@ def _progress(quiet: bool, label: str):
 def cmd_robot_show(args: argparse.Namespace) -> int:
 
     sys.stdout.write(render(load(args.robot)))
+    return 0
+
+
+def cmd_robot_mjcf(args: argparse.Namespace) -> int:
+    sys.stdout.write(render_mjcf_text(load(args.robot)))
     return 0
 
 
@@ -346,6 +351,14 @@ def build_parser() -> argparse.ArgumentParser:
     show = rsub.add_parser("show", help="print the resolved (validated) robot description")
     show.add_argument("--robot", default=None, metavar="FILE", help=ROBOT_HELP)
     show.set_defaults(func=cmd_robot_show)
+    mjcf = rsub.add_parser(
+        "mjcf", help="print the robot's MuJoCo model (MJCF) for MuJoCo's viewer",
+        description="Write the whole-robot MuJoCo model generated from the description "
+                    "(templates/hamr.xml.j2): floating chassis, legs, feet, floor from [body] "
+                    "and [arena]. `hamrgen robot mjcf > hamr.xml; python -m mujoco.viewer "
+                    "--mjcf hamr.xml`.")
+    mjcf.add_argument("--robot", default=None, metavar="FILE", help=ROBOT_HELP)
+    mjcf.set_defaults(func=cmd_robot_mjcf)
 
     sim = sub.add_parser(
         "simulate", help="open-loop sinusoidal drive of the simulated robot",

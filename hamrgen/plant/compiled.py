@@ -88,6 +88,17 @@ def compile_shared(src: str, out: Path, what: str = "the plant", libs: tuple[str
         os.replace(so_tmp, out)  # atomic: concurrent processes never see a partial file
 
 
+def load_batched(fns: list[ca.Function], stem: str) -> ctypes.CDLL:
+    """Shared library holding ``fns`` and their ``<name>_batch`` loops, compiled once and
+    cached under ``cache_dir()`` as ``<stem>_<hash>.so``."""
+    src = _source(fns)
+    key = hashlib.sha256((src + " ".join(CFLAGS)).encode()).hexdigest()[:16]
+    so = cache_dir() / f"{stem}_{key}.so"
+    if not so.exists():
+        compile_shared(src, so)
+    return ctypes.CDLL(str(so))
+
+
 class CompiledPlant:
     """Native batched plant functions for one (period, substeps).
 

@@ -22,6 +22,9 @@ Mechanics (Lagrangian, generalised coordinates q = [q_s, q_l], actuator tip defl
 * Ground contact (optional): a flat surface at the leg tip's rest height, compliant
   unilateral normal force, regularised Coulomb friction, mapped to the actuators by the
   leg-tip Jacobian transpose.
+* External leg-tip force (parameters ``ext_force_*_N``, hip frame), mapped the same way:
+  how the whole-robot plant (``whole_robot.py``) loads the transmission with the ground
+  force MuJoCo computes at the foot.
 
 Sensing circuit per actuator (simulated as a circuit, not as the estimator's equations):
 amplifier output V^m (first-order lag behind the DAC command) -> shunt R_s -> actuator,
@@ -56,6 +59,8 @@ class Expressions:
     foot_jac: ca.SX   # d foot / d q, 3 x 2
     contact_force_N: ca.SX   # force of the ground on the leg tip (x, y, z), N
     leg_xz_m: ca.SX   # leg-tip fore-aft and vertical position relative to rest (l^x, l^z)
+    leg_angles_rad: ca.SX       # (psi, phi): swing (with coupling) and lift angle of the leg
+    leg_rates_rad_per_s: ca.SX  # their time derivatives
     motional_current_A: ca.SX  # i_m per actuator
     shunt_current_A: ca.SX     # i_s = (V^m - V) / R_s per actuator
     power_in_W: ca.SX          # electrical power delivered by amplifier and bias supply
@@ -178,7 +183,27 @@ def expressions() -> Expressions:
     vt2 = vel[0] ** 2 + vel[1] ** 2 + _par(p, "slip_v_m_per_s") ** 2
     fric = -_par(p, "friction_mu") * f_n / ca.sqrt(vt2)
     f_contact = ca.vertcat(fric * vel[0], fric * vel[1], f_n)
-    tau_contact = J.T @ f_contact
+    # External leg-tip force with the floor's force change predicted within the substep
+    # (params.py, "ext_*")
+    f_ext0 = ca.vertcat(*[_par(p, f"ext_force_{c}_N") for c in "xyz"])
+    d_pos = foot - ca.vertcat(*[_par(p, f"ext_ref_{c}_m") for c in "xyz"])
+    d_vel = vel - ca.vertcat(*[_par(p, f"ext_ref_v{c}_m_per_s") for c in "xyz"])
+    nrm = ca.vertcat(*[_par(p, f"ext_normal_{c}") for c in "xyz"])
+    vt0 = ca.vertcat(*[_par(p, f"ext_vt_{c}_m_per_s") for c in "xyz"])
+    fn0, kf, bn = _par(p, "ext_fn0_N"), _par(p, "ext_k_N_per_m"), _par(p, "ext_bn_Ns_per_m")
+    bt, mu = _par(p, "ext_bt_Ns_per_m"), _par(p, "ext_mu")
+    dv_n = ca.dot(nrm, d_vel)
+    fn_x = ca.fmax(fn0 - kf * ca.dot(nrm, d_pos) - bn * dv_n, 0)
+    fn_k = ca.fmax(fn0, 0)
+
+    def _friction(vt: ca.SX, fn: ca.SX) -> ca.SX:
+        # viscous below the Coulomb cone, clipped to it (MuJoCo's elliptic cone, penalty form)
+        # (written as a bounded slope: stays finite with b_t = 0, the single-leg default)
+        return -vt * ca.fmin(bt, mu * fn / ca.sqrt(ca.dot(vt, vt) + 1e-24))
+
+    f_ext = (f_ext0 + nrm * (fn_x - fn_k)
+             + _friction(vt0 + d_vel - nrm * dv_n, fn_x) - _friction(vt0, fn_k))
+    tau_contact = J.T @ (f_contact + f_ext)
 
     acts = [
         _actuator_terms(p, side, q[i], qd[i], x[4 + 3 * i], x[5 + 3 * i], x[6 + 3 * i],
@@ -195,6 +220,7 @@ def expressions() -> Expressions:
     return Expressions(
         x=x, v_cmd=v_cmd, p=p, xdot=xdot, foot_m=foot, foot_jac=J,
         contact_force_N=f_contact, leg_xz_m=leg_xz,
+        leg_angles_rad=ang, leg_rates_rad_per_s=ang_dot,
         motional_current_A=ca.vertcat(acts[0]["i_m"], acts[1]["i_m"]),
         shunt_current_A=ca.vertcat(acts[0]["i_s"], acts[1]["i_s"]),
         power_in_W=acts[0]["p_in"] + acts[1]["p_in"],
@@ -249,6 +275,18 @@ OUTPUT_LAYOUT: dict[str, slice] = {
     "foot_m": slice(0, 3), "leg_xz_m": slice(3, 5), "contact_force_N": slice(5, 8),
     "i_m_A": slice(8, 10), "i_s_A": slice(10, 12), "energy_J": slice(12, 13),
 }
+
+
+def leg_pose_function() -> ca.Function:
+    """``(psi, phi, psi_dot, phi_dot, foot_x, foot_y, foot_z, v_x, v_y, v_z)`` of a state:
+    the leg angles and rates that drive the whole-robot model's leg joints, the leg tip and
+    its velocity (hip frame)."""
+    e = expressions()
+    qd = e.x[[1, 3]]
+    return ca.Function("hamr_leg_pose", [e.x, e.p],
+                       [ca.vertcat(e.leg_angles_rad, e.leg_rates_rad_per_s, e.foot_m,
+                                   e.foot_jac @ qd)],
+                       ["x", "p"], ["pose"])
 
 
 def outputs_function() -> ca.Function:

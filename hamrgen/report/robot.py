@@ -6,8 +6,10 @@ import json
 from typing import Any
 
 from hamrgen.robot.load import Robot
+from hamrgen.plant.body_modes import BODY_DYNAMICS_BAND_HZ, floating_base_modes
 from hamrgen.plant.from_robot import transmission_params
 from hamrgen.plant.linearize import resonances
+from hamrgen.plant.mjcf import render_mjcf, total_mass_kg
 
 
 def _value(v: Any) -> str:
@@ -68,8 +70,38 @@ def derived_comments(robot: Robot) -> dict[str, list[str]]:
     return out
 
 
+def whole_robot_summary(robot: Robot) -> dict[str, Any]:
+    """Derived whole-robot figures for reports: mass, standing sag and the floating-base
+    modes (heave, roll, pitch) against the paper's body-dynamics band."""
+    bm = floating_base_modes(robot)
+    return {
+        "total_mass_kg": total_mass_kg(robot),
+        "standing_height_m": bm.standing_height_m,
+        "standing_sag_m": bm.sag_m,
+        "body_dynamics_band_Hz": list(BODY_DYNAMICS_BAND_HZ),
+        "floating_base_modes": [{"mode": m.name, "freq_Hz": m.freq_Hz, "damping": m.damping,
+                                 "in_body_dynamics_band": m.in_body_band} for m in bm.modes],
+        "summary": bm.summary(),
+    }
+
+
+def body_comments(robot: Robot) -> dict[str, list[str]]:
+    """``robot show``'s derived lines for ``[body]``: the floating-base modes."""
+    w = whole_robot_summary(robot)
+    return {"body": [
+        f"derived: total mass {w['total_mass_kg'] * 1e3:.3f} g; standing on u_0 the chassis "
+        f"sinks {w['standing_sag_m'] * 1e3:.3f} mm to {w['standing_height_m'] * 1e3:.3f} mm",
+        "derived: floating-base modes, coupled whole-robot model linearised about standing "
+        f"at u_0: {w['summary']}"]}
+
+
+def render_mjcf_text(robot: Robot) -> str:
+    """The MJCF of ``robot`` (``hamrgen robot mjcf``)."""
+    return render_mjcf(robot)
+
+
 def render(robot: Robot) -> str:
     """The resolved description as loadable TOML, headed by its source."""
     head = (f"# robot '{robot.name}' resolved from {robot.source}\n"
             "# (values validated and in SI units; lines starting 'derived:' are computed)\n\n")
-    return head + to_toml(robot.data, derived_comments(robot))
+    return head + to_toml(robot.data, {**derived_comments(robot), **body_comments(robot)})

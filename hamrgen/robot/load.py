@@ -111,8 +111,12 @@ def _validate_table(raw: dict[str, Any], table: Table, prefix: str,
             errors.append((f"{prefix}{key}", f"unknown key; allowed keys here: {allowed}"))
     for key, spec in table.items():
         path = f"{prefix}{key}"
+        if key not in raw and isinstance(spec, Field) and spec.default is not None:
+            out[key] = float(spec.default)
+            continue
         if key not in raw:
-            what = "table" if isinstance(spec, dict) else spec.range_text()
+            what = (f"table [{path}] (keys and ranges: docs/robot-format.md)"
+                    if isinstance(spec, dict) else spec.range_text())
             errors.append((path, f"missing key; expected {what}"))
             continue
         value = raw[key]
@@ -167,6 +171,15 @@ def _cross_checks(d: dict[str, Any], errors: list[tuple[str, str]]) -> None:
                            f"integration step {h_sub * 1e6:.0f} us (time constant must be >= "
                            "half a step); raise loop.plant_substeps"))
     for leg in LEG_NAMES:
+        hip = d.get("body", {}).get("legs", {}).get(leg, {}).get("hip_position_m")
+        if hip is not None:
+            # the leg frame's y points outward: left legs (FL, RL) sit at y > 0, right at y < 0
+            left = leg.endswith("L")
+            if (hip[1] <= 0) if left else (hip[1] >= 0):
+                errors.append((f"body.legs.{leg}.hip_position_m",
+                               f"y = {hip[1]:g} m puts a {'left' if left else 'right'} leg on the "
+                               f"{'right' if left else 'left'} side; need y "
+                               f"{'> 0' if left else '< 0'} (body frame: y to the left)"))
         ld = d.get("legs", {}).get(leg)
         if not isinstance(ld, dict):
             continue

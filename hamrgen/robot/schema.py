@@ -33,6 +33,8 @@ class Field:
     lo_open: bool = False
     hi_open: bool = False
     length: int = 0
+    #: value used when the key is absent (only for keys documented as optional)
+    default: float | None = None
 
     def range_text(self) -> str:
         """Human-readable allowed range, e.g. ``(0, 1e+05] N/m``."""
@@ -46,7 +48,8 @@ class Field:
         if self.kind == "floats":
             what = f"list of {self.length} finite numbers, each"
         unit = f" {self.unit}" if self.unit and self.unit != "-" else ""
-        return f"{what} in {left}{lo}, {hi}{right}{unit}"
+        opt = f" (optional, default {self.default:g})" if self.default is not None else ""
+        return f"{what} in {left}{lo}, {hi}{right}{unit}{opt}"
 
     def in_range(self, v: float) -> bool:
         if not math.isfinite(v):
@@ -114,6 +117,45 @@ LEG: Table = {
     "lift": ACTUATOR,
 }
 
+def vec3(unit: str, doc: str, bound: float) -> Field:
+    """Three finite numbers, each in [-bound, bound]."""
+    return Field("floats", unit, doc, lo=-bound, hi=bound, length=3)
+
+
+#: Per-leg body geometry (in ``[body.legs.<LEG>]``).
+BODY_LEG: Table = {
+    "hip_position_m": vec3("m", "hip (origin of the leg frame, the lift axis) in the body frame "
+                           "(x fore, y left, z up, origin at the chassis reference point)", 0.5),
+    "leg_mass_kg": pos("kg", "mass of the leg link moved by the transmission (SFB output and leg); "
+                       "its centre of mass is taken half way from hip to leg tip", 1.0),
+}
+
+#: The rigid body the four transmissions are mounted on (whole-robot simulation).
+BODY: Table = {
+    "chassis_mass_kg": pos("kg", "chassis mass without the four leg links", 10.0),
+    "chassis_com_m": vec3("m", "chassis centre of mass in the body frame", 0.5),
+    "chassis_inertia_kg_m2": Field("floats", "kg m^2", "principal moments of inertia of the chassis "
+                                   "about its centre of mass, along the body axes (Ixx, Iyy, Izz)",
+                                   lo=0.0, hi=1.0, lo_open=True, length=3),
+    "chassis_size_m": Field("floats", "m", "full extent (length, width, height) of the box that is "
+                            "the chassis' collision and visual shape", lo=0.0, hi=1.0, lo_open=True,
+                            length=3),
+    "foot_radius_m": pos("m", "radius of the spherical foot centred on the leg tip", 0.01),
+    "legs": {name: BODY_LEG for name in LEG_NAMES},
+}
+
+#: The floor of the whole-robot simulation (MuJoCo contact parameters in physical units).
+ARENA: Table = {
+    "friction_coefficient": nonneg("-", "Coulomb friction coefficient mu between foot and floor", 10.0),
+    "normal_stiffness_N_per_m": pos("N/m", "normal stiffness of the floor under one foot", 1e7),
+    "normal_damping_Ns_per_m": nonneg("N s/m", "normal damping of the floor under one foot", 1e3),
+    "tangential_damping_Ns_per_m": pos("N s/m", "slope of the regularised friction law below the "
+                                       "Coulomb limit (f_t = -b v until |f_t| = mu f_n)", 1e4),
+    "slope_deg": Field("float", "deg", "incline of the floor: rotation about the world y axis, "
+                       "positive raises the floor ahead of the robot (+x)", lo=-45.0, hi=45.0,
+                       default=0.0),
+}
+
 ROBOT: Table = {
     "schema_version": Field("int", "-", "robot description format version", lo=SCHEMA_VERSION, hi=SCHEMA_VERSION),
     "name": Field("str", "-", "robot name: letters, digits, - and _ (used for build folders and reports)", lo=1),
@@ -141,6 +183,8 @@ ROBOT: Table = {
         "slip_velocity_m_per_s": pos("m/s", "regularisation velocity of the friction law", 10.0),
     },
     "legs": {name: LEG for name in LEG_NAMES},
+    "body": BODY,
+    "arena": ARENA,
 }
 
 

@@ -1,0 +1,496 @@
+"""The whole robot: four transmissions (CasADi) coupled both ways to one MuJoCo body model.
+
+MuJoCo owns the chassis (floating base), the legs' rigid-body motion and the foot-floor
+contact with friction (``mjcf.py``); the transmission (piezo force law, SFB inertia and
+flexures, hard stops, sensing circuit) is the one CasADi model the rest of hamrgen uses,
+here integrated one physics substep at a time (one RK4 step of ``h = period / substeps``).
+
+One substep ``k -> k+1`` (``h`` = 100 us on the default robot):
+
+1. MuJoCo steps from ``t_k`` with each leg's hinges at the transmission's angles and rates
+   of ``t_k`` (``psi``, ``phi``); its contact solve gives the ground force on each foot,
+   ``F_k``, which acts on the chassis over the substep. The legs' inertial reaction on the
+   chassis is applied as a joint force ``armature * alpha_{k-1}`` from the previous substep's
+   leg angular acceleration (the large armature makes that force prescribe the leg's motion).
+2. ``F_k``, rotated into each hip frame (x fore, y outward, z up), is held over the substep
+   as the transmission's external leg-tip force (``ext_force_*_N``), which loads the
+   actuators through the leg-tip Jacobian, ``J(q)^T F``: the same path as the single-leg
+   ground force.
+3. The transmission steps to ``t_{k+1}``; its leg angles and rates overwrite MuJoCo's leg
+   hinges (the kinematic drive), and ``alpha_k`` is their change over the substep.
+
+So the ground force is sampled at the start of the substep and held (a zero-order hold,
+on average half a substep of delay); the leg's inertial reaction lags one substep.
+
+Interface: as :class:`hamrgen.plant.rig.RobotPlant` with a batch of one (``reset``,
+``step(dac) -> AdcSample``, ``truth``, ``last_sample``, ``batch``, ``period_s``,
+``set_contact``), so that a SIL harness drives it over the same 8-channel DAC/ADC
+interface. It is a pure function of (robot, seed, options): the same inputs give the same
+trajectory.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Sequence
+
+import mujoco
+import numpy as np
+
+from hamrgen.errors import UserError
+from hamrgen.plant.compiled import load_batched
+from hamrgen.plant.electronics import Electronics
+from hamrgen.plant.from_robot import transmission_params
+from hamrgen.plant.linearize import equilibrium
+from hamrgen.plant.mjcf import (ArenaSpec, leg_armature_kg_m2, leg_side, render_mjcf,
+                                standing_height_m)
+from hamrgen.plant.params import N_STATES, PARAM_INDEX, STATE_INDEX
+from hamrgen.plant.rig import AdcSample, N_CHANNELS, N_LEGS
+from hamrgen.plant.transmission import (OUTPUT_LAYOUT, leg_pose_function, outputs_function,
+                                        tick_function)
+from hamrgen.robot.load import Robot
+from hamrgen.robot.schema import LEG_NAMES
+
+_Q = [STATE_INDEX["q_swing_m"], STATE_INDEX["q_lift_m"]]
+_QD = [STATE_INDEX["qdot_swing_m_per_s"], STATE_INDEX["qdot_lift_m_per_s"]]
+_VM = [STATE_INDEX["vm_swing_V"], STATE_INDEX["vm_lift_V"]]
+_V = [STATE_INDEX["v_swing_V"], STATE_INDEX["v_lift_V"]]
+_EXT = [PARAM_INDEX[f"ext_force_{c}_N"] for c in "xyz"]
+#: the external-force block of the parameter vector (params.py, "ext_*"): force (3), fn,
+#: fn0, reference foot position and velocity (6), normal (3), k, b_n, b_t: consecutive,
+#: written with one slice per substep
+_EXT0 = PARAM_INDEX["ext_force_x_N"]
+N_EXT = 20
+_EXT_BLOCK = slice(_EXT0, _EXT0 + N_EXT)
+assert PARAM_INDEX["ext_mu"] == _EXT0 + N_EXT - 1
+_CONTACT = PARAM_INDEX["contact_on"]
+N_POSE = 10  # psi, phi, psi_dot, phi_dot, foot x, y, z, foot velocity x, y, z (hip frame)
+#: RK4 steps of the transmission per physics substep: the floor's linearisation (stiffness
+#: and tangential damping on the foot's light arc mass, ~5 mg) needs |lambda h| < 2.8
+RK4_PER_SUBSTEP = 4
+G_M_PER_S2 = 9.81
+
+
+def _full_inertia(m: mujoco.MjModel, d: mujoco.MjData, out: np.ndarray) -> None:
+    """Dense joint-space inertia: MuJoCo 4 takes (m, d, dst), MuJoCo 3 (m, dst, qM)."""
+    if hasattr(d, "qM"):
+        mujoco.mj_fullM(m, out, d.qM)
+    else:
+        mujoco.mj_fullM(m, d, out)
+
+
+class UnstableError(UserError):
+    """The whole-robot simulation left its valid range (NaN, body through the floor...)."""
+
+
+class _Substep:
+    """Native batched one-substep transmission functions (cached per substep length)."""
+
+    def __init__(self, h_s: float):
+        tick = tick_function(h_s, RK4_PER_SUBSTEP)
+        audit = tick_function(h_s, RK4_PER_SUBSTEP, audit=True)
+        pose = leg_pose_function()
+        outs = outputs_function()
+        self.lib = load_batched([tick, audit, pose, outs], "hamr_whole")
+        # raw pointers (the caller passes .ctypes.data of C-contiguous float64 arrays): the
+        # checked ndpointer conversion costs ~20 us a call, more than the substep itself
+        for name, n in (("hamr_plant_tick_batch", 4), ("hamr_plant_tick_audit_batch", 4),
+                        ("hamr_leg_pose_batch", 3), ("hamr_plant_outputs_batch", 3)):
+            fn = getattr(self.lib, name)
+            fn.argtypes = [ctypes.c_int] + [ctypes.c_void_p] * n
+            fn.restype = ctypes.c_int
+        self.tick = self.lib.hamr_plant_tick_batch
+        self.tick_audit = self.lib.hamr_plant_tick_audit_batch
+        self.pose = self.lib.hamr_leg_pose_batch
+        self.outs = self.lib.hamr_plant_outputs_batch
+        self.n_outputs = outs.size1_out(0)
+
+
+@lru_cache(maxsize=4)
+def _substep(h_s: float) -> _Substep:
+    return _Substep(h_s)
+
+
+@dataclass(frozen=True)
+class WholeTruth:
+    """Ground truth of the whole robot at the current tick (evaluation only). The first
+    fields match :class:`hamrgen.plant.rig.Truth` (batch of one); the rest are the body."""
+
+    q_m: np.ndarray               # (1, 8) actuator deflections
+    qdot_m_per_s: np.ndarray      # (1, 8)
+    vm_V: np.ndarray              # (1, 8)
+    v_V: np.ndarray               # (1, 8)
+    leg_xz_m: np.ndarray          # (1, 4, 2) leg-tip l^x, l^z relative to rest (hip frame)
+    foot_m: np.ndarray            # (1, 4, 3) leg tip in the hip frame
+    contact_force_N: np.ndarray   # (1, 4, 3) ground force on the foot, hip frame
+    i_m_A: np.ndarray             # (1, 8) motional current
+    body_pos_m: np.ndarray        # (3,) chassis origin, world
+    body_quat: np.ndarray         # (4,) chassis orientation (w, x, y, z)
+    body_vel_m_per_s: np.ndarray  # (3,) chassis origin velocity, world
+    body_omega_rad_per_s: np.ndarray  # (3,) chassis angular velocity, body frame
+    feet_world_m: np.ndarray      # (4, 3) foot centres, world
+    contact_force_world_N: np.ndarray  # (4, 3) ground force on each foot, world
+    in_contact: np.ndarray        # (4,) bool
+
+
+@dataclass(frozen=True)
+class EnergyAudit:
+    """Energy of the coupled system, J (see :meth:`WholeRobotPlant.energy`)."""
+
+    mechanical_J: float        # MuJoCo bodies: kinetic (without armature) + gravity
+    ground_J: float            # elastic energy stored in the floor springs
+    transmissions_J: float     # transmissions: kinetic, elastic, electric
+    supplied_J: float          # electrical energy delivered by the drives since reset
+    dissipated_J: float        # dissipated inside the transmissions since reset
+
+    @property
+    def balance_J(self) -> float:
+        """Stored energy minus what was supplied plus what the transmissions dissipated:
+        constant for a lossless coupling and floor, decreasing by the floor's losses."""
+        return (self.mechanical_J + self.ground_J + self.transmissions_J
+                - self.supplied_J + self.dissipated_J)
+
+
+class WholeRobotPlant:
+    """One simulated robot on its floor (MuJoCo) with its four transmissions (CasADi).
+
+    Parameters
+    ----------
+    robot : the description; needs ``[body]`` and ``[arena]``.
+    seed, noise : ADC noise generator seed; ``noise=False`` samples without noise.
+    floating : False welds the chassis to the world (test rig for the legs).
+    chassis_z_m : initial height of the chassis origin (default: feet just touching).
+    drop_height_m : added to the initial height (a drop test).
+    arena : floor parameters overriding ``[arena]``.
+    params : (4, N_PARAMS) transmission parameter vectors overriding the robot's.
+    audit : integrate the transmissions' electrical input and losses (for ``energy``).
+    """
+
+    def __init__(self, robot: Robot, seed: int = 0, noise: bool = True, floating: bool = True,
+                 chassis_z_m: float | None = None, drop_height_m: float = 0.0,
+                 arena: ArenaSpec | None = None, params: np.ndarray | None = None,
+                 audit: bool = False):
+        self.robot = robot
+        self.robots = [robot]
+        self.period_s = robot.period_s
+        self.substeps = int(robot.data["loop"]["plant_substeps"])
+        self.h_s = self.period_s / self.substeps
+        self.electronics = Electronics.from_robots([robot])
+        self.seed, self.noise, self.audit, self.floating = seed, noise, audit, floating
+        p = (np.stack([transmission_params(robot, leg) for leg in LEG_NAMES])
+             if params is None else np.array(params, float))
+        p[:, _CONTACT] = 0.0   # MuJoCo's floor replaces the single-leg surface
+        p[:, _EXT] = 0.0
+        self.params = np.ascontiguousarray(p)
+        self.x0 = np.stack([equilibrium(pi) for pi in self.params])
+        self.arena = ArenaSpec.of(robot) if arena is None else arena
+        z0 = standing_height_m(robot) if chassis_z_m is None else chassis_z_m
+        self.xml = render_mjcf(robot, floating=floating, chassis_z_m=z0 + drop_height_m,
+                               arena=self.arena)
+        self.model = mujoco.MjModel.from_xml_string(self.xml)
+        self.data = mujoco.MjData(self.model)
+        self._fn = _substep(self.h_s)
+        m = self.model
+        jid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)  # noqa: E731
+        # (swing, lift) qpos / dof addresses per leg: the pose function returns (psi, phi)
+        self._qadr = np.array([[m.jnt_qposadr[jid(f"{leg}_{a}")] for a in ("swing", "lift")]
+                               for leg in LEG_NAMES])
+        self._dadr = np.array([[m.jnt_dofadr[jid(f"{leg}_{a}")] for a in ("swing", "lift")]
+                               for leg in LEG_NAMES])
+        m.dof_armature[self._dadr] = leg_armature_kg_m2(robot)   # the kinematic drive
+        self._armature = m.dof_armature[self._dadr]
+        gid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n)  # noqa: E731
+        self._foot_geom = {gid(f"{leg}_foot"): i for i, leg in enumerate(LEG_NAMES)}
+        self._floor_geom = gid("floor")
+        self._chassis_geom = gid("chassis")
+        self._chassis = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "chassis")
+        self._side = np.array([leg_side(leg) for leg in LEG_NAMES])
+        self._leg_bodies = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{leg}_leg")
+                                     for leg in LEG_NAMES])
+        slope = math.radians(self.arena.slope_deg)
+        self._floor_normal = np.array([-math.sin(slope), 0.0, math.cos(slope)])
+        self._law = np.array([self.arena.k_N_per_m, self.arena.b_Ns_per_m, self.arena.bt_Ns_per_m,
+                              self.arena.mu])
+        self._mirror = np.stack([np.ones(N_LEGS), self._side, np.ones(N_LEGS)], axis=1)
+        self._hips = np.array([robot.data["body"]["legs"][leg]["hip_position_m"] for leg in LEG_NAMES])
+        self._vel0 = np.zeros(6)
+        self._foot_vel_hip = np.zeros((N_LEGS, 3))
+        self._ext_block = np.zeros((N_LEGS, N_EXT))
+        self._pen = np.zeros(N_LEGS)
+        self._radius = float(robot.data["body"]["foot_radius_m"])
+        self._tip_sites = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{leg}_tip")
+                                    for leg in LEG_NAMES])
+        # the MJCF declares per leg lift then swing, legs in order: 8 consecutive qpos/dofs
+        self._q0, self._d0 = int(self._qadr[0, 1]), int(self._dadr[0, 1])
+        self._leg_views = (np.array_equal(self._qadr[:, [1, 0]].ravel(), self._q0 + np.arange(8))
+                           and np.array_equal(self._dadr[:, [1, 0]].ravel(), self._d0 + np.arange(8)))
+        self._qleg = np.zeros((N_LEGS, 2))   # (lift, swing) = (phi, psi) in MJCF order
+        self._vleg = np.zeros((N_LEGS, 2))
+        self.reset()
+
+    # -- interface of RobotPlant --------------------------------------------------------
+    @property
+    def batch(self) -> int:
+        return 1
+
+    @property
+    def tick(self) -> int:
+        return self._tick
+
+    @property
+    def time_s(self) -> float:
+        return self._tick * self.period_s
+
+    def set_contact(self, contact: bool | Sequence[bool] | np.ndarray,
+                    ground_offset_m: float | np.ndarray | None = None) -> None:
+        """The whole robot always stands on its floor: contact must be on, and the floor is
+        ``[arena]``'s (no single-leg surface offset)."""
+        if not bool(np.all(np.asarray(contact, dtype=bool))) or ground_offset_m is not None:
+            raise ValueError("the whole-robot plant always has its floor; the single-leg "
+                             "surface (contact off, ground offset) exists only on the rig "
+                             "(hamrgen.plant.rig.RobotPlant)")
+
+    def native_interface(self):
+        raise NotImplementedError("the whole-robot plant is stepped from Python (no native loop yet)")
+
+    def reset(self) -> AdcSample:
+        """Rest at u_0, chassis at its initial pose, at rest; restart the noise."""
+        mujoco.mj_resetData(self.model, self.data)
+        n_aud = 2 if self.audit else 0
+        # two state buffers swapped every substep; raw pointers kept (ctypes conversions
+        # cost more than the arithmetic)
+        self._xs = [np.zeros((N_LEGS, N_STATES + n_aud)) for _ in range(2)]
+        self._xs[0][:, :N_STATES] = self.x0
+        self._ptr = [b.ctypes.data for b in self._xs]
+        self._cur = 0
+        self.x = self._xs[0]
+        self._v_cmd = np.zeros((N_LEGS, 2))
+        self._ptr_v = self._v_cmd.ctypes.data
+        self._ptr_p = self.params.ctypes.data
+        self._rates = np.zeros((N_LEGS, 2))
+        self._pose = np.empty((N_LEGS, N_POSE))
+        self._eval_pose(self.x, self._pose)
+        self._alpha = np.zeros((N_LEGS, 2))
+        self._force_hip = np.zeros((N_LEGS, 3))
+        self._force_world = np.zeros((N_LEGS, 3))
+        self._normal_world = np.zeros((N_LEGS, 3))
+        self._normal_hip = np.zeros((N_LEGS, 3))
+
+        self._in_contact = np.zeros(N_LEGS, bool)
+        self._sync_legs()
+        mujoco.mj_forward(self.model, self.data)
+        self._rng = np.random.default_rng(self.seed)
+        self._tick = 0
+        return self._sample()
+
+    def step(self, dac_counts: np.ndarray) -> AdcSample:
+        """Hold ``dac_counts`` (1, 8) over one tick; return the ADC sample at its end."""
+        dac = np.asarray(dac_counts)
+        if dac.shape != (1, N_CHANNELS):
+            raise ValueError(f"dac_counts must have shape (1, {N_CHANNELS}), got {dac.shape}")
+        v_cmd = np.ascontiguousarray(self.electronics.dac_to_volts(dac).reshape(N_LEGS, 2))
+        for _ in range(self.substeps):
+            self.substep(v_cmd)
+        self._tick += 1
+        self._check()
+        return self._sample()
+
+    def step_volts(self, v_cmd_V: np.ndarray) -> None:
+        """Hold amplifier commands ``v_cmd_V`` (4, 2) over one tick (no DAC quantisation)."""
+        v = np.ascontiguousarray(v_cmd_V, dtype=float).reshape(N_LEGS, 2)
+        for _ in range(self.substeps):
+            self.substep(v)
+        self._tick += 1
+        self._check()
+
+    # -- the coupling ---------------------------------------------------------------------
+    def substep(self, v_cmd: np.ndarray) -> None:
+        """One physics substep of the coupled system (see the module docstring)."""
+        m, d = self.model, self.data
+        d.qfrc_applied[self._dadr] = self._armature * self._alpha
+        self._vel0[:] = d.qvel[0:6] if self.floating else 0.0   # chassis twist at t_k
+        mujoco.mj_step(m, d)
+        self._read_contacts()
+        blk = self._ext_block
+        nh = self._normal_hip
+        blk[:, 0:3] = self._force_hip
+        # normal force now, or for a foot not yet touching the floor's law applied to the gap
+        # (negative), so that a touchdown inside the substep is felt
+        fn = np.einsum("ij,ij->i", self._force_hip, nh)
+        vw = self._foot_vel_hip
+        vn = np.einsum("ij,ij->i", vw, nh)
+        gap = self.arena.k_N_per_m * self._pen - self.arena.b_Ns_per_m * vn
+        blk[:, 3] = np.where(self._in_contact, fn, np.minimum(gap, 0.0))
+        blk[:, 4:10] = self._pose[:, 4:10]
+        blk[:, 10:13] = vw - nh * vn[:, None]
+        blk[:, 13:16] = nh
+        blk[:, 16:20] = self._law
+        self.params[:, _EXT_BLOCK] = blk
+        v = self._v_cmd
+        v[:] = v_cmd
+        fn = self._fn.tick_audit if self.audit else self._fn.tick
+        if fn(N_LEGS, self._ptr[self._cur], self._ptr_v, self._ptr_p, self._ptr[1 - self._cur]):
+            raise RuntimeError("transmission substep evaluation failed")
+        self._cur = 1 - self._cur
+        self.x = self._xs[self._cur]
+        self._rates[:] = self._pose[:, 2:4]
+        self._eval_pose(self.x, self._pose)
+        np.subtract(self._pose[:, 2:4], self._rates, out=self._alpha)
+        self._alpha /= self.h_s
+        self._sync_legs()
+
+    def _eval_pose(self, x: np.ndarray, out: np.ndarray) -> None:
+        xs = x if x.shape[1] == N_STATES else np.ascontiguousarray(x[:, :N_STATES])
+        if self._fn.pose(N_LEGS, xs.ctypes.data, self._ptr_p, out.ctypes.data):
+            raise RuntimeError("leg pose evaluation failed")
+
+    def _sync_legs(self) -> None:
+        """The transmission's leg angles and rates drive MuJoCo's leg hinges."""
+        self._qleg[:, 0] = self._pose[:, 1]
+        self._qleg[:, 1] = self._pose[:, 0]
+        self._vleg[:, 0] = self._pose[:, 3]
+        self._vleg[:, 1] = self._pose[:, 2]
+        if self._leg_views:
+            self.data.qpos[self._q0:self._q0 + 8] = self._qleg.ravel()
+            self.data.qvel[self._d0:self._d0 + 8] = self._vleg.ravel()
+        else:
+            self.data.qpos[self._qadr] = self._qleg[:, ::-1]
+            self.data.qvel[self._dadr] = self._vleg[:, ::-1]
+
+    def _read_contacts(self) -> None:
+        """Ground force on each foot from the contact solve just made (state at t_k), with
+        the floor normal and the contact's stiffness and damping for the linearisation.
+
+        ``mj_rnePostConstraint`` gives each body's external (contact) wrench; a leg body
+        touches nothing but the floor, so its force part is the foot's ground force.
+        """
+        m, d = self.model, self.data
+        mujoco.mj_rnePostConstraint(m, d)
+        fw = self._force_world
+        fw[:] = d.cfrc_ext[self._leg_bodies, 3:6]
+        on = fw @ self._floor_normal > 0.0
+        self._in_contact[:] = on
+        # signed penetration of each foot sphere at t_k (the floor is the plane through the
+        # world origin with normal n)
+        self._pen[:] = self._radius - d.site_xpos[self._tip_sites] @ self._floor_normal
+        rot = d.xmat[self._chassis].reshape(3, 3)
+        fb = fw @ rot                          # body frame: R^T f per row
+        fb[:, 1] *= self._side                 # hip frame: y outward
+        self._force_hip[:] = fb
+        nb = rot.T @ self._floor_normal
+        self._normal_hip[:] = nb
+        self._normal_hip[:, 1] *= self._side
+        # each foot's velocity over the floor at t_k, hip frame: the chassis' motion at the
+        # foot plus the leg's own (free joint: world linear, body-frame angular velocity)
+        fb_pos = self._pose[:, 4:7] * self._mirror + self._hips
+        v_body = (rot.T @ self._vel0[0:3] + np.cross(self._vel0[3:6], fb_pos)
+                  + self._pose[:, 7:10] * self._mirror)
+        self._foot_vel_hip[:] = v_body * self._mirror
+
+    def _check(self) -> None:
+        d = self.data
+        t = self.time_s
+        if not (math.isfinite(float(d.qpos.sum()) + float(d.qvel.sum())) and
+                math.isfinite(float(self.x.sum()))):
+            raise UnstableError(f"whole-robot simulation diverged at t = {t:.4f} s (NaN in the "
+                                "state); lower the arena stiffness or raise loop.plant_substeps")
+        n = d.ncon
+        if n > N_LEGS:   # something besides the feet touches the floor
+            geom, dist = d.contact.geom[:n], d.contact.dist[:n]
+            low = (np.any(geom == self._chassis_geom, axis=1)) & (dist < -1e-3)
+            if np.any(low):
+                raise UnstableError(f"at t = {t:.4f} s the chassis is {-dist[low].min() * 1e3:.2f} "
+                                    "mm below the floor")
+
+    def _sample(self) -> AdcSample:
+        vm = self.x[:, _VM].reshape(1, N_CHANNELS)
+        v = self.x[:, _V].reshape(1, N_CHANNELS)
+        self.last_sample = AdcSample(*self.electronics.sample(vm, v, self._rng if self.noise else None))
+        return self.last_sample
+
+    def rest_dac(self) -> np.ndarray:
+        vb = self.params[0, PARAM_INDEX["bias_V"]]
+        return np.broadcast_to(self.electronics.volts_to_dac(np.array([[vb / 2]])), (1, N_CHANNELS)).copy()
+
+    # -- evaluation -----------------------------------------------------------------------
+    def outputs(self) -> np.ndarray:
+        out = np.empty((N_LEGS, self._fn.n_outputs))
+        xs = np.ascontiguousarray(self.x[:, :N_STATES])
+        if self._fn.outs(N_LEGS, xs.ctypes.data, self.params.ctypes.data, out.ctypes.data):
+            raise RuntimeError("plant output evaluation failed")
+        return out
+
+    def truth(self) -> WholeTruth:
+        x, d = self.x, self.data
+        y = self.outputs()
+        feet = np.stack([d.site_xpos[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE,
+                                                        f"{leg}_tip")] for leg in LEG_NAMES])
+        if self.floating:
+            pos, quat = d.qpos[0:3].copy(), d.qpos[3:7].copy()
+            vel, omega = d.qvel[0:3].copy(), d.qvel[3:6].copy()
+        else:
+            pos, quat = d.xpos[self._chassis].copy(), d.xquat[self._chassis].copy()
+            vel, omega = np.zeros(3), np.zeros(3)
+        return WholeTruth(
+            q_m=x[:, _Q].reshape(1, N_CHANNELS), qdot_m_per_s=x[:, _QD].reshape(1, N_CHANNELS),
+            vm_V=x[:, _VM].reshape(1, N_CHANNELS), v_V=x[:, _V].reshape(1, N_CHANNELS),
+            leg_xz_m=y[:, OUTPUT_LAYOUT["leg_xz_m"]].reshape(1, N_LEGS, 2),
+            foot_m=y[:, OUTPUT_LAYOUT["foot_m"]].reshape(1, N_LEGS, 3),
+            contact_force_N=self._force_hip.copy().reshape(1, N_LEGS, 3),
+            i_m_A=y[:, OUTPUT_LAYOUT["i_m_A"]].reshape(1, N_CHANNELS),
+            body_pos_m=pos, body_quat=quat, body_vel_m_per_s=vel, body_omega_rad_per_s=omega,
+            feet_world_m=feet, contact_force_world_N=self._force_world.copy(),
+            in_contact=self._in_contact.copy())
+
+    def energy(self) -> EnergyAudit:
+        """Energy audit of the current state (needs ``audit=True`` for supplied/dissipated).
+
+        The MuJoCo part is recomputed at the current state (``mj_forward``); the leg
+        hinges' armature is not physical inertia and is left out.
+        """
+        m, d = self.model, self.data
+        mujoco.mj_forward(m, d)
+        mfull = np.zeros((m.nv, m.nv))
+        _full_inertia(m, d, mfull)
+        mfull[np.diag_indices(m.nv)] -= m.dof_armature
+        kin = 0.5 * float(d.qvel @ mfull @ d.qvel)
+        pot = float(np.sum(m.body_mass * d.xipos[:, 2])) * G_M_PER_S2
+        ground = 0.0
+        n = d.ncon
+        if n:
+            feet = np.isin(d.contact.geom[:n], list(self._foot_geom)).any(axis=1)
+            pen = np.minimum(d.contact.dist[:n][feet], 0.0)
+            ground = float(0.5 * self.arena.k_N_per_m * np.sum(pen * pen))
+        trans = float(np.sum(self.outputs()[:, OUTPUT_LAYOUT["energy_J"]]))
+        sup = float(np.sum(self.x[:, N_STATES])) if self.audit else 0.0
+        dis = float(np.sum(self.x[:, N_STATES + 1])) if self.audit else 0.0
+        return EnergyAudit(kin + pot, ground, trans, sup, dis)
+
+    # -- state access (linearisation) -----------------------------------------------------
+    def get_state(self) -> np.ndarray:
+        """Full state: MuJoCo qpos, qvel, transmission states, previous leg acceleration."""
+        return np.concatenate([self.data.qpos, self.data.qvel, self.x[:, :N_STATES].ravel(),
+                               self._alpha.ravel()])
+
+    def set_state(self, s: np.ndarray) -> None:
+        m, d = self.model, self.data
+        nq, nv = m.nq, m.nv
+        d.qpos[:] = s[:nq]
+        d.qvel[:] = s[nq:nq + nv]
+        k = nq + nv
+        self.x[:, :N_STATES] = s[k:k + N_LEGS * N_STATES].reshape(N_LEGS, N_STATES)
+        self._alpha[:] = s[k + N_LEGS * N_STATES:].reshape(N_LEGS, 2)
+        self._eval_pose(self.x, self._pose)
+        self._sync_legs()
+        mujoco.mj_forward(m, d)
+
+
+def u0_volts(plant: WholeRobotPlant) -> np.ndarray:
+    """u_0 = V_b / 2 on every actuator, shape (4, 2)."""
+    return np.full((N_LEGS, 2), 0.5 * plant.params[0, PARAM_INDEX["bias_V"]])
+
+
+__all__ = ["WholeRobotPlant", "WholeTruth", "EnergyAudit", "UnstableError", "u0_volts"]
