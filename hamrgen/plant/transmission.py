@@ -136,9 +136,13 @@ def _leg_kinematics(p: ca.SX, q: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
     return psi, phi, foot
 
 
-@lru_cache(maxsize=1)
-def expressions() -> Expressions:
-    """Build (once per process) the symbolic plant of one transmission."""
+@lru_cache(maxsize=2)
+def expressions(external: bool = False) -> Expressions:
+    """Build (once per process) the symbolic plant of one transmission.
+
+    ``external`` adds the external leg-tip force of the whole-robot coupling (parameters
+    ``ext_*``); without it those parameters are ignored and the single-leg plant keeps its
+    cost (the terms add ~12 % to a tick)."""
     x = ca.SX.sym("x", N_STATES)
     v_cmd = ca.SX.sym("v_cmd", 2)
     p = ca.SX.sym("p", N_PARAMS)
@@ -203,6 +207,8 @@ def expressions() -> Expressions:
 
     f_ext = (f_ext0 + nrm * (fn_x - fn_k)
              + _friction(vt0 + d_vel - nrm * dv_n, fn_x) - _friction(vt0, fn_k))
+    if not external:
+        f_ext = ca.SX.zeros(3)
     tau_contact = J.T @ (f_contact + f_ext)
 
     acts = [
@@ -245,15 +251,17 @@ def _rk4(f, x, u, p, h):
     return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
-def tick_function(period_s: float, substeps: int, audit: bool = False) -> ca.Function:
+def tick_function(period_s: float, substeps: int, audit: bool = False,
+                  external: bool = False) -> ca.Function:
     """Discrete plant ``x_{k+1} = f(x_k, v_cmd_k, p)`` over one control period.
 
     The command is held over the period (zero-order hold, as a DAC does); the period is
     integrated with ``substeps`` classical Runge-Kutta steps. With ``audit`` the state is
     augmented by two quadratures (electrical energy in, energy dissipated, J), integrated by
-    the same steps, so energy balances close to integration accuracy.
+    the same steps, so energy balances close to integration accuracy. ``external``: with
+    the whole-robot coupling's external leg-tip force (see ``expressions``).
     """
-    e = expressions()
+    e = expressions(external)
     h = period_s / substeps
     if audit:
         xa = ca.SX.sym("xa", N_STATES + 2)
@@ -266,7 +274,7 @@ def tick_function(period_s: float, substeps: int, audit: bool = False) -> ca.Fun
     xk = xs
     for _ in range(substeps):
         xk = _rk4(f, xk, e.v_cmd, e.p, h)
-    name = "hamr_plant_tick_audit" if audit else "hamr_plant_tick"
+    name = ("hamr_plant_tick_audit" if audit else "hamr_plant_tick") + ("_ext" if external else "")
     return ca.Function(name, [xs, e.v_cmd, e.p], [xk], ["x", "v_cmd", "p"], ["x_next"])
 
 

@@ -90,20 +90,20 @@ class _Substep:
     """Native batched one-substep transmission functions (cached per substep length)."""
 
     def __init__(self, h_s: float):
-        tick = tick_function(h_s, RK4_PER_SUBSTEP)
-        audit = tick_function(h_s, RK4_PER_SUBSTEP, audit=True)
+        tick = tick_function(h_s, RK4_PER_SUBSTEP, external=True)
+        audit = tick_function(h_s, RK4_PER_SUBSTEP, audit=True, external=True)
         pose = leg_pose_function()
         outs = outputs_function()
         self.lib = load_batched([tick, audit, pose, outs], "hamr_whole")
         # raw pointers (the caller passes .ctypes.data of C-contiguous float64 arrays): the
         # checked ndpointer conversion costs ~20 us a call, more than the substep itself
-        for name, n in (("hamr_plant_tick_batch", 4), ("hamr_plant_tick_audit_batch", 4),
+        for name, n in (("hamr_plant_tick_ext_batch", 4), ("hamr_plant_tick_audit_ext_batch", 4),
                         ("hamr_leg_pose_batch", 3), ("hamr_plant_outputs_batch", 3)):
             fn = getattr(self.lib, name)
             fn.argtypes = [ctypes.c_int] + [ctypes.c_void_p] * n
             fn.restype = ctypes.c_int
-        self.tick = self.lib.hamr_plant_tick_batch
-        self.tick_audit = self.lib.hamr_plant_tick_audit_batch
+        self.tick = self.lib.hamr_plant_tick_ext_batch
+        self.tick_audit = self.lib.hamr_plant_tick_audit_ext_batch
         self.pose = self.lib.hamr_leg_pose_batch
         self.outs = self.lib.hamr_plant_outputs_batch
         self.n_outputs = outs.size1_out(0)
