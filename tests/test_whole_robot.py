@@ -185,8 +185,7 @@ def test_energy_never_grows_with_only_the_floor_dissipating(robot):
     # the audit is sensitive: without the in-substep floor prediction (a plain zero-order
     # hold of MuJoCo's force) the coupling injects energy and the check fails
     bad = WholeRobotPlant(robot, drop_height_m=h, params=_lossless_params(robot),
-                          audit=True, noise=False)
-    bad._law = np.zeros(4)
+                          audit=True, noise=False, predict_floor=False)
     assert _energy_rise(bad, 1000)[0] > 3 * tol
 
 

@@ -167,12 +167,14 @@ class WholeRobotPlant:
     arena : floor parameters overriding ``[arena]``.
     params : (4, N_PARAMS) transmission parameter vectors overriding the robot's.
     audit : integrate the transmissions' electrical input and losses (for ``energy``).
+    predict_floor : False drops the in-substep prediction of the floor's force (a plain
+        zero-order hold of MuJoCo's force): only for showing what the prediction is for.
     """
 
     def __init__(self, robot: Robot, seed: int = 0, noise: bool = True, floating: bool = True,
                  chassis_z_m: float | None = None, drop_height_m: float = 0.0,
                  arena: ArenaSpec | None = None, params: np.ndarray | None = None,
-                 audit: bool = False):
+                 audit: bool = False, predict_floor: bool = True):
         self.robot = robot
         self.robots = [robot]
         self.period_s = robot.period_s
@@ -213,12 +215,13 @@ class WholeRobotPlant:
         slope = math.radians(self.arena.slope_deg)
         self._floor_normal = np.array([-math.sin(slope), 0.0, math.cos(slope)])
         self._law = np.array([self.arena.k_N_per_m, self.arena.b_Ns_per_m, self.arena.bt_Ns_per_m,
-                              self.arena.mu])
+                              self.arena.mu]) * (1.0 if predict_floor else 0.0)
         self._mirror = np.stack([np.ones(N_LEGS), self._side, np.ones(N_LEGS)], axis=1)
         self._hips = np.array([robot.data["body"]["legs"][leg]["hip_position_m"] for leg in LEG_NAMES])
         self._vel0 = np.zeros(6)
         self._foot_vel_hip = np.zeros((N_LEGS, 3))
         self._ext_block = np.zeros((N_LEGS, N_EXT))
+        self._ff = np.zeros((N_LEGS, 2))
         self._pen = np.zeros(N_LEGS)
         self._radius = float(robot.data["body"]["foot_radius_m"])
         self._tip_sites = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{leg}_tip")
@@ -274,6 +277,7 @@ class WholeRobotPlant:
         self._pose = np.empty((N_LEGS, N_POSE))
         self._eval_pose(self.x, self._pose)
         self._alpha = np.zeros((N_LEGS, 2))
+        self._ext_block[:, 16:20] = self._law
         self._force_hip = np.zeros((N_LEGS, 3))
         self._force_world = np.zeros((N_LEGS, 3))
         self._normal_world = np.zeros((N_LEGS, 3))
@@ -310,36 +314,39 @@ class WholeRobotPlant:
     def substep(self, v_cmd: np.ndarray) -> None:
         """One physics substep of the coupled system (see the module docstring)."""
         m, d = self.model, self.data
-        d.qfrc_applied[self._dadr] = self._armature * self._alpha
-        self._vel0[:] = d.qvel[0:6] if self.floating else 0.0   # chassis twist at t_k
+        np.multiply(self._armature, self._alpha, out=self._ff)
+        d.qfrc_applied[self._dadr] = self._ff
+        if self.floating:
+            self._vel0[:] = d.qvel[0:6]    # chassis twist at t_k
         mujoco.mj_step(m, d)
         self._read_contacts()
         blk = self._ext_block
         nh = self._normal_hip
-        blk[:, 0:3] = self._force_hip
+        f = self._force_hip
+        blk[:, 0:3] = f
         # normal force now, or for a foot not yet touching the floor's law applied to the gap
         # (negative), so that a touchdown inside the substep is felt
-        fn = np.einsum("ij,ij->i", self._force_hip, nh)
+        fn = (f * nh).sum(axis=1)
         vw = self._foot_vel_hip
-        vn = np.einsum("ij,ij->i", vw, nh)
+        vn = (vw * nh).sum(axis=1)
         gap = self.arena.k_N_per_m * self._pen - self.arena.b_Ns_per_m * vn
-        blk[:, 3] = np.where(self._in_contact, fn, np.minimum(gap, 0.0))
+        on = self._in_contact
+        blk[:, 3] = fn * on + np.minimum(gap, 0.0) * ~on
         blk[:, 4:10] = self._pose[:, 4:10]
         blk[:, 10:13] = vw - nh * vn[:, None]
         blk[:, 13:16] = nh
-        blk[:, 16:20] = self._law
         self.params[:, _EXT_BLOCK] = blk
-        v = self._v_cmd
-        v[:] = v_cmd
-        fn = self._fn.tick_audit if self.audit else self._fn.tick
-        if fn(N_LEGS, self._ptr[self._cur], self._ptr_v, self._ptr_p, self._ptr[1 - self._cur]):
+        self._v_cmd[:] = v_cmd
+        fn_tick = self._fn.tick_audit if self.audit else self._fn.tick
+        if fn_tick(N_LEGS, self._ptr[self._cur], self._ptr_v, self._ptr_p,
+                   self._ptr[1 - self._cur]):
             raise RuntimeError("transmission substep evaluation failed")
         self._cur = 1 - self._cur
         self.x = self._xs[self._cur]
         self._rates[:] = self._pose[:, 2:4]
         self._eval_pose(self.x, self._pose)
         np.subtract(self._pose[:, 2:4], self._rates, out=self._alpha)
-        self._alpha /= self.h_s
+        self._alpha *= 1.0 / self.h_s
         self._sync_legs()
 
     def _eval_pose(self, x: np.ndarray, out: np.ndarray) -> None:
@@ -385,10 +392,17 @@ class WholeRobotPlant:
         self._normal_hip[:, 1] *= self._side
         # each foot's velocity over the floor at t_k, hip frame: the chassis' motion at the
         # foot plus the leg's own (free joint: world linear, body-frame angular velocity)
-        fb_pos = self._pose[:, 4:7] * self._mirror + self._hips
-        v_body = (rot.T @ self._vel0[0:3] + np.cross(self._vel0[3:6], fb_pos)
-                  + self._pose[:, 7:10] * self._mirror)
-        self._foot_vel_hip[:] = v_body * self._mirror
+        if self.floating:
+            fb_pos = self._pose[:, 4:7] * self._mirror + self._hips
+            w = self._vel0[3:6]
+            cross = np.empty((N_LEGS, 3))
+            cross[:, 0] = w[1] * fb_pos[:, 2] - w[2] * fb_pos[:, 1]
+            cross[:, 1] = w[2] * fb_pos[:, 0] - w[0] * fb_pos[:, 2]
+            cross[:, 2] = w[0] * fb_pos[:, 1] - w[1] * fb_pos[:, 0]
+            v_body = (self._vel0[0:3] @ rot + cross) * self._mirror   # R^T v per row
+            self._foot_vel_hip[:] = v_body + self._pose[:, 7:10]
+        else:
+            self._foot_vel_hip[:] = self._pose[:, 7:10]
 
     def _check(self) -> None:
         d = self.data
