@@ -227,3 +227,24 @@ def test_variant_robot_has_a_body_and_stands():
         pl.step_volts(u)
     assert pl.truth().in_contact.all()
     assert pl.truth().body_pos_m[2] > 0.5 * standing_height_m(r)
+
+
+def test_native_substeps_follow_the_python_reference(robot):
+    """The C substep loop (whole_robot_native.c) is the Python substep's arithmetic: the two
+    stay together while the robot lands and walks in place under a 30 Hz sine drive."""
+    f = 30.0
+    amp = small_signal_drive_V(robot_params(robot), f, 100e-6).reshape(8)
+    n = 400
+    t = np.arange(n) / robot.loop_hz
+    a = WholeRobotPlant(robot, drop_height_m=1e-3, noise=False, native=True)
+    b = WholeRobotPlant(robot, drop_height_m=1e-3, noise=False, native=False)
+    assert a._native is not None, "the mujoco wheel ships libmujoco and its headers"
+    dac = a.electronics.volts_to_dac(sine_drive_V(Board.of(robot).u0_V, amp, f, t))
+    for k in range(n):
+        a.step(dac[k:k + 1])
+        b.step(dac[k:k + 1])
+    ta, tb = a.truth(), b.truth()
+    assert np.allclose(ta.body_pos_m, tb.body_pos_m, rtol=0, atol=1e-9)
+    assert np.allclose(ta.q_m, tb.q_m, rtol=0, atol=1e-12)
+    assert np.allclose(ta.contact_force_world_N, tb.contact_force_world_N, rtol=0, atol=1e-9)
+    assert np.abs(ta.body_pos_m[:2]).max() > 1e-4   # it did move

@@ -88,14 +88,16 @@ def compile_shared(src: str, out: Path, what: str = "the plant", libs: tuple[str
         os.replace(so_tmp, out)  # atomic: concurrent processes never see a partial file
 
 
-def load_batched(fns: list[ca.Function], stem: str) -> ctypes.CDLL:
-    """Shared library holding ``fns`` and their ``<name>_batch`` loops, compiled once and
-    cached under ``cache_dir()`` as ``<stem>_<hash>.so``."""
-    src = _source(fns)
-    key = hashlib.sha256((src + " ".join(CFLAGS)).encode()).hexdigest()[:16]
+def load_batched(fns: list[ca.Function], stem: str, extra_source: str = "",
+                 libs: tuple[str, ...] = ()) -> ctypes.CDLL:
+    """Shared library holding ``fns`` and their ``<name>_batch`` loops (plus
+    ``extra_source`` appended, compiled with the extra arguments ``libs``), compiled once
+    and cached under ``cache_dir()`` as ``<stem>_<hash>.so``."""
+    src = _source(fns) + extra_source
+    key = hashlib.sha256((src + " ".join(CFLAGS + libs)).encode()).hexdigest()[:16]
     so = cache_dir() / f"{stem}_{key}.so"
     if not so.exists():
-        compile_shared(src, so)
+        compile_shared(src, so, libs=libs)
     return ctypes.CDLL(str(so))
 
 

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+from pathlib import Path
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Sequence
@@ -114,6 +115,49 @@ def _substep(h_s: float) -> _Substep:
     return _Substep(h_s)
 
 
+class _Cfg(ctypes.Structure):
+    """``hamr_whole_cfg`` of whole_robot_native.c."""
+    _fields_ = [("floating", ctypes.c_int), ("chassis", ctypes.c_int),
+                ("leg_body", ctypes.c_int * N_LEGS), ("tip_site", ctypes.c_int * N_LEGS),
+                ("qadr", (ctypes.c_int * 2) * N_LEGS), ("dadr", (ctypes.c_int * 2) * N_LEGS),
+                ("armature", (ctypes.c_double * 2) * N_LEGS), ("side", ctypes.c_double * N_LEGS),
+                ("hip", (ctypes.c_double * 3) * N_LEGS), ("floor_n", ctypes.c_double * 3),
+                ("radius", ctypes.c_double), ("k", ctypes.c_double), ("bn", ctypes.c_double),
+                ("h", ctypes.c_double), ("ext0", ctypes.c_int), ("n_params", ctypes.c_int),
+                ("n_states", ctypes.c_int)]
+
+
+class _State(ctypes.Structure):
+    """``hamr_whole_state`` of whole_robot_native.c: the coupling's carried state, shared
+    with the Python path through numpy views."""
+    _fields_ = [("pose", (ctypes.c_double * N_POSE) * N_LEGS),
+                ("alpha", (ctypes.c_double * 2) * N_LEGS),
+                ("force_world", (ctypes.c_double * 3) * N_LEGS),
+                ("force_hip", (ctypes.c_double * 3) * N_LEGS),
+                ("normal_hip", (ctypes.c_double * 3) * N_LEGS),
+                ("pen", ctypes.c_double * N_LEGS), ("in_contact", ctypes.c_int * N_LEGS),
+                ("cur", ctypes.c_int)]
+
+
+@lru_cache(maxsize=4)
+def _native(h_s: float):
+    """``hamr_whole_substeps`` (whole_robot_native.c), linked against the mujoco wheel's
+    libmujoco, with the transmission functions in the same library."""
+    pkg = Path(mujoco.__file__).resolve().parent
+    libs = sorted(pkg.glob("libmujoco.so*"))
+    inc = pkg / "include"
+    if not libs or not (inc / "mujoco" / "mujoco.h").is_file():
+        return None
+    src = (Path(__file__).resolve().parent / "whole_robot_native.c").read_text()
+    lib = load_batched([tick_function(h_s, RK4_PER_SUBSTEP, external=True), leg_pose_function()],
+                       "hamr_whole_native", extra_source="\n" + src,
+                       libs=("-std=gnu11", f"-I{inc}", str(libs[0]), f"-Wl,-rpath,{pkg}", "-lm"))
+    fn = lib.hamr_whole_substeps
+    fn.argtypes = [ctypes.c_void_p] * 8 + [ctypes.c_int]
+    fn.restype = ctypes.c_int
+    return fn
+
+
 @dataclass(frozen=True)
 class WholeTruth:
     """Ground truth of the whole robot at the current tick (evaluation only). The first
@@ -169,12 +213,14 @@ class WholeRobotPlant:
     audit : integrate the transmissions' electrical input and losses (for ``energy``).
     predict_floor : False drops the in-substep prediction of the floor's force (a plain
         zero-order hold of MuJoCo's force): only for showing what the prediction is for.
+    native : step the substeps in C (whole_robot_native.c, the same arithmetic) when the
+        mujoco wheel ships its headers and library; False (or ``audit``) uses Python.
     """
 
     def __init__(self, robot: Robot, seed: int = 0, noise: bool = True, floating: bool = True,
                  chassis_z_m: float | None = None, drop_height_m: float = 0.0,
                  arena: ArenaSpec | None = None, params: np.ndarray | None = None,
-                 audit: bool = False, predict_floor: bool = True):
+                 audit: bool = False, predict_floor: bool = True, native: bool = True):
         self.robot = robot
         self.robots = [robot]
         self.period_s = robot.period_s
@@ -222,7 +268,6 @@ class WholeRobotPlant:
         self._foot_vel_hip = np.zeros((N_LEGS, 3))
         self._ext_block = np.zeros((N_LEGS, N_EXT))
         self._ff = np.zeros((N_LEGS, 2))
-        self._pen = np.zeros(N_LEGS)
         self._radius = float(robot.data["body"]["foot_radius_m"])
         self._tip_sites = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{leg}_tip")
                                     for leg in LEG_NAMES])
@@ -232,6 +277,7 @@ class WholeRobotPlant:
                            and np.array_equal(self._dadr[:, [1, 0]].ravel(), self._d0 + np.arange(8)))
         self._qleg = np.zeros((N_LEGS, 2))   # (lift, swing) = (phi, psi) in MJCF order
         self._vleg = np.zeros((N_LEGS, 2))
+        self._native = _native(self.h_s) if (native and not audit) else None
         self.reset()
 
     # -- interface of RobotPlant --------------------------------------------------------
@@ -274,16 +320,24 @@ class WholeRobotPlant:
         self._ptr_v = self._v_cmd.ctypes.data
         self._ptr_p = self.params.ctypes.data
         self._rates = np.zeros((N_LEGS, 2))
-        self._pose = np.empty((N_LEGS, N_POSE))
+        # the coupling's carried state lives in one C struct, shared by both paths
+        self._st = _State()
+        st = self._st
+        self._pose = np.ctypeslib.as_array(st.pose)
+        self._alpha = np.ctypeslib.as_array(st.alpha)
+        self._force_world = np.ctypeslib.as_array(st.force_world)
+        self._force_hip = np.ctypeslib.as_array(st.force_hip)
+        self._normal_hip = np.ctypeslib.as_array(st.normal_hip)
+        self._pen = np.ctypeslib.as_array(st.pen)
+        self._in_contact = np.ctypeslib.as_array(st.in_contact)
         self._eval_pose(self.x, self._pose)
-        self._alpha = np.zeros((N_LEGS, 2))
         self._ext_block[:, 16:20] = self._law
-        self._force_hip = np.zeros((N_LEGS, 3))
-        self._force_world = np.zeros((N_LEGS, 3))
-        self._normal_world = np.zeros((N_LEGS, 3))
-        self._normal_hip = np.zeros((N_LEGS, 3))
-
-        self._in_contact = np.zeros(N_LEGS, bool)
+        self.params[:, _EXT_BLOCK] = self._ext_block
+        if self._native is not None:
+            self._cfg = self._make_cfg()
+            self._native_args = [self.model._address, self.data._address,
+                                 ctypes.addressof(self._cfg), ctypes.addressof(st),
+                                 self._ptr[0], self._ptr[1], self._ptr_v, self._ptr_p]
         self._sync_legs()
         mujoco.mj_forward(self.model, self.data)
         self._rng = np.random.default_rng(self.seed)
@@ -295,20 +349,47 @@ class WholeRobotPlant:
         dac = np.asarray(dac_counts)
         if dac.shape != (1, N_CHANNELS):
             raise ValueError(f"dac_counts must have shape (1, {N_CHANNELS}), got {dac.shape}")
-        v_cmd = np.ascontiguousarray(self.electronics.dac_to_volts(dac).reshape(N_LEGS, 2))
-        for _ in range(self.substeps):
-            self.substep(v_cmd)
-        self._tick += 1
-        self._check()
+        self._run_tick(self.electronics.dac_to_volts(dac).reshape(N_LEGS, 2))
         return self._sample()
 
     def step_volts(self, v_cmd_V: np.ndarray) -> None:
         """Hold amplifier commands ``v_cmd_V`` (4, 2) over one tick (no DAC quantisation)."""
-        v = np.ascontiguousarray(v_cmd_V, dtype=float).reshape(N_LEGS, 2)
-        for _ in range(self.substeps):
-            self.substep(v)
+        self._run_tick(np.asarray(v_cmd_V, dtype=float).reshape(N_LEGS, 2))
+
+    def _run_tick(self, v_cmd: np.ndarray) -> None:
+        if self._native is None:
+            for _ in range(self.substeps):
+                self.substep(v_cmd)
+        else:
+            self._v_cmd[:] = v_cmd
+            self._st.cur = self._cur
+            if self._native(*self._native_args, self.substeps):
+                raise RuntimeError("whole-robot native substep failed")
+            self._cur = self._st.cur
+            self.x = self._xs[self._cur]
         self._tick += 1
         self._check()
+
+    def _make_cfg(self) -> _Cfg:
+        c = _Cfg()
+        c.floating = int(self.floating)
+        c.chassis = int(self._chassis)
+        for i in range(N_LEGS):
+            c.leg_body[i] = int(self._leg_bodies[i])
+            c.tip_site[i] = int(self._tip_sites[i])
+            for j in range(2):
+                c.qadr[i][j] = int(self._qadr[i, j])
+                c.dadr[i][j] = int(self._dadr[i, j])
+                c.armature[i][j] = float(self._armature[i, j])
+            c.side[i] = float(self._side[i])
+            for j in range(3):
+                c.hip[i][j] = float(self._hips[i, j])
+        for j in range(3):
+            c.floor_n[j] = float(self._floor_normal[j])
+        c.radius, c.k, c.bn = self._radius, float(self._law[0]), float(self._law[1])
+        c.h, c.ext0 = self.h_s, _EXT0
+        c.n_params, c.n_states = self.params.shape[1], N_STATES
+        return c
 
     # -- the coupling ---------------------------------------------------------------------
     def substep(self, v_cmd: np.ndarray) -> None:
@@ -330,8 +411,8 @@ class WholeRobotPlant:
         vw = self._foot_vel_hip
         vn = (vw * nh).sum(axis=1)
         gap = self.arena.k_N_per_m * self._pen - self.arena.b_Ns_per_m * vn
-        on = self._in_contact
-        blk[:, 3] = fn * on + np.minimum(gap, 0.0) * ~on
+        on = self._in_contact != 0
+        blk[:, 3] = np.where(on, fn, np.minimum(gap, 0.0))
         blk[:, 4:10] = self._pose[:, 4:10]
         blk[:, 10:13] = vw - nh * vn[:, None]
         blk[:, 13:16] = nh
@@ -457,7 +538,7 @@ class WholeRobotPlant:
             i_m_A=y[:, OUTPUT_LAYOUT["i_m_A"]].reshape(1, N_CHANNELS),
             body_pos_m=pos, body_quat=quat, body_vel_m_per_s=vel, body_omega_rad_per_s=omega,
             feet_world_m=feet, contact_force_world_N=self._force_world.copy(),
-            in_contact=self._in_contact.copy())
+            in_contact=self._in_contact != 0)
 
     def energy(self) -> EnergyAudit:
         """Energy audit of the current state (needs ``audit=True`` for supplied/dissipated).
