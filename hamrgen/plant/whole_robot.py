@@ -20,7 +20,11 @@ One substep ``k -> k+1`` (``h`` = 100 us on the default robot):
    hinges (the kinematic drive), and ``alpha_k`` is their change over the substep.
 
 So the ground force is sampled at the start of the substep and held (a zero-order hold,
-on average half a substep of delay); the leg's inertial reaction lags one substep.
+on average half a substep of delay), its change within the substep predicted with the
+floor's own law (the ``ext_*`` parameters); the leg's inertial reaction lags one substep.
+
+``substep`` below is the reference; ``whole_robot_native.c`` runs a tick's substeps in C
+with the same arithmetic (used when the mujoco wheel ships its library and headers).
 
 Interface: as :class:`hamrgen.plant.rig.RobotPlant` with a batch of one (``reset``,
 ``step(dac) -> AdcSample``, ``truth``, ``last_sample``, ``batch``, ``period_s``,
