@@ -60,6 +60,19 @@ def test_harness_reports_a_dac_count_outside_the_limits(generated, tmp_path):
     assert r.crash_input is not None and r.crash_input.exists()
 
 
+def test_harness_checks_the_telemetry_clamped_count(generated, tmp_path):
+    """The telemetry checks can fail too: told the ADC full scale is one count lower, the
+    harness counts a 4095 sample as clamped and the core's record disagrees."""
+    core, out = generated
+    lo, hi = dac_range(core)
+    exe = build_fuzzer(out, lo, hi, extra_defs="-DFUZZ_ADC_MAX=4094")
+    seed = tmp_path / "seed"
+    seed.mkdir()
+    (seed / "full_scale").write_bytes(encode_ops([("step", [4095] * 8, [1843] * 8), ("telemetry",)]))
+    r = run_fuzzer(exe, seed, runs=1, seed=1, work=tmp_path / "work")
+    assert r.finding is not None and "telemetry clamped count" in r.finding, r.log[-1500:]
+
+
 def test_seed_corpus_is_checked_in_and_in_adc_range():
     """The seeds stay within 12-bit counts: the >= 4096 cases are the fuzzer's to find."""
     names = sorted(p.name for p in CORPUS.iterdir())

@@ -4,7 +4,6 @@ link (COBS + CRC-16, hamrgen.sil.link) and checked tick by tick against the host
 
 from __future__ import annotations
 
-import ctypes
 import shutil
 import subprocess
 from pathlib import Path
@@ -13,7 +12,7 @@ import numpy as np
 import pytest
 
 from hamrgen.sil import link, pil
-from hamrgen.sil.host import HostCore, HostFirmware
+from hamrgen.sil.host import HostCore, HostFirmware, parse_telemetry
 from hamrgen.sil.lockstep import Lockstep
 from hamrgen.sil.validation import Trial, make_plant, ref_index
 from pil_fixtures import trot30  # noqa: F401  (session fixture shared with test_pil.py)
@@ -97,17 +96,17 @@ def test_skeleton_boots_without_debugger_and_obeys_the_link(setup, target, board
 
         # every telemetry frame equals the host build fed the same counts and command
         hf = HostFirmware(lib)
-        buf = (ctypes.c_uint8 * len(tel[0].core))()
         by_tick = {t.ticks: t for t in tel}
         for k in range(1, max(by_tick) + 1):
             if k == ack.ticks + 1:
                 assert hf.command(ref, True) == 0
             dac = hf.tick(vm[(k - 1) % len(vm)], v[(k - 1) % len(vm)])
             if k in by_tick:
-                ctypes.memset(buf, 0, len(buf))
-                hf.lib.hamr_ctrl_telemetry(hf.core, buf)
                 assert tuple(int(d) for d in dac) == by_tick[k].dac, k
-                assert bytes(buf) == by_tick[k].core, k
+                assert hf.telemetry().tobytes() == by_tick[k].core, k
+                # the core's own tick counter and command sequence travel in the record
+                rec = parse_telemetry(np.frombuffer(by_tick[k].core, np.uint8))
+                assert int(rec["tick"]) == k and int(rec["cmd_seq"]) == (k > ack.ticks), k
 
         # an overrun of the tick ISR: hal_missed_ticks reports exactly the ticks lost
         n = len(q.frames)

@@ -125,7 +125,11 @@ int main(int argc, char **argv)
             }
             put_u32(o + 16, (t0 - t1) & 0x00FFFFFFu);
             memset(&tel, 0, sizeof tel);
-            PIL_SYM(_ctrl_telemetry)(&ctrl, &tel);
+            /* nothing preempts this loop: a snapshot that fails is a defect of the core */
+            if (PIL_SYM(_ctrl_telemetry)(&ctrl, &tel) != 0) {
+                fprintf(stderr, "pil: telemetry snapshot failed in record %lu\n", ticks);
+                return 1;
+            }
             memcpy(o + 20, &tel, sizeof tel);
             ++used;
             ++ticks;

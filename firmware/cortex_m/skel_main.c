@@ -5,11 +5,18 @@
  * hal_qemu.c), and a serial link on UART 0 carrying telemetry out and commands in, framed
  * by hamr_link.c (COBS + CRC-16). No semihosting, no C library start-up, no heap.
  *
- * Contexts: SysTick_Handler (priority 0) runs the tick and takes the telemetry snapshot;
+ * The core is reached only through hamr_fw.h (hamr_fw_tick, hamr_fw_command,
+ * hamr_fw_telemetry), so this file builds unchanged for a core of any symbol prefix (the
+ * generated hamr_ctrl.h maps the names).
+ *
+ * Contexts: SysTick_Handler (priority 0) runs the tick and, every SKEL_TELEMETRY_DIV ticks,
+ * takes the snapshot (the core's record through hamr_fw_telemetry(), allowed in the tick
+ * after the step, plus this file's counters and the DAC counts of the same tick);
  * UART0RX_Handler (priority 1) only moves received bytes into a ring; main() decodes
- * frames, applies commands and sends telemetry. A command is applied with interrupts
- * masked for the few instructions of the core's command call, so it never lands inside a
- * tick (the core's own mailbox makes that redundant, not wrong). The snapshot is a
+ * frames, applies commands and sends telemetry. The command goes through the core's
+ * single-word mailbox (hamr_fw_command), safe against the tick by itself; interrupts are
+ * masked around it only so that the ack's tick stamp names exactly the last tick before
+ * the command (the host-side replay of a test relies on it). The snapshot is a
  * sequence-counted copy: main() retries when a tick interrupted its read.
  *
  * Payload types (first byte; then a frame counter byte; little endian):
@@ -35,12 +42,6 @@
 #include "hamr_link.h"
 #include "hamr_fw.h"
 
-#ifndef SKEL_PREFIX
-#define SKEL_PREFIX hamr
-#endif
-#define SKEL_CAT2(a, b) a##b
-#define SKEL_CAT(a, b) SKEL_CAT2(a, b)
-#define SKEL_SYM(name) SKEL_CAT(SKEL_PREFIX, name)
 #ifndef SKEL_DAC_U0
 #define SKEL_DAC_U0 HAMR_DAC_U0
 #endif
@@ -62,10 +63,11 @@ extern uint32_t skel_boot_magic;
 typedef struct {
     uint32_t period, ticks, missed, bad_frames;
     uint16_t dac[8];
-    SKEL_SYM(_telemetry_t) tel;
+    int tel_rc;               /* hamr_fw_telemetry()'s return: 0, else not sent (torn) */
+    hamr_telemetry_t tel;
 } skel_snapshot_t;
 
-#define SKEL_TEL_PAYLOAD (2u + 16u + 16u + (uint32_t)sizeof(SKEL_SYM(_telemetry_t)))
+#define SKEL_TEL_PAYLOAD (2u + 16u + 16u + (uint32_t)sizeof(hamr_telemetry_t))
 typedef char skel_telemetry_fits_a_frame[(SKEL_TEL_PAYLOAD <= HAMR_LINK_MAX_PAYLOAD) ? 1 : -1];
 
 static volatile uint32_t ticks_run;
@@ -133,7 +135,9 @@ void SysTick_Handler(void)
         snap.bad_frames = bad_frames;
         hal_qemu_dac(snap.dac);
         memset(&snap.tel, 0, sizeof snap.tel);   /* padding bytes compare equal */
-        SKEL_SYM(_ctrl_telemetry)(&hamr_fw_ctrl, &snap.tel);
+        /* in the tick after the step nothing can preempt the copy: the core's sequence
+           check passes at the first attempt, so 0 is the only outcome here */
+        snap.tel_rc = hamr_fw_telemetry(&snap.tel);
         SKEL_BARRIER();
         snap_seq = snap_seq + 1u;
     }
@@ -173,7 +177,7 @@ static void handle(const uint8_t *p, uint32_t n)
     if (p[0] == 0x01u) {
         if (n != 3u) { send_ack(p[0], 2u, ticks_run); return; }
         primask = irq_save();
-        rc = SKEL_SYM(_ctrl_command)(&hamr_fw_ctrl, p[1], p[2]);
+        rc = hamr_fw_command(p[1], p[2]);
         t = ticks_run;
         irq_restore(primask);
         send_ack(p[0], (uint8_t)((rc == 0) ? 0u : 1u), t);
@@ -219,7 +223,7 @@ int main(void)
     hamr_fw_init();
     boot[0] = 0x80u;
     put_u32(boot + 2, skel_boot_magic);
-    put_u32(boot + 6, (uint32_t)sizeof(SKEL_SYM(_telemetry_t)));
+    put_u32(boot + 6, (uint32_t)sizeof(hamr_telemetry_t));
     put_u32(boot + 10, HAL_QEMU_LOOP_HZ);
     boot[14] = (uint8_t)((uint32_t)SKEL_DAC_U0 & 0xFFu);
     boot[15] = (uint8_t)((uint32_t)SKEL_DAC_U0 >> 8);
@@ -247,7 +251,7 @@ int main(void)
         } while (s1 != s2 || (s1 & 1u) != 0u);
         if (s1 != sent_seq) {
             sent_seq = s1;
-            send_telemetry(&copy);
+            if (copy.tel_rc == 0) { send_telemetry(&copy); }
         }
 #if SKEL_IDLE_BUSY == 0
         __asm volatile ("wfi");

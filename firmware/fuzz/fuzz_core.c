@@ -15,6 +15,13 @@
  *   3 telemetry  (none)
  * hamrgen/sil/checks.py (encode_ops) writes this format; corpus/ holds the seeds.
  *
+ * Besides the sanitizers, after every operation the harness holds the core to its
+ * interface (docs/codegen.md "Integrating the core"): DAC counts within the limits and
+ * u_0 on every channel while disabled; the telemetry call returns 0 (nothing preempts it
+ * here, so -1 would be a broken sequence protocol) with a tick counter equal to the steps
+ * since init, a `clamped` count equal to the samples above the ADC full scale (saturating
+ * at 2^32-1), a reference that exists and an enable flag of 0 or 1.
+ *
  * Adapting to a changed core API: only the FUZZ_* macros below name the core.
  */
 #include <stddef.h>
@@ -23,13 +30,13 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* The generated core's header and symbol prefix (lower case for functions and types,
+   upper case for macros); fuzz/Makefile passes them from the folder's core.mk. */
 #ifndef FUZZ_HEADER
 #define FUZZ_HEADER "hamr_ctrl.h"
 #endif
 #include FUZZ_HEADER
 
-/* Symbol prefix of the generated core (lower case for functions and types, upper case
-   for macros); both default to the core's default prefix. */
 #ifndef FUZZ_PREFIX
 #define FUZZ_PREFIX hamr
 #endif
@@ -44,15 +51,22 @@
 #define N_CH FZU(_N_CHANNELS)
 #define N_REFS FZU(_N_REFS)
 #define DAC_U0 FZU(_DAC_U0)
+/* the ADC full scale the clamped count is checked against (overridable so that a test
+   can show the check fires) */
+#ifndef FUZZ_ADC_MAX
+#define FUZZ_ADC_MAX FZU(_ADC_MAX)
+#endif
+#define ADC_MAX FUZZ_ADC_MAX
 typedef FZ(_ctrl_t) core_t;
 typedef FZ(_telemetry_t) telemetry_t;
 
-/* The DAC limits: passed by the Makefile (from the design), else the generated header's. */
+/* The DAC limits: passed by the Makefile (from the design), else the meta header's drive
+   limits (u_0 lies within them). */
 #ifndef FUZZ_DAC_MIN
-#define FUZZ_DAC_MIN 0
+#define FUZZ_DAC_MIN FZU(_DAC_MIN)
 #endif
 #ifndef FUZZ_DAC_MAX
-#define FUZZ_DAC_MAX FZU(_DAC_MAX)
+#define FUZZ_DAC_MAX FZU(_DAC_MAX_DRIVE)
 #endif
 
 #define FUZZ_INIT(c) FZ(_ctrl_init)(c)
@@ -61,9 +75,11 @@ typedef FZ(_telemetry_t) telemetry_t;
 #define FUZZ_MISSED(c, n) FZ(_ctrl_missed)(c, n)
 #define FUZZ_TELEMETRY(c, t) FZ(_ctrl_telemetry)(c, t)
 /* What telemetry must satisfy after any sequence (the active reference exists, the
-   enable is a flag). */
+   enable is a flag), and where it carries the tick counter and the clamped count. */
 #define FUZZ_TELEMETRY_OK(t) ((t)->ref < N_REFS && (t)->enabled <= 1u)
 #define FUZZ_TELEMETRY_ENABLED(t) ((t)->enabled != 0u)
+#define FUZZ_TELEMETRY_TICK(t) ((t)->tick)
+#define FUZZ_TELEMETRY_CLAMPED(t) ((t)->clamped)
 
 /* Heap buffers of exactly the API's sizes, so ASan sees any access beyond them. */
 static core_t *core;
@@ -95,6 +111,19 @@ int LLVMFuzzerInitialize(int *argc, char ***argv)
     return 0;
 }
 
+/* One telemetry call, held to the interface; `steps` and `over` are the harness's own
+   counts of steps since init and of samples above ADC_MAX (saturating). */
+static void check_telemetry(size_t at, uint32_t steps, uint32_t over)
+{
+    int rc;
+    memset(tel, 0xa5, sizeof *tel);   /* a field the call leaves unwritten shows */
+    rc = FUZZ_TELEMETRY(core, tel);
+    if (rc != 0) { finding("telemetry call failed with nothing preempting it", at, (unsigned)rc); }
+    if (!FUZZ_TELEMETRY_OK(tel)) { finding("telemetry out of range", at, tel->ref); }
+    if (FUZZ_TELEMETRY_TICK(tel) != steps) { finding("telemetry tick counter", at, (unsigned)FUZZ_TELEMETRY_TICK(tel)); }
+    if (FUZZ_TELEMETRY_CLAMPED(tel) != over) { finding("telemetry clamped count", at, (unsigned)FUZZ_TELEMETRY_CLAMPED(tel)); }
+}
+
 static uint16_t u16le(const uint8_t *p) { return (uint16_t)(p[0] | (p[1] << 8)); }
 static uint32_t u32le(const uint8_t *p)
 {
@@ -105,6 +134,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
     size_t i = 0;
     unsigned ch;
+    uint32_t steps = 0, over = 0;
     FUZZ_INIT(core);
     while (i < size) {
         size_t at = i;
@@ -116,6 +146,11 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
                 v_buf[ch] = u16le(data + i + 2u * (N_CH + ch));
             }
             i += 4u * N_CH;
+            for (ch = 0; ch < N_CH; ++ch) {
+                unsigned n = (vm_buf[ch] > ADC_MAX) + (v_buf[ch] > ADC_MAX);
+                over = (over > UINT32_MAX - n) ? UINT32_MAX : over + n;
+            }
+            ++steps;
             /* poison the output so a channel the core leaves unwritten is caught too */
             memset(dac_buf, 0xff, N_CH * sizeof *dac_buf);
             FUZZ_STEP(core, vm_buf, v_buf, dac_buf);
@@ -125,7 +160,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
                 }
             }
             /* disabled drive is u_0 on every channel */
-            FUZZ_TELEMETRY(core, tel);
+            check_telemetry(at, steps, over);
             if (!FUZZ_TELEMETRY_ENABLED(tel)) {
                 for (ch = 0; ch < N_CH; ++ch) {
                     if (dac_buf[ch] != DAC_U0) { finding("disabled but DAC != u_0", at, dac_buf[ch]); }
@@ -142,8 +177,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             FUZZ_MISSED(core, u32le(data + i));
             i += 4;
         } else {                              /* telemetry */
-            FUZZ_TELEMETRY(core, tel);
-            if (!FUZZ_TELEMETRY_OK(tel)) { finding("telemetry out of range", at, tel->ref); }
+            check_telemetry(at, steps, over);
         }
     }
     return 0;

@@ -121,18 +121,21 @@ def have_clang() -> bool:
     return shutil.which(CLANG) is not None
 
 
-def build_fuzzer(folder: Path, dac_lo: int | None = None, dac_hi: int | None = None) -> Path:
+def build_fuzzer(folder: Path, dac_lo: int | None = None, dac_hi: int | None = None,
+                 extra_defs: str = "") -> Path:
     """``make`` the harness in ``folder/fuzz`` (copied there by codegen) with the DAC
-    limits ``[dac_lo, dac_hi]`` (None: the generated header's); returns the executable."""
+    limits ``[dac_lo, dac_hi]`` (None: the generated header's) and ``extra_defs``
+    (``-DFUZZ_...`` overrides); returns the executable."""
     fz = Path(folder) / "fuzz"
     if not (fz / "fuzz_core.c").exists():
         raise UserError(f"{folder}: no fuzz/fuzz_core.c; regenerate the folder with this hamrgen")
     limits = [f"DAC_MIN={dac_lo}"] if dac_lo is not None else []
     limits += [f"DAC_MAX={dac_hi}"] if dac_hi is not None else []
+    limits += [f"EXTRA_DEFS={extra_defs}"] if extra_defs else []
     proc = subprocess.run(["make", "-s", "-C", str(fz), "-B", "fuzz_core", f"CLANG={CLANG}", *limits],
                           capture_output=True, text=True)
     if proc.returncode != 0:
-        hint = "" if dac_hi is not None else " (no <PREFIX>_DAC_MAX in the header? pass the DAC limits)"
+        hint = "" if dac_hi is not None else " (no <PREFIX>_DAC_MAX_DRIVE in the meta header? pass the DAC limits)"
         raise RuntimeError(f"building the fuzz harness failed{hint}:\n{proc.stderr[-2000:]}")
     return fz / "fuzz_core"
 
