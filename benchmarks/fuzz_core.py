@@ -34,7 +34,7 @@ def main() -> int:
     src.add_argument("--firmware", type=Path, help="an already generated firmware folder")
     ap.add_argument("--dac-min", type=int, default=0, help="with --firmware: lowest DAC count allowed")
     ap.add_argument("--dac-max", type=int, help="with --firmware: highest DAC count allowed "
-                    "(default: the header's <PREFIX>_DAC_MAX)")
+                    "(default: the meta header's <PREFIX>_DAC_MAX_DRIVE)")
     ap.add_argument("--seconds", type=float, default=300.0)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--corpus", type=Path, default=REPO / "firmware" / "fuzz" / "corpus")

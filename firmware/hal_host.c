@@ -2,7 +2,9 @@
    reads the DAC counts around each hamr_fw_tick(). */
 #include "hamr_hal.h"
 
-static uint16_t adc_vm[8], adc_v[8], dac_out[8];
+static uint16_t adc_vm[8];
+static uint16_t adc_v[8];
+static uint16_t dac_out[8];
 static uint32_t missed_ticks;
 
 void hal_host_set_adc(const uint16_t vm[8], const uint16_t v[8]);
@@ -11,20 +13,20 @@ void hal_host_set_missed(uint32_t n);
 
 void hal_init(void)
 {
-    unsigned i;
-    for (i = 0; i < 8u; ++i) { adc_vm[i] = 0; adc_v[i] = 0; dac_out[i] = 0; }
+    uint32_t i;
+    for (i = 0u; i < 8u; ++i) { adc_vm[i] = 0u; adc_v[i] = 0u; dac_out[i] = 0u; }
 }
 
 void hal_adc_read(uint16_t vm[8], uint16_t v[8])
 {
-    unsigned i;
-    for (i = 0; i < 8u; ++i) { vm[i] = adc_vm[i]; v[i] = adc_v[i]; }
+    uint32_t i;
+    for (i = 0u; i < 8u; ++i) { vm[i] = adc_vm[i]; v[i] = adc_v[i]; }
 }
 
 void hal_dac_write(const uint16_t dac[8])
 {
-    unsigned i;
-    for (i = 0; i < 8u; ++i) { dac_out[i] = dac[i]; }
+    uint32_t i;
+    for (i = 0u; i < 8u; ++i) { dac_out[i] = dac[i]; }
 }
 
 void hal_wait_tick(void) {}
@@ -32,7 +34,7 @@ void hal_wait_tick(void) {}
 uint32_t hal_missed_ticks(void)
 {
     uint32_t n = missed_ticks;
-    missed_ticks = 0;
+    missed_ticks = 0u;
     return n;
 }
 
@@ -40,12 +42,12 @@ void hal_host_set_missed(uint32_t n) { missed_ticks = n; }
 
 void hal_host_set_adc(const uint16_t vm[8], const uint16_t v[8])
 {
-    unsigned i;
-    for (i = 0; i < 8u; ++i) { adc_vm[i] = vm[i]; adc_v[i] = v[i]; }
+    uint32_t i;
+    for (i = 0u; i < 8u; ++i) { adc_vm[i] = vm[i]; adc_v[i] = v[i]; }
 }
 
 void hal_host_get_dac(uint16_t dac[8])
 {
-    unsigned i;
-    for (i = 0; i < 8u; ++i) { dac[i] = dac_out[i]; }
+    uint32_t i;
+    for (i = 0u; i < 8u; ++i) { dac[i] = dac_out[i]; }
 }

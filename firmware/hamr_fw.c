@@ -13,7 +13,9 @@ void hamr_fw_init(void)
 
 void hamr_fw_tick(void)
 {
-    uint16_t vm[HAMR_N_CHANNELS], v[HAMR_N_CHANNELS], dac[HAMR_N_CHANNELS];
+    uint16_t vm[HAMR_N_CHANNELS];
+    uint16_t v[HAMR_N_CHANNELS];
+    uint16_t dac[HAMR_N_CHANNELS];
     /* the tick is the only reporter of missed ticks here: a single writer */
     uint32_t missed = hal_missed_ticks();
     if (missed != 0u) { hamr_ctrl_missed(&hamr_fw_ctrl, missed); }

@@ -343,8 +343,7 @@ def test_out_of_range_counts_are_ubsan_clean_and_the_twin_agrees(built, tmp_path
     bare = tmp_path / "bare"
     shutil.copytree(out, bare)
     text = (bare / "hamr_ctrl.c").read_text()
-    text, n = re.subn(r"if \(\(uint32_t\)\(in_vm\[0\] \| in_vm\[1\] \| in_v\[0\] \| in_v\[1\]\) > HAMR_ADC_MAX\)",
-                      "if (0)", text)
+    text, n = re.subn(r"if \(\(\(\(uint32_t\)vm_raw\[0\][^\n]*?\) > HAMR_ADC_MAX\)", "if (0)", text)
     assert n == 1
     (bare / "hamr_ctrl.c").write_text(text)
     proc = run_ubsan(bare, tmp_path, vm[:4], v[:4])

@@ -42,6 +42,10 @@ def test_no_finding_outside_the_deviation_list(folder):
     assert res.ok, "findings not in misra-deviations.txt (fix the code, or add a deviation " \
         "with its reason):\n" + "\n".join(map(str, res.new))
     assert res.findings, "cppcheck reported nothing at all: is the addon running?"
+    # every entry is permanent and still needed: a stale one would hide a later finding
+    assert not res.unused, "stale deviations (remove them):\n" + "\n".join(
+        f"{DEVIATIONS.name}:{d.line_no}: {d.rule} | {d.file} | {d.code}" for d in res.unused)
+    assert not any("PENDING" in d.reason for d in load_deviations(DEVIATIONS))
 
 
 def test_gate_reports_a_new_finding_and_honours_a_deviation(tmp_path):
@@ -68,10 +72,10 @@ def test_cli_exits_1_on_a_new_finding_with_one_line_per_finding(folder, tmp_path
     empty = tmp_path / "none.txt"
     empty.write_text("# no deviations\n")
     proc = subprocess.run([sys.executable, "-m", "hamrgen.sil.checks", "misra", str(folder),
-                           "--deviations", str(empty), "--sources", "hamr_fw.c"],
+                           "--deviations", str(empty), "--sources", "replay.c"],
                           capture_output=True, text=True, cwd=REPO)
     assert proc.returncode == 1, proc.stderr
-    assert "NEW  hamr_fw.c:" in proc.stdout
+    assert "NEW  replay.c:" in proc.stdout   # its deviated <stdio.h>, undeviated here
     proc = subprocess.run([sys.executable, "-m", "hamrgen.sil.checks", "misra", str(tmp_path / "nope")],
                           capture_output=True, text=True, cwd=REPO)
     assert proc.returncode == 2 and "no such folder" in proc.stderr and "Traceback" not in proc.stderr

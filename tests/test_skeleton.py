@@ -80,7 +80,8 @@ def test_skeleton_boots_without_debugger_and_obeys_the_link(setup, target, board
         boot = q.frames[0]
         assert isinstance(boot, link.Boot) and boot.magic == link.BOOT_MAGIC   # .data copied
         tel = _telemetry(q.frames)
-        assert [t.ticks for t in tel] == [25, 50, 75] and all(t.period == t.ticks for t in tel)
+        # the first three (more may have arrived in the same read on a loaded machine)
+        assert [t.ticks for t in tel[:3]] == [25, 50, 75] and all(t.period == t.ticks for t in tel)
         assert all(t.dac == (core.u0_counts,) * 8 for t in tel)           # disabled: u_0
         assert boot.telemetry_bytes == len(tel[0].core) == HostCore(lib, 1).tel_size
 

@@ -6,21 +6,23 @@
 #                                    (binary frames: decode with hamrgen.sil.link)
 #   make -C FW/cortex_m pil          pil_m3.elf, pil_m4.elf: the PIL replayer (semihosting)
 #   make -C FW/cortex_m check-skel   fail if a skeleton image holds a semihosting call
-# CORE: the generated core's C files; ADC_TABLE: the counts the skeleton replays.
+# CORE_SRC: the generated core's C files (default: those FW/core.mk lists, any prefix);
+# ADC_TABLE: the counts the skeleton replays.
 FW ?= ..
 ARMCC ?= arm-none-eabi-gcc
 QEMU ?= qemu-system-arm
 OPT ?= -O2
 WARN = -std=c99 -Wall -Wextra -Wconversion -Wsign-conversion -Wshadow -pedantic -Werror
-CORE ?= $(FW)/hamr_ctrl.c $(FW)/hamr_tables.c
+include $(FW)/core.mk   # PREFIX, CORE (file names in FW), CORE_H
+CORE_SRC ?= $(addprefix $(FW)/,$(CORE))
 ADC_TABLE ?= adc_table.c
 M3 = -mcpu=cortex-m3 -mthumb -mfloat-abi=soft
 M4 = -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard
-SKEL_SRC = $(CORE) $(FW)/hamr_fw.c hal_qemu.c hamr_link.c skel_main.c skel_startup.c $(ADC_TABLE)
+SKEL_SRC = $(CORE_SRC) $(FW)/hamr_fw.c hal_qemu.c hamr_link.c skel_main.c skel_startup.c $(ADC_TABLE)
 # no crt0, no rdimon: newlib's libc (memcpy, memset) and libnosys' stubs only
 SKEL_LD = -T skel_link.ld -nostartfiles --specs=nano.specs --specs=nosys.specs -Wl,--gc-sections
 SKEL_CFLAGS = $(WARN) $(OPT) -ffunction-sections -fdata-sections -I$(FW) -I. $(SKEL_DEFS)
-PIL_SRC = $(CORE) pil_main.c startup.c
+PIL_SRC = $(CORE_SRC) pil_main.c startup.c
 PIL_LD = -T link.ld --specs=rdimon.specs -lc -lrdimon
 
 skeleton: skel_m3.elf skel_m4.elf

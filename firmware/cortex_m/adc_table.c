@@ -4,10 +4,12 @@
 #include <stdint.h>
 #include "hal_qemu.h"
 
+static const uint16_t adc_vm_rows[1][8] = {
+    {2048u, 2048u, 2048u, 2048u, 2048u, 2048u, 2048u, 2048u},
+};
+static const uint16_t adc_v_rows[1][8] = {
+    {2048u, 2048u, 2048u, 2048u, 2048u, 2048u, 2048u, 2048u},
+};
 const uint32_t hal_qemu_adc_rows = 1u;
-const uint16_t hal_qemu_adc_vm[1][8] = {
-    {2048u, 2048u, 2048u, 2048u, 2048u, 2048u, 2048u, 2048u},
-};
-const uint16_t hal_qemu_adc_v[1][8] = {
-    {2048u, 2048u, 2048u, 2048u, 2048u, 2048u, 2048u, 2048u},
-};
+const uint16_t (*const hal_qemu_adc_vm)[8] = adc_vm_rows;
+const uint16_t (*const hal_qemu_adc_v)[8] = adc_v_rows;

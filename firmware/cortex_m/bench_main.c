@@ -8,23 +8,29 @@
 #define BENCH_TICKS 500u
 #endif
 
-static hamr_ctrl_t ctrl;
-static uint16_t vm[BENCH_TICKS][8], v[BENCH_TICKS][8], dac[8];
-
 int main(void)
 {
-    uint32_t k, c, t0, t1, base;
-    uint64_t counts = 0;
+    /* static: the core and the samples stay off the stack */
+    static hamr_ctrl_t ctrl;
+    static uint16_t vm[BENCH_TICKS][8];
+    static uint16_t v[BENCH_TICKS][8];
+    static uint16_t dac[8];
+    uint32_t k;
+    uint32_t c;
+    uint32_t t0;
+    uint32_t t1;
+    uint32_t base;
+    uint64_t counts = 0u;
     uint32_t s = 1u;
-    for (k = 0; k < BENCH_TICKS; ++k) {
-        for (c = 0; c < 8u; ++c) {
-            s = s * 1664525u + 1013904223u;
+    for (k = 0u; k < BENCH_TICKS; ++k) {
+        for (c = 0u; c < 8u; ++c) {
+            s = (s * 1664525u) + 1013904223u;
             vm[k][c] = (uint16_t)(1700u + (s >> 22));
             v[k][c] = (uint16_t)(1700u + ((s >> 12) & 0x3FFu));
         }
     }
     hamr_ctrl_init(&ctrl);
-    (void)hamr_ctrl_command(&ctrl, 0, 1);
+    (void)hamr_ctrl_command(&ctrl, 0u, 1u);
     hamr_ctrl_step(&ctrl, vm[0], v[0], dac);   /* warm up, enable */
     systick_start();
     /* SysTick is 24 bits: time each tick on its own (far below 2^24 counts) and sum;
@@ -32,14 +38,15 @@ int main(void)
     t0 = systick_now();
     t1 = systick_now();
     base = (t0 - t1) & 0x00FFFFFFu;
-    for (k = 0; k < BENCH_TICKS; ++k) {
+    for (k = 0u; k < BENCH_TICKS; ++k) {
         t0 = systick_now();
         hamr_ctrl_step(&ctrl, vm[k], v[k], dac);
         t1 = systick_now();
-        counts += ((t0 - t1) & 0x00FFFFFFu) - base;
+        const uint32_t d = ((t0 - t1) & 0x00FFFFFFu) - base;
+        counts += (uint64_t)d;
     }
-    printf("ticks %lu systick_counts %lu instructions_per_tick %lu dac0 %u\n",
-           (unsigned long)BENCH_TICKS, (unsigned long)counts,
-           (unsigned long)((counts * 40u / 64u) / BENCH_TICKS), (unsigned)dac[0]);
+    (void)printf("ticks %lu systick_counts %lu instructions_per_tick %lu dac0 %u\n",
+                 (unsigned long)BENCH_TICKS, (unsigned long)counts,
+                 (unsigned long)(((counts * 40u) / 64u) / BENCH_TICKS), (unsigned)dac[0]);
     return 0;
 }

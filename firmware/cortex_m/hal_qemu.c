@@ -11,10 +11,10 @@ static uint16_t dac_latch[8];
 
 void hal_init(void)
 {
-    unsigned i;
-    for (i = 0; i < 8u; ++i) { dac_latch[i] = 0; }
-    period = 0;
-    missed_total = 0;
+    uint32_t i;
+    for (i = 0u; i < 8u; ++i) { dac_latch[i] = 0u; }
+    period = 0u;
+    missed_total = 0u;
 }
 
 void hal_qemu_start(void)
@@ -36,8 +36,9 @@ uint32_t hal_missed_ticks(void)
     uint32_t since = (HAL_QEMU_PERIOD_COUNTS - 1u) - (SYST_CVR & 0x00FFFFFFu);
     uint32_t start = MPS2_TIMER1->value + since;
     uint32_t elapsed = last_start - start;
-    uint32_t periods = (elapsed + HAL_QEMU_PERIOD_COUNTS / 2u) / HAL_QEMU_PERIOD_COUNTS;
-    uint32_t missed = (periods > 1u) ? periods - 1u : 0u;
+    uint32_t periods = (elapsed + (HAL_QEMU_PERIOD_COUNTS / 2u)) / HAL_QEMU_PERIOD_COUNTS;
+    uint32_t missed = 0u;
+    if (periods > 1u) { missed = periods - 1u; }
     last_start = start;
     period += (periods > 0u) ? periods : 1u;
     missed_total += missed;
@@ -47,8 +48,8 @@ uint32_t hal_missed_ticks(void)
 void hal_adc_read(uint16_t vm[8], uint16_t v[8])
 {
     uint32_t row = (period - 1u) % hal_qemu_adc_rows;
-    unsigned i;
-    for (i = 0; i < 8u; ++i) {
+    uint32_t i;
+    for (i = 0u; i < 8u; ++i) {
         vm[i] = hal_qemu_adc_vm[row][i];
         v[i] = hal_qemu_adc_v[row][i];
     }
@@ -56,8 +57,8 @@ void hal_adc_read(uint16_t vm[8], uint16_t v[8])
 
 void hal_dac_write(const uint16_t dac[8])
 {
-    unsigned i;
-    for (i = 0; i < 8u; ++i) { dac_latch[i] = dac[i]; }
+    uint32_t i;
+    for (i = 0u; i < 8u; ++i) { dac_latch[i] = dac[i]; }
 }
 
 void hal_wait_tick(void)
@@ -71,14 +72,14 @@ uint32_t hal_qemu_missed_total(void) { return missed_total; }
 
 void hal_qemu_dac(uint16_t dac[8])
 {
-    unsigned i;
-    for (i = 0; i < 8u; ++i) { dac[i] = dac_latch[i]; }
+    uint32_t i;
+    for (i = 0u; i < 8u; ++i) { dac[i] = dac_latch[i]; }
 }
 
 void hal_qemu_overrun(uint32_t n)
 {
     /* until n + 1.5 periods after the current period began: the next n ticks pass
        unserved, the one after is served late (within its period) */
-    uint32_t until = (n + 1u) * HAL_QEMU_PERIOD_COUNTS + HAL_QEMU_PERIOD_COUNTS / 2u;
+    uint32_t until = ((n + 1u) * HAL_QEMU_PERIOD_COUNTS) + (HAL_QEMU_PERIOD_COUNTS / 2u);
     while ((uint32_t)(last_start - MPS2_TIMER1->value) < until) { }
 }

@@ -25,9 +25,11 @@ extern "C" {
 #endif
 #define HAL_QEMU_PERIOD_COUNTS (25000000u / HAL_QEMU_LOOP_HZ)
 
-/* Recorded ADC counts (adc_table.c): hal_qemu_adc_rows rows of 8 channels. */
-extern const uint16_t hal_qemu_adc_vm[][8];
-extern const uint16_t hal_qemu_adc_v[][8];
+/* Recorded ADC counts (adc_table.c): hal_qemu_adc_rows rows of 8 channels. The rows are
+   reached through pointers, as the length is the linked table's (an array of unknown
+   size with external linkage is what MISRA rule 8.11 rules out). */
+extern const uint16_t (*const hal_qemu_adc_vm)[8];
+extern const uint16_t (*const hal_qemu_adc_v)[8];
 extern const uint32_t hal_qemu_adc_rows;
 
 /* Start timer 1 and the SysTick interrupt (give SysTick its priority first). */

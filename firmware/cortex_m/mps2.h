@@ -36,11 +36,9 @@ typedef struct {
     volatile uint32_t bauddiv;    /* >= 16 */
 } mps2_uart_t;
 
-#define MPS2_TIMER0 ((mps2_timer_t *)0x40000000u)
 #define MPS2_TIMER1 ((mps2_timer_t *)0x40001000u)
 #define MPS2_UART0 ((mps2_uart_t *)0x40004000u)
 #define MPS2_TIMER_EN 1u
-#define MPS2_TIMER_IRQEN 8u
 #define MPS2_UART_TXFULL 1u
 #define MPS2_UART_RXFULL 2u
 #define MPS2_UART_TX_EN 1u
@@ -49,7 +47,6 @@ typedef struct {
 #define MPS2_UART_INT_RX 2u
 
 #define MPS2_IRQ_UART0_RX 0u
-#define MPS2_IRQ_TIMER0 8u
 
 /* SysTick (every Cortex-M): the loop timer. CSR bit 0 enable, 1 interrupt, 2 processor
    clock (25 MHz here); the interrupt comes every RVR + 1 counts. */

@@ -25,17 +25,9 @@
 #include <stdio.h>
 #include <string.h>
 #include <stdint.h>
-/* The core's header and symbol prefix (a design may set its own prefix). */
-#ifndef PIL_PREFIX
-#define PIL_PREFIX hamr
-#endif
-#ifndef PIL_HEADER
-#define PIL_HEADER "hamr_ctrl.h"
-#endif
-#include PIL_HEADER
-#define PIL_CAT2(a, b) a##b
-#define PIL_CAT(a, b) PIL_CAT2(a, b)
-#define PIL_SYM(name) PIL_CAT(PIL_PREFIX, name)
+/* The core under the hamr_ names: the core itself for the default prefix, else the
+   generated hamr_ctrl.h that maps them onto <prefix>_ (so any prefix builds). */
+#include "hamr_ctrl.h"
 #define PIL_N_CH 8u   /* 4 legs x (swing, lift) */
 
 #define PIL_REC 36u
@@ -51,12 +43,9 @@
 #define PIL_START() ((void)0)
 #endif
 
-static PIL_SYM(_ctrl_t) ctrl;
-static PIL_SYM(_telemetry_t) tel;
-static unsigned char in_buf[PIL_CHUNK * PIL_REC];
-static unsigned char out_buf[PIL_CHUNK * (20u + sizeof(PIL_SYM(_telemetry_t)))];
+#define PIL_OUT_REC (sizeof(hamr_telemetry_t) + 20u)   /* bytes of one output record */
 
-static void put_u32(unsigned char *p, uint32_t x)
+static void pil_put_u32(unsigned char *p, uint32_t x)
 {
     p[0] = (unsigned char)(x & 0xFFu);
     p[1] = (unsigned char)((x >> 8) & 0xFFu);
@@ -69,75 +58,119 @@ static uint16_t get_u16(const unsigned char *p)
     return (uint16_t)((uint32_t)p[0] | ((uint32_t)p[1] << 8));
 }
 
+/* One input record r; a stepped tick's output record goes to o. Returns 0 (not stepped),
+   1 (stepped: o written) or -1 (a bad record; the message is printed). */
+static int pil_record(hamr_ctrl_t *ctrl, const unsigned char *r, unsigned char *o,
+                      uint32_t *missed, unsigned long ticks)
+{
+    static hamr_telemetry_t tel;
+    uint16_t vm[PIL_N_CH];
+    uint16_t v[PIL_N_CH];
+    uint16_t dac[PIL_N_CH];
+    uint32_t t0;
+    uint32_t t1;
+    uint32_t c;
+    int rc = 1;
+    if (r[0] > 3u) {
+        (void)fprintf(stderr, "pil: bad op %u in record %lu\n", (unsigned)r[0], ticks);
+        rc = -1;
+    } else if (r[0] == 3u) {
+        hamr_ctrl_init(ctrl);
+        *missed = 0u;
+        rc = 0;
+    } else if (r[0] == 1u) {
+        *missed = *missed + 1u;
+        rc = 0;
+    } else if ((r[0] == 2u) && (hamr_ctrl_command(ctrl, r[1], r[2]) != 0)) {
+        (void)fprintf(stderr, "pil: command rejected in record %lu\n", ticks);
+        rc = -1;
+    } else {
+        for (c = 0u; c < PIL_N_CH; ++c) {
+            vm[c] = get_u16(&r[4u + (2u * c)]);
+            v[c] = get_u16(&r[20u + (2u * c)]);
+        }
+        t0 = PIL_NOW();
+        if (*missed != 0u) { hamr_ctrl_missed(ctrl, *missed); }
+        hamr_ctrl_step(ctrl, vm, v, dac);
+        t1 = PIL_NOW();
+        *missed = 0u;
+        for (c = 0u; c < PIL_N_CH; ++c) {
+            o[2u * c] = (unsigned char)(dac[c] & 0xFFu);
+            o[(2u * c) + 1u] = (unsigned char)(dac[c] >> 8);
+        }
+        pil_put_u32(&o[16], (t0 - t1) & 0x00FFFFFFu);
+        (void)memset(&tel, 0, sizeof tel);
+        /* nothing preempts this loop: a snapshot that fails is a defect of the core */
+        if (hamr_ctrl_telemetry(ctrl, &tel) != 0) {
+            (void)fprintf(stderr, "pil: telemetry snapshot failed in record %lu\n", ticks);
+            rc = -1;
+        } else {
+            const unsigned char *b = (const unsigned char *)&tel;
+            size_t j;
+            for (j = 0u; j < sizeof tel; ++j) { o[20u + j] = b[j]; }
+        }
+    }
+    return rc;
+}
+
+/* The whole input through the core: 0, or 1 on a bad record or a failed write. */
+static int pil_run(FILE *in, FILE *out)
+{
+    static hamr_ctrl_t ctrl;
+    static unsigned char in_buf[PIL_CHUNK * PIL_REC];
+    static unsigned char out_buf[PIL_CHUNK * PIL_OUT_REC];
+    unsigned char head[16];
+    unsigned long ticks = 0u;
+    uint32_t missed = 0u;
+    uint32_t t0;
+    uint32_t t1;
+    size_t n = 1u;
+    size_t i;
+    size_t used;
+    int rc = 0;
+    PIL_START();
+    t0 = PIL_NOW();
+    t1 = PIL_NOW();
+    pil_put_u32(&head[0], PIL_MAGIC);
+    pil_put_u32(&head[4], (uint32_t)PIL_OUT_REC);
+    pil_put_u32(&head[8], (uint32_t)sizeof(hamr_telemetry_t));
+    pil_put_u32(&head[12], (t0 - t1) & 0x00FFFFFFu);
+    if (fwrite(head, sizeof head, 1u, out) != 1u) { rc = 1; }
+    hamr_ctrl_init(&ctrl);
+    while ((rc == 0) && (n > 0u)) {
+        n = fread(in_buf, PIL_REC, PIL_CHUNK, in);
+        used = 0u;
+        for (i = 0u; (rc == 0) && (i < n); ++i) {
+            const int r = pil_record(&ctrl, &in_buf[i * PIL_REC], &out_buf[used * PIL_OUT_REC],
+                                     &missed, ticks);
+            if (r < 0) {
+                rc = 1;
+            } else if (r > 0) {
+                ++used;
+                ++ticks;
+            } else {
+                /* not stepped: nothing to write */
+            }
+        }
+        if ((rc == 0) && (used != 0u) && (fwrite(out_buf, PIL_OUT_REC, used, out) != used)) { rc = 1; }
+    }
+    if (rc == 0) { (void)fprintf(stderr, "pil: %lu ticks\n", ticks); }
+    return rc;
+}
+
 int main(int argc, char **argv)
 {
     const char *in_name = (argc > 1) ? argv[1] : "pil_in.bin";
     const char *out_name = (argc > 2) ? argv[2] : "pil_out.bin";
-    const size_t out_rec = 20u + sizeof(PIL_SYM(_telemetry_t));
     FILE *in = fopen(in_name, "rb");
     FILE *out = fopen(out_name, "wb");
-    unsigned char head[16];
-    uint32_t missed = 0u, t0, t1, base;
-    unsigned long ticks = 0;
-    size_t n, i, c, used;
-    if (in == NULL || out == NULL) {
-        fprintf(stderr, "pil: cannot open %s or %s\n", in_name, out_name);
-        return 1;
+    int rc = 1;
+    if ((in == NULL) || (out == NULL)) {
+        (void)fprintf(stderr, "pil: cannot open %s or %s\n", in_name, out_name);
+    } else {
+        rc = pil_run(in, out);
     }
-    PIL_START();
-    t0 = PIL_NOW();
-    t1 = PIL_NOW();
-    base = (t0 - t1) & 0x00FFFFFFu;
-    put_u32(head, PIL_MAGIC);
-    put_u32(head + 4, (uint32_t)out_rec);
-    put_u32(head + 8, (uint32_t)sizeof(PIL_SYM(_telemetry_t)));
-    put_u32(head + 12, base);
-    if (fwrite(head, sizeof head, 1, out) != 1u) { return 1; }
-    PIL_SYM(_ctrl_init)(&ctrl);
-    while ((n = fread(in_buf, PIL_REC, PIL_CHUNK, in)) > 0u) {
-        used = 0;
-        for (i = 0; i < n; ++i) {
-            const unsigned char *r = &in_buf[i * PIL_REC];
-            uint16_t vm[PIL_N_CH], v[PIL_N_CH], dac[PIL_N_CH];
-            unsigned char *o = &out_buf[used * out_rec];
-            if (r[0] > 3u) {
-                fprintf(stderr, "pil: bad op %u in record %lu\n", (unsigned)r[0], ticks);
-                return 1;
-            }
-            if (r[0] == 3u) { PIL_SYM(_ctrl_init)(&ctrl); missed = 0u; continue; }
-            if (r[0] == 1u) { ++missed; continue; }
-            if (r[0] == 2u && PIL_SYM(_ctrl_command)(&ctrl, r[1], r[2]) != 0) {
-                fprintf(stderr, "pil: command rejected in record %lu\n", ticks);
-                return 1;
-            }
-            for (c = 0; c < PIL_N_CH; ++c) {
-                vm[c] = get_u16(r + 4u + 2u * c);
-                v[c] = get_u16(r + 20u + 2u * c);
-            }
-            t0 = PIL_NOW();
-            if (missed != 0u) { PIL_SYM(_ctrl_missed)(&ctrl, missed); }
-            PIL_SYM(_ctrl_step)(&ctrl, vm, v, dac);
-            t1 = PIL_NOW();
-            missed = 0u;
-            for (c = 0; c < PIL_N_CH; ++c) {
-                o[2u * c] = (unsigned char)(dac[c] & 0xFFu);
-                o[2u * c + 1u] = (unsigned char)(dac[c] >> 8);
-            }
-            put_u32(o + 16, (t0 - t1) & 0x00FFFFFFu);
-            memset(&tel, 0, sizeof tel);
-            /* nothing preempts this loop: a snapshot that fails is a defect of the core */
-            if (PIL_SYM(_ctrl_telemetry)(&ctrl, &tel) != 0) {
-                fprintf(stderr, "pil: telemetry snapshot failed in record %lu\n", ticks);
-                return 1;
-            }
-            memcpy(o + 20, &tel, sizeof tel);
-            ++used;
-            ++ticks;
-        }
-        if (used != 0u && fwrite(out_buf, out_rec, used, out) != used) { return 1; }
-    }
-    if (fclose(out) != 0) { return 1; }
-    (void)fclose(in);
-    fprintf(stderr, "pil: %lu ticks\n", ticks);
-    return 0;
+    if ((out != NULL) && (fclose(out) != 0)) { rc = 1; }
+    if (in != NULL) { (void)fclose(in); }
+    return rc;
 }

@@ -61,14 +61,17 @@ void UART0RX_Handler(void);
 extern uint32_t skel_boot_magic;
 
 typedef struct {
-    uint32_t period, ticks, missed, bad_frames;
+    uint32_t period;
+    uint32_t ticks;
+    uint32_t missed;
+    uint32_t bad_frames;
     uint16_t dac[8];
     int tel_rc;               /* hamr_fw_telemetry()'s return: 0, else not sent (torn) */
     hamr_telemetry_t tel;
 } skel_snapshot_t;
 
 #define SKEL_TEL_PAYLOAD (2u + 16u + 16u + (uint32_t)sizeof(hamr_telemetry_t))
-typedef char skel_telemetry_fits_a_frame[(SKEL_TEL_PAYLOAD <= HAMR_LINK_MAX_PAYLOAD) ? 1 : -1];
+typedef char skel_requires_telemetry_in_a_frame[(SKEL_TEL_PAYLOAD <= HAMR_LINK_MAX_PAYLOAD) ? 1 : -1];
 
 static volatile uint32_t ticks_run;
 static volatile uint32_t stall_periods;
@@ -76,25 +79,25 @@ static volatile uint32_t snap_seq;            /* odd while the ISR writes snap *
 static skel_snapshot_t snap;
 static volatile uint32_t bad_frames;
 static volatile uint8_t rx_ring[256];
-static volatile uint32_t rx_head, rx_tail;   /* ISR writes head, main() tail */
-static uint8_t tx_seq;
+static volatile uint32_t rx_head;   /* written by the ISR only */
+static volatile uint32_t rx_tail;   /* written by main() only */
 uint32_t skel_boot_magic = 0x524D4148u;   /* in .data (external: not folded): copied from flash at reset */
 
 #define SKEL_BARRIER() __asm volatile ("" ::: "memory")
 
-static uint32_t irq_save(void)
+/* Interrupts off and on again around a few instructions of main(), which always runs with
+   them on (no state to save). */
+static void irq_disable(void)
 {
-    uint32_t primask;
-    __asm volatile ("mrs %0, primask\n cpsid i" : "=r" (primask) :: "memory");
-    return primask;
+    __asm volatile ("cpsid i" ::: "memory");
 }
 
-static void irq_restore(uint32_t primask)
+static void irq_enable(void)
 {
-    __asm volatile ("msr primask, %0" :: "r" (primask) : "memory");
+    __asm volatile ("cpsie i" ::: "memory");
 }
 
-static void put_u32(uint8_t *p, uint32_t x)
+static void skel_put_u32(uint8_t *p, uint32_t x)
 {
     p[0] = (uint8_t)(x & 0xFFu);
     p[1] = (uint8_t)((x >> 8) & 0xFFu);
@@ -105,7 +108,7 @@ static void put_u32(uint8_t *p, uint32_t x)
 static void uart_send(const uint8_t *p, uint32_t n)
 {
     uint32_t i;
-    for (i = 0; i < n; ++i) {
+    for (i = 0u; i < n; ++i) {
         while ((MPS2_UART0->state & MPS2_UART_TXFULL) != 0u) { }
         MPS2_UART0->data = p[i];
     }
@@ -113,9 +116,11 @@ static void uart_send(const uint8_t *p, uint32_t n)
 
 static void send_payload(uint8_t *payload, uint32_t n)
 {
+    static uint8_t tx_seq;   /* frame counter, main() only */
     uint8_t frame[HAMR_LINK_MAX_FRAME];
     uint32_t len;
-    payload[1] = tx_seq++;
+    payload[1] = tx_seq;
+    tx_seq = (uint8_t)(tx_seq + 1u);
     len = hamr_link_encode(payload, n, frame);
     uart_send(frame, len);
 }
@@ -126,7 +131,7 @@ void SysTick_Handler(void)
     hamr_fw_tick();
     t = ticks_run + 1u;
     ticks_run = t;
-    if (t % SKEL_TELEMETRY_DIV == 0u) {
+    if ((t % SKEL_TELEMETRY_DIV) == 0u) {
         snap_seq = snap_seq + 1u;
         SKEL_BARRIER();
         snap.period = hal_qemu_period();
@@ -134,7 +139,7 @@ void SysTick_Handler(void)
         snap.missed = hal_qemu_missed_total();
         snap.bad_frames = bad_frames;
         hal_qemu_dac(snap.dac);
-        memset(&snap.tel, 0, sizeof snap.tel);   /* padding bytes compare equal */
+        (void)memset(&snap.tel, 0, sizeof snap.tel);   /* padding bytes compare equal */
         /* in the tick after the step nothing can preempt the copy: the core's sequence
            check passes at the first attempt, so 0 is the only outcome here */
         snap.tel_rc = hamr_fw_telemetry(&snap.tel);
@@ -166,27 +171,32 @@ static void send_ack(uint8_t type, uint8_t status, uint32_t ticks)
     p[0] = 0x82u;
     p[2] = type;
     p[3] = status;
-    put_u32(p + 4, ticks);
+    skel_put_u32(&p[4], ticks);
     send_payload(p, sizeof p);
 }
 
 static void handle(const uint8_t *p, uint32_t n)
 {
-    uint32_t primask, t;
+    uint32_t t;
     int rc;
-    if (p[0] == 0x01u) {
-        if (n != 3u) { send_ack(p[0], 2u, ticks_run); return; }
-        primask = irq_save();
-        rc = hamr_fw_command(p[1], p[2]);
-        t = ticks_run;
-        irq_restore(primask);
-        send_ack(p[0], (uint8_t)((rc == 0) ? 0u : 1u), t);
-    } else if (p[0] == 0x02u) {
-        if (n != 3u) { send_ack(p[0], 2u, ticks_run); return; }
-        t = (uint32_t)p[1] | ((uint32_t)p[2] << 8);
-        if (t == 0u || t > 999u) { send_ack(p[0], 1u, ticks_run); return; }
-        stall_periods = t;
-        send_ack(p[0], 0u, ticks_run);
+    if ((p[0] == 0x01u) || (p[0] == 0x02u)) {
+        if (n != 3u) {
+            send_ack(p[0], 2u, ticks_run);
+        } else if (p[0] == 0x01u) {
+            irq_disable();
+            rc = hamr_fw_command(p[1], p[2]);
+            t = ticks_run;
+            irq_enable();
+            send_ack(p[0], (rc == 0) ? (uint8_t)0u : (uint8_t)1u, t);
+        } else {
+            t = (uint32_t)p[1] | ((uint32_t)p[2] << 8);
+            if ((t == 0u) || (t > 999u)) {
+                send_ack(p[0], 1u, ticks_run);
+            } else {
+                stall_periods = t;
+                send_ack(p[0], 0u, ticks_run);
+            }
+        }
     } else {
         send_ack(p[0], 3u, ticks_run);
     }
@@ -195,17 +205,19 @@ static void handle(const uint8_t *p, uint32_t n)
 static void send_telemetry(const skel_snapshot_t *s)
 {
     uint8_t p[SKEL_TEL_PAYLOAD];
+    const uint8_t *tel;
     uint32_t c;
     p[0] = 0x81u;
-    put_u32(p + 2, s->period);
-    put_u32(p + 6, s->ticks);
-    put_u32(p + 10, s->missed);
-    put_u32(p + 14, s->bad_frames);
-    for (c = 0; c < 8u; ++c) {
-        p[18u + 2u * c] = (uint8_t)(s->dac[c] & 0xFFu);
-        p[19u + 2u * c] = (uint8_t)(s->dac[c] >> 8);
+    skel_put_u32(&p[2], s->period);
+    skel_put_u32(&p[6], s->ticks);
+    skel_put_u32(&p[10], s->missed);
+    skel_put_u32(&p[14], s->bad_frames);
+    for (c = 0u; c < 8u; ++c) {
+        p[18u + (2u * c)] = (uint8_t)(s->dac[c] & 0xFFu);
+        p[19u + (2u * c)] = (uint8_t)(s->dac[c] >> 8);
     }
-    memcpy(p + 34, &s->tel, sizeof s->tel);
+    tel = (const uint8_t *)&s->tel;   /* the record as bytes (host order: both ends little endian) */
+    for (c = 0u; c < (uint32_t)sizeof s->tel; ++c) { p[34u + c] = tel[c]; }
     send_payload(p, sizeof p);
 }
 
@@ -214,7 +226,8 @@ int main(void)
     static hamr_link_rx_t rx;
     static uint8_t payload[HAMR_LINK_MAX_PAYLOAD + 2u];
     static skel_snapshot_t copy;
-    uint32_t sent_seq = 0, len;
+    uint32_t sent_seq = 0u;
+    uint32_t len;
     uint8_t boot[16];
 
     MPS2_UART0->bauddiv = SKEL_BAUDDIV;
@@ -222,9 +235,9 @@ int main(void)
     hamr_link_rx_init(&rx);
     hamr_fw_init();
     boot[0] = 0x80u;
-    put_u32(boot + 2, skel_boot_magic);
-    put_u32(boot + 6, (uint32_t)sizeof(hamr_telemetry_t));
-    put_u32(boot + 10, HAL_QEMU_LOOP_HZ);
+    skel_put_u32(&boot[2], skel_boot_magic);
+    skel_put_u32(&boot[6], (uint32_t)sizeof(hamr_telemetry_t));
+    skel_put_u32(&boot[10], HAL_QEMU_LOOP_HZ);
     boot[14] = (uint8_t)((uint32_t)SKEL_DAC_U0 & 0xFFu);
     boot[15] = (uint8_t)((uint32_t)SKEL_DAC_U0 >> 8);
     send_payload(boot, sizeof boot);
@@ -235,9 +248,10 @@ int main(void)
     hal_qemu_start();
 
     for (;;) {
-        uint32_t s1, s2;
+        uint32_t s1;
+        uint32_t s2;
         while (rx_tail != rx_head) {
-            uint8_t b = rx_ring[rx_tail % sizeof rx_ring];
+            const uint8_t b = rx_ring[rx_tail % sizeof rx_ring];
             rx_tail = rx_tail + 1u;
             if (hamr_link_rx_byte(&rx, b, payload, &len) != 0) { handle(payload, len); }
             bad_frames = rx.bad_frames;
@@ -248,7 +262,7 @@ int main(void)
             copy = snap;
             SKEL_BARRIER();
             s2 = snap_seq;
-        } while (s1 != s2 || (s1 & 1u) != 0u);
+        } while ((s1 != s2) || ((s1 & 1u) != 0u));
         if (s1 != sent_seq) {
             sent_seq = s1;
             if (copy.tel_rc == 0) { send_telemetry(&copy); }

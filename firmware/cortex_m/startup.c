@@ -4,16 +4,16 @@
 
 extern void _start(void);
 void Reset_Handler(void);
-static void Default_Handler(void) { for (;;) { } }
+static void startup_default_handler(void) { for (;;) { } }
 
 __attribute__((section(".vectors"), used))
 static const uintptr_t vectors[16] = {
     (uintptr_t)0x20400000u,          /* initial stack pointer */
     (uintptr_t)Reset_Handler,
-    (uintptr_t)Default_Handler, (uintptr_t)Default_Handler, (uintptr_t)Default_Handler,
-    (uintptr_t)Default_Handler, (uintptr_t)Default_Handler, 0, 0, 0, 0,
-    (uintptr_t)Default_Handler, (uintptr_t)Default_Handler, 0,
-    (uintptr_t)Default_Handler, (uintptr_t)Default_Handler,
+    (uintptr_t)startup_default_handler, (uintptr_t)startup_default_handler, (uintptr_t)startup_default_handler,
+    (uintptr_t)startup_default_handler, (uintptr_t)startup_default_handler, 0, 0, 0, 0,
+    (uintptr_t)startup_default_handler, (uintptr_t)startup_default_handler, 0,
+    (uintptr_t)startup_default_handler, (uintptr_t)startup_default_handler,
 };
 
 void Reset_Handler(void)

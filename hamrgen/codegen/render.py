@@ -29,7 +29,7 @@ from hamrgen.design.references import TABLE_POINTS as DESIGN_POINTS
 from hamrgen.errors import CodegenError
 
 #: template (for prefix ``hamr``) -> generated file suffix after ``<prefix>_``
-TEMPLATES = ("ctrl.h", "ctrl_host.h", "meta.h", "ctrl.c", "tables.c")
+TEMPLATES = ("ctrl.h", "ctrl_host.h", "meta.h", "tables.h", "ctrl.c", "tables.c")
 MANIFEST = "core.json"
 DEFAULT_PREFIX = "hamr"
 PREFIX_RE = re.compile(r"[a-z][a-z0-9]*(_[a-z0-9]+)*")

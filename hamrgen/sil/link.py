@@ -192,9 +192,11 @@ def write_adc_table(path: Path, vm: np.ndarray, v: np.ndarray) -> Path:
     path = Path(path)
     path.write_text("/* adc_table.c - recorded ADC counts the QEMU skeleton replays (written by "
                     "hamrgen.sil.link.write_adc_table). */\n#include <stdint.h>\n#include \"hal_qemu.h\"\n\n"
+                    f"static const uint16_t adc_vm_rows[{n}][8] = {{\n{rows(vm)},\n}};\n"
+                    f"static const uint16_t adc_v_rows[{n}][8] = {{\n{rows(v)},\n}};\n"
                     f"const uint32_t hal_qemu_adc_rows = {n}u;\n"
-                    f"const uint16_t hal_qemu_adc_vm[{n}][8] = {{\n{rows(vm)},\n}};\n"
-                    f"const uint16_t hal_qemu_adc_v[{n}][8] = {{\n{rows(v)},\n}};\n")
+                    "const uint16_t (*const hal_qemu_adc_vm)[8] = adc_vm_rows;\n"
+                    "const uint16_t (*const hal_qemu_adc_v)[8] = adc_v_rows;\n")
     return path
 
 
@@ -209,7 +211,7 @@ def build_skeleton(fw: Path, target: str, adc_table: Path | None = None,
     if adc_table is not None:
         cmd.append(f"ADC_TABLE={Path(adc_table).resolve()}")
     if core_sources:
-        cmd.append("CORE=" + " ".join(str(Path(p).resolve()) for p in core_sources))
+        cmd.append("CORE_SRC=" + " ".join(str(Path(p).resolve()) for p in core_sources))
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"building the skeleton failed:\n{proc.stdout}{proc.stderr}")

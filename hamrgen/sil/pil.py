@@ -152,15 +152,10 @@ def _core_sources(fw: Path) -> list[Path]:
     return core_sources(Path(fw))
 
 
-def _defines(core) -> list[str]:
-    """The core's own header and symbol prefix for pil_main.c (any prefix)."""
-    return [f"-DPIL_PREFIX={core.prefix}", f'-DPIL_HEADER="{core.prefix}_ctrl.h"']
-
-
 def build_host_harness(fw: Path, core, out: Path) -> Path:
     """pil_main.c with the core for the host (gcc -O2)."""
     exe = out / "pil_host"
-    _run(["gcc", *WARN, "-O2", *_defines(core), f"-I{fw}", "-o", str(exe),
+    _run(["gcc", *WARN, "-O2", f"-I{fw}", "-o", str(exe),
           *map(str, _core_sources(fw)), str(fw / "cortex_m/pil_main.c")])
     return exe
 
@@ -168,7 +163,7 @@ def build_host_harness(fw: Path, core, out: Path) -> Path:
 def build_image(fw: Path, core, target: str, opt: str, out: Path) -> Path:
     """pil_main.c with the core for ``target`` at ``opt`` (semihosting: newlib's rdimon)."""
     elf = out / f"pil_{target}{opt}.elf"
-    _run(["arm-none-eabi-gcc", *WARN, opt, *CPU_FLAGS[target], *_defines(core), f"-I{fw}",
+    _run(["arm-none-eabi-gcc", *WARN, opt, *CPU_FLAGS[target], f"-I{fw}",
           f"-I{fw}/cortex_m", "-o", str(elf), *map(str, _core_sources(fw)),
           str(fw / "cortex_m/pil_main.c"), str(fw / "cortex_m/startup.c"),
           "-T", str(fw / "cortex_m/link.ld"), "--specs=rdimon.specs", "-lc", "-lrdimon"])
