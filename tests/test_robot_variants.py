@@ -6,6 +6,7 @@ from __future__ import annotations
 import pytest
 
 from hamrgen.api import build
+from hamrgen.report.build import limits_met
 from hamrgen.robot.load import embedded_text, parse
 from hamrgen.robot.variants import apply, family
 
@@ -27,3 +28,7 @@ def test_variant_builds_within_bounds_or_fails_with_a_named_limit(variant, tmp_p
     if not res.ok:
         assert res.failed_metrics
         assert res.report.get("limits"), "a failed verdict names the physical limit"
+        named = limits_met(res.checks, res.report["limits"])
+        for line in res.checks["over_bounds"]:
+            metric = line.split(" =")[0]
+            assert any(metric in x or x.startswith(metric.split(".")[0]) for x in named), (line, named)
