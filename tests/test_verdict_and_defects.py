@@ -111,7 +111,7 @@ def test_build_help_documents_exit_codes_and_the_flag():
 def _report_doc(sil: dict, limits=None) -> dict:
     robot = SimpleNamespace(name="hamr", loop_hz=2500.0)
     des = SimpleNamespace(robot=robot, tuning={"sources": {}}, options=DesignOptions(
-        k_p=1e11, k_d=1e3, process_noise_scale=1e8, innovation_gate_V=30.0))
+        k_p=1e11, k_d=1e3, process_noise_scale=1e8, innovation_gate_V=30.0, recovery_s=0.0264))
     core = SimpleNamespace(design_hash="0" * 64, refs=[{"key": "trot-10Hz"}])
     ident = {"FL": {"modes": [{"freq_Hz": 87.4, "damping": 0.035}],
                     "sine_fit_percent": {"10": {"q_s": 90.0, "q_l": 88.0}}}}

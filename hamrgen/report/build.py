@@ -320,7 +320,8 @@ def tuning_lines(tuning: dict) -> list[str]:
     resolved, sources = tuning.get("resolved", {}), tuning.get("sources", {})
     lines = ["| option | value | chosen by |", "|---|---|---|"]
     for k, v in resolved.items():
-        lines.append(f"| `{k}` | {v:.4g} | {sources.get(k, 'option')} |")
+        shown = "-" if v is None else f"{v:.4g}"   # None: not resolved (an older design file)
+        lines.append(f"| `{k}` | {shown} | {sources.get(k, 'option')} |")
     gate = tuning.get("gate") or {}
     if gate:
         lines += ["", f"The innovation gate is {gate['margin']:g} x the largest innovation of the "
