@@ -154,6 +154,10 @@ void SysTick_Handler(void)
 
 void UART0RX_Handler(void)
 {
+    /* Clear first, then drain: a byte that arrives after the last RXFULL check raises
+       the interrupt again. Clearing after the drain could drop that interrupt and leave
+       the byte (and the UART, which holds further bytes while RXFULL) stuck. */
+    MPS2_UART0->intstatus = MPS2_UART_INT_RX;
     while ((MPS2_UART0->state & MPS2_UART_RXFULL) != 0u) {
         uint32_t h = rx_head;
         uint8_t b = (uint8_t)(MPS2_UART0->data & 0xFFu);
@@ -162,7 +166,6 @@ void UART0RX_Handler(void)
             rx_head = h + 1u;
         }
     }
-    MPS2_UART0->intstatus = MPS2_UART_INT_RX;
 }
 
 static void send_ack(uint8_t type, uint8_t status, uint32_t ticks)
