@@ -142,3 +142,36 @@ def test_stacked_twin_asserts_the_int32_range_like_the_per_leg_twin(core, key):
         with pytest.raises(OverflowError, match="outside int32"):
             for _ in range(3):
                 twin.step(vm, vm)
+
+
+def _integrator_run(core, xr_m: float, run: list[bool]) -> tuple[list[int], list[int]]:
+    """One transmission at rest counts, a constant swing reference ``xr_m``: its
+    integrator zi0 and command cmd0, tick by tick, with the run flag as given."""
+    from hamrgen.codegen.twin import TransmissionTwin
+    prog = core.programs[0]
+    t = TransmissionTwin(prog, 1)
+    xr = np.zeros((1, 4), np.int64)
+    xr[0, 0] = round(xr_m / prog.signals["xr0"].scale)
+    uf = np.full((1, 2), round(112.5 / prog.signals["uf0"].scale))
+    rest = np.full((1, 2), 1843)
+    zi, cmd = [], []
+    for r in run:
+        out = t.step(rest, rest, xr, uf, None, np.array([r]))
+        zi.append(int(t.sig["zi0"][0]))
+        cmd.append(int(out[0, 0]))
+    return zi, cmd
+
+
+def test_integrator_integrates_resets_when_disabled_and_holds_on_a_rail(core):
+    """Integral action in the tick: the integrated error grows while the loop runs, is 0 on
+    a tick the core does not drive (no wound-up integral when it is enabled again), and
+    does not grow while the command sits on a drive rail (anti-windup)."""
+    assert "zi0" in core.programs[0].signals          # the checked-in design has integral action
+    lo, hi = core.programs[0].dac_limits
+    zi, cmd = _integrator_run(core, 5e-6, [True] * 20 + [False] + [True] * 3)
+    assert all(lo < c < hi for c in cmd[:20])
+    assert zi[2] > 0 and all(b > a for a, b in zip(zi[2:20], zi[3:20]))
+    assert zi[20] == 0 and 0 < zi[22]
+    zi, cmd = _integrator_run(core, 3e-3, [True] * 20)   # far off: the drive saturates
+    assert all(c == hi for c in cmd[1:])
+    assert all(z == 0 for z in zi)

@@ -3,8 +3,9 @@ the same statements, for the Cortex-M comparison of fixed-point against CasADi-g
 floating-point C (:mod:`hamrgen.sil.cortexm`).
 
 Arguments: ``vm`` (8), ``v`` (8) ADC counts; ``state`` (legs x carried state, in the
-IR's carried order); ``ref`` (legs x [xr (4), uf (2)], the IR's input order); ``resync``
-(1: ticks were missed before this one, as ``hamr_ctrl_missed`` tells the core). Results:
+IR's carried order); ``ref`` (legs x [xr (4), uf (2)], the IR's input order); ``flags``
+(2): resync (1: ticks were missed before this one, as ``hamr_ctrl_missed`` tells the core)
+and run (1: the core drives the actuators, else its integrators are held at 0). Results:
 DAC counts (8, rounded half up, not yet clipped to the DAC range) and the next state.
 The steady tick leaves out the IR's first-tick rule (after a reset the previous samples
 start at the current ones): :func:`casadi_first_state` gives the state the first tick
@@ -38,11 +39,11 @@ def casadi_tick(progs: list[Program], first: bool = False, name: str = "tick") -
     vm_c, v_c = ca.SX.sym("vm", 2 * n), ca.SX.sym("v", 2 * n)
     st = ca.SX.sym("state", state_size(progs))
     ref = ca.SX.sym("ref", ref_size(progs))
-    resync = ca.SX.sym("resync", 1)
+    flags = ca.SX.sym("flags", 2)
     dac, new = [], []
     i_st = i_ref = 0
     for leg, p in enumerate(progs):
-        sig: dict = {"resync": resync[0]}
+        sig: dict = {"resync": flags[0], "run": flags[1]}
         for a in range(2):
             sig[f"vm_raw{a}"], sig[f"v_raw{a}"] = vm_c[2 * leg + a], v_c[2 * leg + a]
         for inp in p.inputs:
@@ -55,8 +56,8 @@ def casadi_tick(progs: list[Program], first: bool = False, name: str = "tick") -
         evaluate(p.stmts, sig, CASADI, first, p.first_tick)
         dac += [ca.floor(sig[o] / p.dac_lsb_V + 0.5) for o in p.outputs]
         new += [sig[src] for _, src in p.carried]
-    return ca.Function(name, [vm_c, v_c, st, ref, resync], [ca.vertcat(*dac), ca.vertcat(*new)],
-                       ["vm", "v", "state", "ref", "resync"], ["dac", "state_next"])
+    return ca.Function(name, [vm_c, v_c, st, ref, flags], [ca.vertcat(*dac), ca.vertcat(*new)],
+                       ["vm", "v", "state", "ref", "flags"], ["dac", "state_next"])
 
 
 def casadi_first_state(progs: list[Program], name: str = "tick_init") -> ca.Function:

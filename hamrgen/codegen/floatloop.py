@@ -149,7 +149,7 @@ class FloatLoop:
 
     def step(self, vm_counts: np.ndarray, v_counts: np.ndarray, x_ref: np.ndarray,
              u_f_V: np.ndarray, feedback: bool | np.ndarray = True,
-             resync: np.ndarray | None = None) -> np.ndarray:
+             resync: np.ndarray | None = None, run: np.ndarray | None = None) -> np.ndarray:
         """One tick. ``x_ref`` (B, 4, 4) and ``u_f_V`` (B, 4, 2); ``feedback``: for all, or
         per robot (B,) bools (False: the feed-forward alone); ``resync`` (B,) bools: ticks
         were missed before this one (no correction, as in the core); returns DAC counts
@@ -165,6 +165,9 @@ class FloatLoop:
             s[f"xr{i}"] = xr[..., i]
         s["resync"] = (np.zeros((self.batch, N_LEGS)) if resync is None else
                        np.repeat(np.asarray(resync, float).reshape(-1, 1), N_LEGS, axis=1))
+        # run: the loop drives the actuators (else its integrators are held at 0)
+        s["run"] = (np.ones((self.batch, N_LEGS)) if run is None else
+                    np.repeat(np.asarray(run, float).reshape(-1, 1), N_LEGS, axis=1))
         fb = None if feedback is True else np.reshape(np.asarray(feedback, float), (-1, 1))
         evaluate(self.stmts, s, NUMPY, self._first, self.first_tick,
                  None if fb is None else dict.fromkeys(self.feedback_terms, fb))
@@ -212,7 +215,8 @@ class FloatCore:
         xr = np.stack([self.xr_table[seq.ref, leg, idx[leg]] for leg in range(N_LEGS)], axis=1)
         uf = np.stack([self.uf_table[seq.ref, leg, idx[leg]] for leg in range(N_LEGS)], axis=1)
         self.x_ref, self.u_f_V = xr, uf
-        dac = self.loop.step(vm_counts, v_counts, xr, uf, feedback=True, resync=seq.resync)
+        dac = self.loop.step(vm_counts, v_counts, xr, uf, feedback=True, resync=seq.resync,
+                             run=seq.enabled)
         return np.where(seq.enabled[:, None], dac, self.u0_counts).astype(np.int32)
 
     @property

@@ -34,6 +34,8 @@ from hamrgen.codegen.fixedpoint import ACC_LIMIT, INT32_MAX, SIGNAL_LIMIT, quant
 from hamrgen.errors import CodegenError
 
 HEADROOM = 1.02  # bounds grow by 2 % for the rounding the analysis does not model
+#: the integrators' limit in their integers, the same on every leg (one C constant)
+Z_LIMIT = 1 << 28
 
 
 @dataclass
@@ -420,20 +422,58 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
               p.signals[f"x{i}"].unit, scale=xs)
         p.lin(f"e{i}", [(1.0, f"xr{i}"), (-1.0, f"xn{i}")])
     eb = np.array([p.signals[f"e{i}"].bound for i in range(4)])
+    # run: the core drives this transmission (enabled); the integrator is held at 0 while it
+    # does not, so a loop enabled after any time starts without a wound-up integral
+    p.add("run", 1.0, "1", "the loop drives the actuators: else the integrator is reset", scale=1.0)
+    zb = np.zeros(2)
+    if ctl.integral:
+        for a in range(2):
+            # Integral action's limit: the integrated error whose drive reaches the whole
+            # headroom about u_0 on its own (beyond, the drive is saturated anyway and a
+            # larger integral would only wind up). The scale puts that limit at the same
+            # integer Z_LIMIT on every leg, so the shared routine clamps with one constant.
+            zmax = board.headroom_V / float(np.abs(ctl.Li[:, a]).max())
+            es = p.signals[f"e{2 * a}"]
+            zs = zmax / Z_LIMIT
+            p.add(f"zt{a}", zmax + es.bound, "m", "integrated position error, tentative", scale=zs)
+            p.add(f"zi{a}", zmax, "m", "integrated position error", scale=zs)
+            p.signals[f"zi_p{a}"] = Signal(f"zi_p{a}", zs, p.signals[f"zi{a}"].bound, "m",
+                                           "integrated error (previous tick)")
+            # Anti-windup (conditional integration): while the last tick's command sat on a
+            # drive rail the error is not integrated (more integral could not move the drive)
+            p.signals[f"ez{a}"] = Signal(f"ez{a}", es.scale, es.bound, "m", "error integrated this tick")
+            p.pick(f"ez{a}", f"free_p{a}", f"e{2 * a}", None)
+            p.lin(f"zt{a}", [(1.0, f"zi_p{a}"), (1.0, f"ez{a}")], clamp=(-Z_LIMIT, Z_LIMIT),
+                  carry=True, real_clamp=(-zmax, zmax))
+            p.pick(f"zi{a}", "run", f"zt{a}", None)
+            zb[a] = p.signals[f"zi{a}"].bound
     for a in range(2):
         p.add(f"uf{a}", uf_bound_V, "V", "feed-forward table")
-        cmd_bound = uf_bound_V + np.abs(ctl.L[a]) @ eb
+        cmd_bound = uf_bound_V + np.abs(ctl.L[a]) @ eb + np.abs(ctl.Li[a]) @ zb
         p.add(f"cmd{a}", cmd_bound, "V", "DAC command", scale=dac_lsb)
-        p.lin(f"cmd{a}", [(1.0, f"uf{a}")] + [(ctl.L[a, i], f"e{i}") for i in range(4)],
+        p.lin(f"cmd{a}", [(1.0, f"uf{a}")] + [(ctl.L[a, i], f"e{i}") for i in range(4)]
+              + ([(ctl.Li[a, b], f"zi{b}") for b in range(2)] if ctl.integral else []),
               clamp=(lo, hi), real_clamp=(board.v_min_V, board.v_max_V))
+    if ctl.integral:
+        for a in range(2):
+            # free: the command is strictly inside the drive limits, |2 cmd - (lo + hi)| <=
+            # hi - lo - 2 in half DAC counts (exact integers), carried to the next tick
+            p.add(f"cmc{a}", (hi - lo) / 2 * dac_lsb / HEADROOM, "V", "command about the limits' centre",
+                  scale=dac_lsb / 2)
+            p.lin(f"cmc{a}", [(1.0, f"cmd{a}")], const=-(lo + hi) / 2 * dac_lsb)
+            p.flag(f"free{a}", [(f"cmc{a}", (hi - lo - 2) / 2 * dac_lsb)],
+                   doc="the command is inside the drive limits")
+            p.signals[f"free_p{a}"] = Signal(f"free_p{a}", 1.0, 1.0, "1", "free, previous tick")
     p.dac_limits = (lo, hi)
     p.u0_counts = board.u0_counts
     p.dac_lsb_V, p.dac_max = dac_lsb, board.dac_max
     p.inputs = (*(f"{n}{a}" for a in range(2) for n in ("vm_raw", "v_raw")),
-                *(f"xr{i}" for i in range(4)), "uf0", "uf1", "resync")
+                *(f"xr{i}" for i in range(4)), "uf0", "uf1", "resync", "run")
     p.carried = (*((f"{st}{a}", f"{src}{a}") for a in range(2)
                    for st, src in (("vm_p", "vm"), ("v_p", "v"), ("vlp_p", "vlp"), ("cb_p", "cb"))),
-                 *((f"x{i}", f"xn{i}") for i in range(6)), ("rec_p0", "rec0"))
+                 *((f"x{i}", f"xn{i}") for i in range(6)), ("rec_p0", "rec0"),
+                 *((f"zi_p{a}", f"zi{a}") for a in range(2) if ctl.integral),
+                 *((f"free_p{a}", f"free{a}") for a in range(2) if ctl.integral))
     p.first_tick = {f"{src}{a}": tuple(f"{st}{a}" for st in sts) for a in range(2)
                     for src, sts in (("vm", ("vm_p",)), ("v", ("v_p", "vlp_p")), ("cb", ("cb_p",)))}
     p.feedback = tuple(f"e{i}" for i in range(4))

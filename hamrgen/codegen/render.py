@@ -95,7 +95,7 @@ def table_points(des: Design) -> int:
     return max(DESIGN_POINTS, 1 << (ticks - 1).bit_length())
 #: How the routine's arguments hold the IR's inputs (carried state lives in ``t->``).
 INPUT_C = {"resync": "resync{}", "vm_raw": "in_vm[{}]", "v_raw": "in_v[{}]",
-           "xr": "xr[{}]", "uf": "uf[{}]"}
+           "xr": "xr[{}]", "uf": "uf[{}]", "run": "enabled{}"}
 
 
 def _source_dir(name: str) -> Path:
@@ -142,14 +142,17 @@ class Core:
 
 
 def sources_hash() -> str:
-    """Hash of the templates and hand-written firmware files this installation renders
-    from: with the design hash it identifies a generated folder's contents."""
+    """Hash of what this installation generates with: the templates, the hand-written
+    firmware files and the code generator's own modules (the tick IR, its printer). With
+    the design hash it identifies a generated folder's contents."""
     h = hashlib.sha256(__version__.encode())
     for name in ("templates", "firmware"):
         root = _source_dir(name)
         for f in sorted(root.rglob("*")):
             if f.is_file() and "__pycache__" not in f.parts:
                 h.update(str(f.relative_to(root)).encode() + b"\0" + f.read_bytes())
+    for f in sorted(Path(__file__).parent.glob("*.py")):
+        h.update(f.name.encode() + b"\0" + f.read_bytes())
     return h.hexdigest()
 
 
@@ -243,7 +246,8 @@ def _shared_context(progs: list[Program]) -> dict:
         if st0.guard:
             note += f", only if {st0.guard[0]} {'!=' if st0.guard[1] else '=='} 0"
         if st0.clamp:
-            note += f", DAC limits [{st0.clamp[0]}, {st0.clamp[1]}]"
+            lim = "DAC limits" if st0.target in progs[0].outputs else "limits"
+            note += f", {lim} [{st0.clamp[0]}, {st0.clamp[1]}]"
         narrow = all(st.kind == "lin" and st.shift == 0 and not st.carry and st.acc_bound < 2 ** 31
                      and st.terms == st0.terms and all(abs(k) == 1 for k, _ in st.terms)
                      and st.const == 0 for st in sts)
@@ -336,6 +340,7 @@ def render(core: Core, des: Design) -> dict[str, str]:
            "period_us_int": int(round(des.robot.period_s * 1e6)),
            "x_scales": [[ratio(q.signals[f"x{i}"].scale) for i in range(6)] for q in core.programs],
            "telemetry_bytes": TELEMETRY_BYTES,
+           "integral": any("zi0" in q.signals for q in core.programs),
            "tx": _shared_context(core.programs)}
     if len({q.dac_limits for q in core.programs}) != 1 or len({q.dac_lsb_V for q in core.programs}) != 1:
         raise CodegenError("the transmissions have different DAC limits or scales; one board "

@@ -41,13 +41,15 @@ class TransmissionTwin:
         self.first = True
 
     def step(self, vm_raw: np.ndarray, v_raw: np.ndarray, xr: np.ndarray, uf: np.ndarray,
-             resync: np.ndarray | None = None) -> np.ndarray:
+             resync: np.ndarray | None = None, run: np.ndarray | None = None) -> np.ndarray:
         """One tick. ``vm_raw``, ``v_raw`` (n, 2) counts; ``xr`` (n, 4), ``uf`` (n, 2) table
-        integers; ``resync`` (n,) bool: ticks were missed before this one. Returns DAC
-        counts (n, 2) int32."""
+        integers; ``resync`` (n,) bool: ticks were missed before this one; ``run`` (n,)
+        bool: the core drives the actuators (None: all do). Returns DAC counts (n, 2) int32."""
         s = self.sig
         s["resync"] = (np.zeros(self.n, np.int32) if resync is None
                        else np.asarray(resync).astype(np.int32))
+        s["run"] = (np.ones(self.n, np.int32) if run is None
+                    else np.asarray(run).astype(np.int32))
         for a in range(2):
             s[f"vm_raw{a}"] = vm_raw[:, a].astype(np.int32)
             s[f"v_raw{a}"] = v_raw[:, a].astype(np.int32)
@@ -159,7 +161,7 @@ class StackedTwin:
             return rows.setdefault(name, len(rows))
 
         self.in_names = (*(f"vm_raw{a}" for a in range(2)), *(f"v_raw{a}" for a in range(2)),
-                         *(f"xr{i}" for i in range(4)), *(f"uf{a}" for a in range(2)), "resync")
+                         *(f"xr{i}" for i in range(4)), *(f"uf{a}" for a in range(2)), "resync", "run")
         self.in_rows = np.array([row(s) for s in self.in_names])
         for state, src in p0.carried:
             row(state), row(src)
@@ -279,15 +281,17 @@ class StackedTwin:
         return self.S[:, self.rows[name]].T.astype(np.int32)
 
     def step(self, vm_raw: np.ndarray, v_raw: np.ndarray, xr: np.ndarray, uf: np.ndarray,
-             resync: np.ndarray | None = None) -> np.ndarray:
+             resync: np.ndarray | None = None, run: np.ndarray | None = None) -> np.ndarray:
         """One tick. ``vm_raw``, ``v_raw`` (n, legs, 2) counts; ``xr`` (n, legs, 4),
         ``uf`` (n, legs, 2) table integers; ``resync`` (n,) bool: ticks were missed before
-        this one. Returns DAC counts (n, legs, 2) int32."""
+        this one; ``run`` (n,) bool: the core drives the actuators (None: all do). Returns
+        DAC counts (n, legs, 2) int32."""
         S, R = self.S, self.R
         # inputs pass through int32 as in the per-leg twin
         block = np.concatenate([vm_raw, v_raw, xr, uf], axis=2).astype(np.int32)
-        S[:, self.in_rows[:-1]] = block.transpose(1, 2, 0)
-        S[:, self.in_rows[-1]] = 0 if resync is None else np.asarray(resync).astype(np.int32)
+        S[:, self.in_rows[:-2]] = block.transpose(1, 2, 0)
+        S[:, self.in_rows[-2]] = 0 if resync is None else np.asarray(resync).astype(np.int32)
+        S[:, self.in_rows[-1]] = 1 if run is None else np.asarray(run).astype(np.int32)
         first = self.first
         for g in self.groups:
             kind = g.kind
@@ -519,7 +523,8 @@ class CoreTwin:
         ref = seq.ref[:, None]
         self.xr = self.xr_table[ref, self._legs, idx]                        # (n, L, 4)
         uf = self.uf_table[ref, self._legs, idx]                             # (n, L, 2)
-        out = self.legs.step(vm_c.reshape(n, L, 2), v_c.reshape(n, L, 2), self.xr, uf, seq.resync)
+        out = self.legs.step(vm_c.reshape(n, L, 2), v_c.reshape(n, L, 2), self.xr, uf, seq.resync,
+                             seq.enabled)
         self.gate_open = (self.legs.S[:, self.legs.rows[self.gate_flag]] != 0).T.astype(np.uint8)
         self.ticks = (self.ticks + np.uint64(1)) & np.uint64(2 ** 32 - 1)
         return np.where(seq.enabled[:, None], out.reshape(n, 2 * L),
@@ -533,7 +538,8 @@ class CoreTwin:
             xr = self.xr_table[seq.ref, leg, idx]
             uf = self.uf_table[seq.ref, leg, idx]
             self.xr[:, leg] = xr
-            out = t.step(vm_c[:, 2 * leg:2 * leg + 2], v_c[:, 2 * leg:2 * leg + 2], xr, uf, seq.resync)
+            out = t.step(vm_c[:, 2 * leg:2 * leg + 2], v_c[:, 2 * leg:2 * leg + 2], xr, uf,
+                         seq.resync, seq.enabled)
             self.gate_open[:, leg] = (t.sig[self.gate_flag] != 0)
             dac[:, 2 * leg:2 * leg + 2] = np.where(seq.enabled[:, None], out,
                                                     self.core.u0_counts)

@@ -151,11 +151,14 @@ def load(path: str | Path) -> tuple[Design, dict]:
                                   "hash: the file was edited or corrupted")
         ident_opts, requested, refset = _split_options(doc["options"])
         tuning = dict(doc.get("tuning", {}))
-        options = DesignOptions(**tuning.pop("resolved")) if "resolved" in tuning else requested
+        options = (DesignOptions(**{"k_i": 0.0, **tuning.pop("resolved")}) if "resolved" in tuning
+                   else requested)
         cal = tuple(_build(ChannelCalibration, c) for c in doc["calibration"])
         models = tuple(_build(TransmissionModel, m, ("A", "B", "W")) for m in doc["models"])
         ests = tuple(_build(Estimator, e, ("A", "B", "H", "D", "K", "W", "N", "P")) for e in doc["estimators"])
-        ctls = tuple(_build(Controller, c, ("L", "S", "Q", "R")) for c in doc["controllers"])
+        # designs written before integral action have no Li: they are the k_i = 0 design
+        ctls = tuple(_build(Controller, {"Li": np.zeros((2, 2)), **c}, ("L", "S", "Q", "R", "Li"))
+                     for c in doc["controllers"])
         ffms = tuple(_build(FeedforwardModel, f, ("A", "B", "Gamma", "lag_a", "lag_b")) for f in doc["ff_models"])
         des = Design(Identification(robot, ident_opts, cal, models, ffms), options, refset, ests,
                      ctls, requested=requested, tuning=tuning)

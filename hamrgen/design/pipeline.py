@@ -46,6 +46,8 @@ class DesignOptions:
     k_p: float | None = None   # LQR weight on position error, 1/m^2 (searched)
     k_d: float | None = None   # LQR weight on velocity error, (s/m)^2 (derived from k_p)
     k_u: float = 1.0           # LQR weight on drive, 1/V^2: the unit the others are scaled to
+    k_i: float | None = None   # LQR weight on the integrated position error, 1/m^2 (derived
+                               # from k_p; 0: no integral action, the paper's law)
     process_noise_scale: float | None = None  # multiplier of W^p (searched)
     innovation_gate_V: float | None = None    # innovations beyond skip the update (derived)
     recovery_process_noise_scale: float = 1.0  # after a gated tick: the identified W^p itself
@@ -53,8 +55,8 @@ class DesignOptions:
 
     @property
     def resolved(self) -> bool:
-        return None not in (self.k_p, self.k_d, self.process_noise_scale, self.innovation_gate_V,
-                            self.recovery_s)
+        return None not in (self.k_p, self.k_d, self.k_i, self.process_noise_scale,
+                            self.innovation_gate_V, self.recovery_s)
 
 
 #: Starting values where nothing searched or derived them (docs/design.md, "Tuning"):
@@ -77,6 +79,36 @@ def derived_k_d(k_p: float, period_s: float) -> float:
     """Velocity weight: the position weight over (4 / h)^2, i.e. a velocity error counts
     like the position error it would build up in a quarter of a tick."""
     return k_p * (period_s / 4.0) ** 2
+
+
+#: Integral action's time constant T_i, the larger of two floors: INTEGRAL_TIME_RATIO x the
+#: proportional loop's slowest closed-loop time constant (integral action slower than the
+#: loop it trims keeps the loop's phase margin), and INTEGRAL_STRIDES strides of the
+#: fastest reference (the integral trims the stance load's mean over strides; faster, it
+#: chases each landing's impact, which varies from stride to stride, and on the running
+#: robot made the 50 Hz trot's error erratic: docs/design.md, "Integral action").
+INTEGRAL_TIME_RATIO = 2.0
+INTEGRAL_STRIDES = 2.0
+
+
+def derived_k_i(ident: Identification, k_p: float, k_d: float, k_u: float,
+                reference_set: "ReferenceSet") -> tuple[float, dict]:
+    """Weight on the integrated position error: k_p / T_i^2, so that an error held for
+    T_i ticks costs what the same position error costs (Bryson's rule on the integral),
+    with T_i in ticks as above. Returns k_i and the derivation's figures."""
+    taus = []
+    for m in ident.models:
+        c = design_controller(m, k_p, k_d, k_u, ident.board.v_min_V, ident.board.v_max_V)
+        rho = float(np.max(np.abs(np.linalg.eigvals(m.A - m.B @ c.L))))
+        taus.append(-1.0 / np.log(rho))
+    loop_floor = INTEGRAL_TIME_RATIO * max(taus)
+    freqs = list(reference_set.freqs_Hz) if reference_set.gaits else []
+    stride_floor = INTEGRAL_STRIDES * ident.robot.loop_hz / max(freqs) if freqs else 0.0
+    t_i = max(loop_floor, stride_floor)
+    return k_p / t_i ** 2, {"tau_closed_loop_ticks": round(max(taus), 3),
+                            "loop_floor_ticks": round(loop_floor, 3),
+                            "stride_floor_ticks": round(stride_floor, 3),
+                            "integral_time_ticks": round(t_i, 3)}
 
 
 def recovery_time_constants_s(ident: Identification, recovery_process_noise_scale: float
@@ -121,6 +153,9 @@ def resolve(ident: Identification, options: DesignOptions,
         src[name] = "option" if given is not None else "nominal"
     vals["k_d"] = options.k_d if options.k_d is not None else derived_k_d(vals["k_p"], ident.robot.period_s)
     src["k_d"] = "option" if options.k_d is not None else "derived"
+    vals["k_i"] = (options.k_i if options.k_i is not None else
+                   derived_k_i(ident, vals["k_p"], vals["k_d"], options.k_u, reference_set)[0])
+    src["k_i"] = "option" if options.k_i is not None else "derived"
     if options.recovery_s is not None:
         vals["recovery_s"] = options.recovery_s
     else:
@@ -245,7 +280,7 @@ def design(identification: Identification, options: DesignOptions = DesignOption
         ests = tuple(design_estimator(m, *ident.leg_calibration(i), options.process_noise_scale)
                      for i, m in enumerate(ident.models))
         ctls = tuple(design_controller(m, options.k_p, options.k_d, options.k_u, board.v_min_V,
-                                       board.v_max_V) for m in ident.models)
+                                       board.v_max_V, options.k_i) for m in ident.models)
     out = Design(ident, options, reference_set, ests, ctls, requested=requested, tuning=tuning)
     if reuse is not None and reuse.reference_set == reference_set:
         out.references.update(reuse.references)

@@ -96,7 +96,7 @@ static int cpil_record(const unsigned char *r, unsigned char *o, unsigned long t
     static casadi_real vm[CPIL_N_CH];
     static casadi_real v[CPIL_N_CH];
     static casadi_real ref[CPIL_N_REF];
-    static casadi_real resync[1];
+    static casadi_real flag_in[2];   /* resync, run: the tick function's flags argument */
     static casadi_real dac_real[CPIL_N_CH];
     const casadi_real *arg[5];
     casadi_real *res[2];
@@ -121,7 +121,8 @@ static int cpil_record(const unsigned char *r, unsigned char *o, unsigned long t
             (void)memcpy(&d, &r[36u + (8u * c)], sizeof d);
             ref[c] = (casadi_real)d;
         }
-        resync[0] = ((flags & CPIL_RESYNC) != 0u) ? (casadi_real)1 : (casadi_real)0;
+        flag_in[0] = ((flags & CPIL_RESYNC) != 0u) ? (casadi_real)1 : (casadi_real)0;
+        flag_in[1] = ((flags & CPIL_ENABLED) != 0u) ? (casadi_real)1 : (casadi_real)0;
         if ((flags & CPIL_FIRST) != 0u) {
             for (c = 0u; c < CPIL_N_CH; ++c) {
                 vm[c] = (casadi_real)vm16[c];
@@ -136,7 +137,7 @@ static int cpil_record(const unsigned char *r, unsigned char *o, unsigned long t
         arg[1] = v;
         arg[2] = cpil_state;
         arg[3] = ref;
-        arg[4] = resync;
+        arg[4] = flag_in;
         res[0] = dac_real;
         res[1] = cpil_next;
         t0 = CPIL_NOW();

@@ -27,6 +27,7 @@ experiment, a sine drive with L = 0, the estimate judged).
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 import os
 import shutil
@@ -39,7 +40,7 @@ from typing import Callable
 import numpy as np
 
 from hamrgen.codegen.firmware import build_host
-from hamrgen.codegen.render import Core, build_core, write
+from hamrgen.codegen.render import Core, build_core, sources_hash, write
 from hamrgen.codegen.twin import CoreTwin
 from hamrgen.codegen.telemetry import TELEMETRY_DTYPE
 from hamrgen.design.pipeline import Design, add_reference
@@ -167,11 +168,13 @@ def _design_for(des: Design, spec: GaitSpec | None, say: Progress) -> Design:
 def firmware(des: Design, cache: Path | None = None, say: Progress | None = None
              ) -> tuple[Core, Path]:
     """The generated core of ``des`` and its compiled host library, cached by design
-    hash (safe for concurrent workers: built aside, then renamed into place)."""
+    and generator hash (safe for concurrent workers: built aside, then renamed into place)."""
     say = say or (lambda s: None)
     core = build_core(des)
     root = Path(cache) if cache is not None else cache_dir() / "run-firmware"
-    folder = root / f"{core.design_hash[:20]}-{core.prefix}"
+    # the generator's own hash too: the same design generates other code after an upgrade
+    key = hashlib.sha256((core.design_hash + sources_hash()).encode()).hexdigest()
+    folder = root / f"{key[:20]}-{core.prefix}"
     lib = folder / "libhamr_ctrl.so"
     if not lib.is_file():
         say(f"run: generating and compiling the firmware ({len(core.refs)} reference(s))")
