@@ -66,6 +66,39 @@ def test_open_loop_sinusoids_match_the_closed_loop_rms(trot):
     assert len(set(coupled["amplitude_V"])) == 1
 
 
+def test_matched_sinusoids_keep_each_legs_phase_and_take_a_given_lift_phase(des, monkeypatch):
+    """A synthetic closed-loop drive of a four-beat gait (leg offsets 0, 1/4, 1/2, 3/4: trot's
+    0 / 0.5 cannot tell the offset's sign): every matched sinusoid keeps its channel's
+    fundamental phase; a given lift phase replaces the drive's."""
+    from hamrgen.design import references
+    monkeypatch.setitem(references.PHASE_OFFSETS, "walk4", (0.0, 0.25, 0.5, 0.75))
+    f, dt, u0, lsb = 20.0, 4e-4, 112.5, 225.0 / 4095
+    n = 1501
+    t = np.arange(n) * dt
+    off = np.repeat([0.0, 0.25, 0.5, 0.75], 2)
+    # leg i at stride phase f t + offset_i (the reference tables' and the sequencer's sense)
+    ph = 0.3 + 2 * np.pi * off + np.where(np.arange(8) % 2 == 1, math.radians(-70.0), 0.0)
+    amp = np.where(np.arange(8) % 2 == 0, 55.0, 38.0)
+    drive = u0 + amp * np.cos(2 * np.pi * f * t[:, None] + ph)
+    closed = {"t_s": t, "dac_counts": np.floor(drive / lsb + 0.5).astype(np.int32),
+              "window": np.array([125, 1376])}       # 10 whole strides
+    volts, rec = matched_sinusoids(closed, "walk4", f, "decoupled", n, dt, u0, lsb)
+
+    def phases(v):
+        return np.angle(np.exp(-2j * np.pi * f * t[125:1375]) @ (v[125:1375] - u0))
+
+    err = np.degrees(np.angle(np.exp(1j * (phases(volts) - ph))))
+    assert np.all(np.abs(err) < 0.5), err
+    assert np.allclose(rec["amplitude_V"], amp, atol=0.05)
+    assert rec["lift_phase_vs_swing_deg"] == pytest.approx(-70.0, abs=0.5)
+    volts, rec = matched_sinusoids(closed, "walk4", f, "coupled", n, dt, u0, lsb,
+                                   lift_phase_deg=-150.0)
+    d = np.degrees(np.angle(np.exp(1j * (phases(volts)[1::2] - phases(volts)[0::2]))))
+    assert np.allclose(d, -150.0, atol=0.5) and rec["lift_phase_from"] == "given"
+    with pytest.raises(RunError, match="only an open-loop"):
+        run(des, RunSpec("trot", 30.0), lift_phase_deg=-90.0)
+
+
 def test_locomotion_metrics_of_a_known_motion():
     """A body moving at 100 mm/s whose feet each slip back 0.5 mm per stride."""
     robot = load()

@@ -211,19 +211,24 @@ def estimator_drive(plant: WholeRobotPlant, freq_Hz: float, n: int, u0_V: float)
 
 
 def matched_sinusoids(closed: dict, gait: str, freq_Hz: float, how: str, n: int, period_s: float,
-                      u0_V: float, dac_lsb_V: float) -> tuple[np.ndarray, dict]:
+                      u0_V: float, dac_lsb_V: float, lift_phase_deg: float | None = None
+                      ) -> tuple[np.ndarray, dict]:
     """The paper's open-loop baselines from a closed-loop run's drive: sinusoids at the
     stride frequency whose RMS about u_0 equals the closed-loop run's over its
     measurement window, averaged over all 8 actuators (``coupled``) or over swing and
-    lift apart (``decoupled``). Each leg keeps the gait's phase offset; the lift's phase
-    relative to the swing is the closed-loop drive's (circular mean over legs of the
-    fundamentals' phase difference). Returns the drive volts (n, 8) and its record."""
+    lift apart (``decoupled``). Each leg keeps the gait's phase offset (leg i runs at stride
+    phase f t + offset_i, as the reference tables and the firmware's sequencer read it);
+    the lift's phase relative to the swing is the closed-loop drive's (circular mean over
+    legs of the fundamentals' phase difference), or ``lift_phase_deg`` when given (the
+    timing experiment, docs/sil.md). Returns the drive volts (n, 8) and its record."""
     a, b = closed["window"]
     u = closed["dac_counts"][a:b].astype(float) * dac_lsb_V - u0_V
     t = closed["t_s"][a:b]
     rms = np.sqrt(np.mean(u * u, axis=0))                       # (8,)
     z = np.exp(-2j * np.pi * freq_Hz * t) @ u                    # fundamentals (8,)
     dphi = np.angle(np.sum(z[1::2] / z[0::2] / np.abs(z[1::2] / z[0::2])))
+    if lift_phase_deg is not None:
+        dphi = math.radians(lift_phase_deg)
     if how == "coupled":
         amp = np.full(N_CH, rms.mean())
     else:
@@ -232,13 +237,15 @@ def matched_sinusoids(closed: dict, gait: str, freq_Hz: float, how: str, n: int,
     amp = amp * math.sqrt(2.0)
     offsets = np.repeat(PHASE_OFFSETS[gait], 2)
     # the swing's own phase at leg offset 0 follows the closed-loop FL swing fundamental
-    # (t is absolute time, so the fundamental's angle is the phase of cos(2 pi f t + phi))
+    # (t is absolute time, so the fundamental's angle is the phase of cos(2 pi f t + phi));
+    # a leg offset leads: cos(2 pi (f t + offset)) (the sign is moot for trot's 0 / 0.5)
     phi_s = float(np.angle(z[0]))
-    ph = np.where(np.arange(N_CH) % 2 == 0, 0.0, dphi) + phi_s - 2 * np.pi * offsets
+    ph = np.where(np.arange(N_CH) % 2 == 0, 0.0, dphi) + phi_s + 2 * np.pi * offsets
     tt = np.arange(n) * period_s
     volts = u0_V + amp * np.cos(2 * np.pi * freq_Hz * tt[:, None] + ph)
     rec = {"rms_V": [round(float(x), 3) for x in rms], "amplitude_V": [round(float(x), 3) for x in amp],
-           "lift_phase_vs_swing_deg": round(math.degrees(dphi), 1), "how": how}
+           "lift_phase_vs_swing_deg": round(math.degrees(dphi), 1), "how": how,
+           "lift_phase_from": "closed-loop drive" if lift_phase_deg is None else "given"}
     return volts, rec
 
 
@@ -303,7 +310,8 @@ def _leg_tip_estimate(des: Design, q_hat_m: np.ndarray) -> np.ndarray:
 def run(des: Design, spec: RunSpec, robot: Robot | None = None, closed: dict | None = None,
         fw: tuple[Core, Path] | None = None, cache: Path | None = None,
         allow_hard_stop: bool = False, check_twin: bool = True,
-        progress: Progress | None = None) -> RunResult:
+        progress: Progress | None = None,
+        lift_phase_deg: float | None = None) -> RunResult:
     """One whole-robot run of ``spec`` with ``des``'s firmware on ``robot`` (default: the
     design's robot; another description is a robot the design was not made for).
     ``closed``: for an open-loop baseline, the trajectory of the closed-loop run to match
@@ -311,11 +319,16 @@ def run(des: Design, spec: RunSpec, robot: Robot | None = None, closed: dict | N
     (core, host library), used whenever the run needs no other reference.
     ``allow_hard_stop``: record an actuator held on its hard stop (``metrics["hard_stop"]``)
     instead of stopping the run with UnstableError. ``check_twin`` False leaves the twin
-    check to the caller (``result.stream`` for :func:`twin_check`, batched over runs)."""
+    check to the caller (``result.stream`` for :func:`twin_check`, batched over runs).
+    ``lift_phase_deg``: open loop only, the sinusoids' lift phase against the swing
+    (default: the closed-loop drive's; :func:`matched_sinusoids`)."""
     say = progress or (lambda s: None)
     t_start = time.perf_counter()
     robot = robot or des.robot
     spec = spec.check(robot.loop_hz)
+    if lift_phase_deg is not None and spec.open_loop is None:
+        raise RunError("lift_phase_deg: only an open-loop (coupled or decoupled) run takes a "
+                       "lift phase; set RunSpec.open_loop or drop it")
     if "body" not in robot.data:
         raise RunError(f"robot {robot.name}: no [body] table; the whole-robot run needs the body "
                        "and legs (docs/robot-format.md, [body])")
@@ -344,7 +357,7 @@ def run(des: Design, spec: RunSpec, robot: Robot | None = None, closed: dict | N
                              cache=cache, allow_hard_stop=allow_hard_stop, progress=say).trajectory
             volts, extra["matched"] = matched_sinusoids(
                 closed, spec.gait, spec.freq_Hz, spec.open_loop, n, plant.period_s, des.u0_V,
-                _first(plant.electronics.dac_lsb_V))
+                _first(plant.electronics.dac_lsb_V), lift_phase_deg)
             override = _dac_counts(plant, volts)
     if command is not None:
         host.command(*command)
