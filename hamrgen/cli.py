@@ -14,34 +14,13 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Sequence
 
-import matplotlib
-import matplotlib.pyplot as plt
-import numpy as np
-
 from hamrgen._version import __version__
-from hamrgen.api import build, generate, identify, validate
 from hamrgen.atomic import check_folder, check_writable, staged
-from hamrgen.codegen.firmware import open_folder
-from hamrgen.codegen.render import explain
-from hamrgen.design import artifact
-from hamrgen.design.pipeline import DesignOptions, ReferenceSet, design
-from hamrgen.design.references import GaitSpec, build_reference, leg_shape
 from hamrgen.errors import UserError
-from hamrgen.ident.fits import identification_report
-from hamrgen.ident.identification import IdentOptions
-from hamrgen.ident.records import records_from_files, simulated_records
-from hamrgen.plant.simulate import open_loop_sine
-from hamrgen.report.build import checks, failed_metric_lines
-from hamrgen.report.design import figures, format_tables, validation_report
-from hamrgen.report.plots import plot_trajectory
-from hamrgen.report.robot import render, render_mjcf_text
-from hamrgen.robot.load import load
-from hamrgen.report.run_output import output_paths, save_run
-from hamrgen.sil import casadi_pil, faults, pil
-from hamrgen.sil.whole_run import RunSpec
-from hamrgen.sil.whole_run import run as run_whole
-from hamrgen.sil.tuning import tuned_design
-from hamrgen.trajectory import save
+
+# The sub-commands' own modules (NumPy, Matplotlib, CasADi, MuJoCo, python-control, the
+# pipeline: ~2-3 s to import) are imported inside their handlers, so that `hamrgen --help`
+# and argument errors answer at once.
 
 ROBOT_HELP = ("robot description TOML file, or the name of an embedded robot "
               "(default: the embedded 'hamr')")
@@ -93,18 +72,26 @@ def _progress(quiet: bool, label: str):
 
 
 def cmd_robot_show(args: argparse.Namespace) -> int:
-
+    from hamrgen.report.robot import render
+    from hamrgen.robot.load import load
     sys.stdout.write(render(load(args.robot)))
     return 0
 
 
 def cmd_robot_mjcf(args: argparse.Namespace) -> int:
+    from hamrgen.report.robot import render_mjcf_text
+    from hamrgen.robot.load import load
     sys.stdout.write(render_mjcf_text(load(args.robot)))
     return 0
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    import numpy as np
 
+    from hamrgen.plant.simulate import open_loop_sine
+    from hamrgen.report.plots import plot_trajectory
+    from hamrgen.robot.load import load
+    from hamrgen.trajectory import save
 
     out = Path(args.out)
     if out.suffix != ".npz":
@@ -130,7 +117,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _design_options(args: argparse.Namespace, base=None):
+    import numpy as np
 
+    from hamrgen.design.pipeline import DesignOptions
 
     opts = base or DesignOptions()
     over = {k: getattr(args, k) for k in ("k_p", "k_d", "k_u", "process_noise_scale")
@@ -152,7 +141,6 @@ def _say(quiet: bool):
 
 
 def _check_out(out: Path, suffix: str) -> None:
-
     if out.suffix != suffix:
         raise UserError(f"--out {out}: the design file must end in {suffix}")
     check_writable(out)
@@ -160,6 +148,10 @@ def _check_out(out: Path, suffix: str) -> None:
 
 def _records(args: argparse.Namespace, robot, say):
     """Records of --data, or simulated rig sessions; with the identification."""
+    from hamrgen.api import identify
+    from hamrgen.ident.identification import IdentOptions
+    from hamrgen.ident.records import records_from_files, simulated_records
+
     if args.data:
         records = records_from_files(args.data, robot)
     else:
@@ -171,6 +163,12 @@ def _records(args: argparse.Namespace, robot, say):
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
+    from hamrgen.design import artifact
+    from hamrgen.design.pipeline import ReferenceSet, design
+    from hamrgen.ident.fits import identification_report
+    from hamrgen.report.design import format_tables
+    from hamrgen.robot.load import load
+
     out = Path(args.out)
     _check_out(out, ".json")
     robot = load(args.robot)
@@ -187,6 +185,13 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def cmd_design(args: argparse.Namespace) -> int:
+    from hamrgen.design import artifact
+    from hamrgen.design.pipeline import ReferenceSet
+    from hamrgen.ident.fits import identification_report
+    from hamrgen.report.design import figures, format_tables, validation_report
+    from hamrgen.robot.load import load
+    from hamrgen.sil.tuning import tuned_design
+
     out = Path(args.out)
     _check_out(out, ".json")
     figdir = Path(args.report_dir) if args.report_dir else out.with_suffix("")
@@ -227,8 +232,13 @@ def cmd_design(args: argparse.Namespace) -> int:
 
 
 def cmd_reference(args: argparse.Namespace) -> int:
+    import matplotlib
     matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
 
+    from hamrgen.design.references import GaitSpec, build_reference, leg_shape
+    from hamrgen.robot.load import load
 
     if args.gait == "trot" and args.s3 is not None:
         raise UserError("--s3 (leg adduction period) applies to pronk; trot takes --s2")
@@ -273,6 +283,9 @@ def cmd_reference(args: argparse.Namespace) -> int:
 
 
 def cmd_codegen(args: argparse.Namespace) -> int:
+    from hamrgen.api import generate
+    from hamrgen.codegen.render import explain
+    from hamrgen.design import artifact
 
     out = Path(args.out)
     check_folder(out)
@@ -298,6 +311,9 @@ def verdict_exit_code(checks: dict, allow_out_of_bounds: bool = False) -> int:
 
 
 def cmd_build(args: argparse.Namespace) -> int:
+    from hamrgen.api import build
+    from hamrgen.report.build import failed_metric_lines
+
     say = _say(args.quiet)
     res = build(args.robot, args.out, _design_options(args), progress=say)
     out, doc, c = res.folder, res.report, res.checks
@@ -322,6 +338,12 @@ def cmd_build(args: argparse.Namespace) -> int:
 
 
 def cmd_sil(args: argparse.Namespace) -> int:
+    from hamrgen.api import generate, validate
+    from hamrgen.codegen.firmware import open_folder
+    from hamrgen.design import artifact
+    from hamrgen.report.build import checks
+    from hamrgen.sil import faults
+
     des, _ = artifact.load(args.design)
     names = faults.parse(args.fault) if args.fault else []
     say = _say(args.quiet)
@@ -340,6 +362,11 @@ def cmd_sil(args: argparse.Namespace) -> int:
 
 
 def cmd_pil(args: argparse.Namespace) -> int:
+    from hamrgen.api import generate
+    from hamrgen.codegen.firmware import open_folder
+    from hamrgen.design import artifact
+    from hamrgen.sil import casadi_pil, pil
+
     des, _ = artifact.load(args.design)
     missing = pil.tools_missing()
     if missing:
@@ -382,6 +409,13 @@ def cmd_pil(args: argparse.Namespace) -> int:
 def _design_for_run(robot, say):
     """A design for ``robot``: a build folder's (build/<robot>/design.json) when it was made
     from this very description, else designed now (as `hamrgen design` does)."""
+    from hamrgen.api import identify
+    from hamrgen.design import artifact
+    from hamrgen.design.pipeline import DesignOptions, ReferenceSet
+    from hamrgen.ident.identification import IdentOptions
+    from hamrgen.ident.records import simulated_records
+    from hamrgen.sil.tuning import tuned_design
+
     cached = Path("build") / robot.name / "design.json"
     if cached.is_file():
         try:
@@ -401,6 +435,12 @@ def _design_for_run(robot, say):
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from hamrgen.design import artifact
+    from hamrgen.report.run_output import output_paths, save_run
+    from hamrgen.robot.load import load
+    from hamrgen.sil.whole_run import RunSpec
+    from hamrgen.sil.whole_run import run as run_whole
+
     output_paths(Path(args.out))          # a bad output path fails before the work
     say = _say(args.quiet)
     spec = RunSpec(args.gait, args.freq, args.s1, args.s2, args.s3, args.open_loop,
@@ -434,6 +474,18 @@ def cmd_run(args: argparse.Namespace) -> int:
               "hamrgen: error: a DAC output left its range", file=sys.stderr)
         return EXIT_FIRMWARE_MISMATCH
     return 0
+
+
+class _FaultNamesHelp(argparse.HelpFormatter):
+    """`hamrgen sil --help`: the fault names appended to --fault's help when the help is
+    printed (the fault campaign's module loads the compiled core's bindings, too slow to
+    import for every command's parser)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if action.dest != "fault":
+            return action.help
+        from hamrgen.sil import faults
+        return f"{action.help}{', '.join(faults.FAULTS)}"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -566,6 +618,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sl = sub.add_parser(
         "sil", help="software-in-the-loop validation or fault campaign of a design's firmware",
+        formatter_class=_FaultNamesHelp,
         description="Compile the design's fixed-point core (or the generated --firmware DIR) "
                     "with the host HAL and close the loop with the plant. Without --fault: "
                     "the validation experiments (fixed vs float, twin check). With --fault: "
@@ -574,8 +627,7 @@ def build_parser() -> argparse.ArgumentParser:
     sl.add_argument("--firmware", default=None, metavar="DIR",
                     help="generated firmware folder of this design (default: generate one)")
     sl.add_argument("--fault", action="append", metavar="NAME",
-                    help="fault to inject (repeat, or 'all'): " + ", ".join(
-                        faults.FAULTS))
+                    help="fault to inject (repeat, or 'all'): ")
     sl.add_argument("--quiet", action="store_true")
     sl.set_defaults(func=cmd_sil)
 

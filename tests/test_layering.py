@@ -2,8 +2,9 @@
 
 Reads every module's imports with ``ast`` (module level and inside functions alike) and
 fails on an import of a higher layer, and on any function-local import of a hamrgen
-module: a local import is how a cycle hides. ``python tests/test_layering.py`` prints the
-package graph (package -> packages it imports).
+module outside the entry points (``LAZY_ENTRY_POINTS``): a local import is how a cycle
+hides. ``python tests/test_layering.py`` prints the package graph (package -> packages it
+imports).
 """
 
 from __future__ import annotations
@@ -29,6 +30,11 @@ LAYERS = [
     ("hamrgen.api", "hamrgen.cli", "hamrgen.__main__", "hamrgen"),
 ]
 RANK = {unit: i for i, units in enumerate(LAYERS) for unit in units}
+#: Modules whose function-local imports are allowed (still layer-checked): the entry points
+#: import their sub-commands' and the API's modules on use, so that `hamrgen --help` does not
+#: pay ~2-3 s of CasADi/MuJoCo/SciPy imports. Nothing imports them (the top layer), so no
+#: cycle can pass through them.
+LAZY_ENTRY_POINTS = ("hamrgen.cli", "hamrgen")
 
 
 def unit_of(module: str) -> str:
@@ -90,7 +96,7 @@ def graph() -> tuple[dict[str, set[str]], list[str]]:
         for target, local, line in imports(path):
             other = unit_of(target)
             rel = path.relative_to(ROOT.parent)
-            if local:
+            if local and me not in LAZY_ENTRY_POINTS:
                 bad.append(f"{rel}:{line}: function-local import of {target}")
             if RANK[other] > RANK[mine]:
                 bad.append(f"{rel}:{line}: {mine} (layer {RANK[mine]}) imports {target} "
