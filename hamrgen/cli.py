@@ -407,8 +407,9 @@ def cmd_pil(args: argparse.Namespace) -> int:
 
 
 def _design_for_run(robot, say):
-    """A design for ``robot``: a build folder's (build/<robot>/design.json) when it was made
-    from this very description, else designed now (as `hamrgen design` does)."""
+    """A design for ``robot`` and the file it was read from: a build folder's
+    (build/<robot>/design.json) when it was made from this very description, else designed
+    now (as `hamrgen design` does; no file)."""
     from hamrgen.api import identify
     from hamrgen.design import artifact
     from hamrgen.design.pipeline import DesignOptions, ReferenceSet
@@ -425,13 +426,13 @@ def _design_for_run(robot, say):
         if des is not None and des.robot.text == robot.text:
             if say:
                 say(f"run: using the design of {cached}")
-            return des
+            return des, cached
     if say:
         say(f"run: no --design given and no build of {robot.name}: designing it now (about 2 "
             "min; pass --design DESIGN.json, or run `hamrgen build` once, to skip this)")
     records = simulated_records(robot, IdentOptions().ident_seconds, IdentOptions().seed)
     ident = identify(robot, IdentOptions(), records, progress=say)
-    return tuned_design(ident, DesignOptions(), ReferenceSet(), say)
+    return tuned_design(ident, DesignOptions(), ReferenceSet(), say), None
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -448,10 +449,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     robot = load(args.robot) if args.robot else None
     if args.design:
         des, _ = artifact.load(args.design)
+        design_file = Path(args.design)
     else:
-        des = _design_for_run(robot or load(None), say)
+        des, design_file = _design_for_run(robot or load(None), say)
     spec.check((robot or des.robot).loop_hz)
-    res = run_whole(des, spec, robot, allow_hard_stop=args.allow_hard_stop, progress=say)
+    res = run_whole(des, spec, robot, allow_hard_stop=args.allow_hard_stop, progress=say,
+                    design_file=design_file)
     files = save_run(res, Path(args.out), video=not args.no_video)
     m = res.metrics
     if not args.quiet:

@@ -11,11 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hamrgen.codegen.firmware import LIBRARY, generate
 from hamrgen.robot.load import load
 from hamrgen.sil.checks import TEST_DESIGN, load_design
 from hamrgen.sil.locomotion import kinematic_step_length_m, locomotion
-from hamrgen.sil.whole_run import (RunError, RunSpec, hard_stop_hold, matched_sinusoids, run,
-                                    twin_check)
+from hamrgen.sil.whole_run import (RunError, RunSpec, build_folder_firmware, hard_stop_hold,
+                                    matched_sinusoids, run, twin_check)
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -142,15 +143,20 @@ def test_cli_bad_input_is_one_line_and_writes_nothing(tmp_path, write_robot, ham
 
 
 def test_cli_run_writes_the_four_files(tmp_path):
+    """With a generated firmware/ beside the design file (a `hamrgen build` folder), the
+    run uses that folder's firmware, compiling its missing host library there."""
     design = tmp_path / "design.json"
     import gzip
     design.write_bytes(gzip.decompress(TEST_DESIGN.read_bytes()))
+    generate(load_design(design), tmp_path / "firmware")
     out = tmp_path / "trot.npz"
     p = run_cli("run", "--design", str(design), "--gait", "trot", "--freq", "30", "--seconds", "0.24",
                 "--out", str(out), "--quiet")
     assert p.returncode == 0, p.stderr
     doc = json.loads(out.with_suffix(".json").read_text())
     assert doc["bit_exact"] and doc["locomotion"]["v_mm_per_s"] > 0
+    assert doc["firmware"]["path"] == str(tmp_path / "firmware")
+    assert (tmp_path / "firmware" / LIBRARY).is_file()
     assert out.with_suffix(".png").stat().st_size > 10_000
     z = np.load(out)
     assert str(z["format"]) == "hamrgen-whole-robot-run/1" and z["body_pos_m"].shape == (600, 3)
@@ -206,3 +212,48 @@ def test_the_twin_check_names_a_corrupted_tick(des, trot, tmp_path):
     checked = twin_check(core, [(stream[0], stream[1], fw, stream[3], stream[4]), short])
     assert checked[0][0] == 1 and checked[0][1].startswith("tick 123:")
     assert checked[1] == (0, None)
+
+
+def test_the_build_folders_firmware_is_taken_only_as_generated(des, tmp_path):
+    """build/<robot>/firmware/ beside the design file serves the run when its manifest says
+    this generator made it from this design and its files are unchanged; any mismatch
+    (another design's hash, another generator, an edited or a missing file) is not taken,
+    and the run falls back to the cache."""
+    design = tmp_path / "design.json"
+    design.write_text("{}")              # only its folder matters here
+    folder = tmp_path / "firmware"
+    generate(des, folder)
+    got = build_folder_firmware(design, des)
+    assert got is not None and got[1] == folder / LIBRARY and got[1].is_file()
+    assert got[0].design_hash == json.loads((folder / "core.json").read_text())["design_sha256"]
+    assert not [p for p in folder.iterdir() if p.name.startswith(".")]   # nothing left aside
+    built_ns = got[1].stat().st_mtime_ns
+    assert build_folder_firmware(design, des) is not None
+    assert got[1].stat().st_mtime_ns == built_ns                        # not rebuilt
+
+    manifest = (folder / "core.json").read_text()
+    tables = (folder / "hamr_tables.c").read_bytes()
+
+    def edit_manifest(key: str, value: str) -> None:
+        doc = json.loads(manifest)
+        doc[key] = value
+        (folder / "core.json").write_text(json.dumps(doc))
+
+    mutations = {
+        "design hash": lambda: edit_manifest("design_sha256", "0" * 64),
+        "generator": lambda: edit_manifest("generator", "hamrgen 0.0.1"),
+        "sources hash": lambda: edit_manifest("sources_sha256", "0" * 64),
+        "edited file": lambda: (folder / "hamr_tables.c").write_bytes(tables + b"\n"),
+        "missing file": lambda: (folder / "hamr_tables.c").unlink(),
+    }
+    for what, mutate in mutations.items():
+        mutate()
+        assert build_folder_firmware(design, des) is None, what
+        (folder / "core.json").write_text(manifest)
+        (folder / "hamr_tables.c").write_bytes(tables)
+    assert build_folder_firmware(design, des) is not None               # restored: taken again
+
+    edit_manifest("design_sha256", "0" * 64)
+    r = run(des, RunSpec("trot", 30.0, seconds=0.24), cache=tmp_path / "cache", design_file=design)
+    assert r.metrics["bit_exact"]
+    assert Path(r.metrics["firmware"]["path"]).parent == tmp_path / "cache"

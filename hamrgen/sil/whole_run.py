@@ -6,8 +6,11 @@ it from any worker. It
 
 1. takes the firmware for the run's gait, frequency and shape: the design's own core when
    the design holds that reference (the firmware `hamrgen build` ships), otherwise a
-   core generated for that one reference (its feed-forward optimised here); generated
-   folders and their host libraries are cached by design hash under the hamrgen cache;
+   core generated for that one reference (its feed-forward optimised here). The design's
+   own core is the ``firmware/`` folder beside its design file (``hamrgen build``'s
+   build/<robot>/) when that folder's manifest says the current generator made it from this
+   design; otherwise generated folders and their host libraries are cached by design and
+   generator hash under the hamrgen cache;
 2. steps the compiled core against :class:`~hamrgen.plant.whole_robot.WholeRobotPlant`
    over the 8-channel ADC/DAC interface (raw counts in, DAC counts out), the robot
    starting at rest, standing;
@@ -27,6 +30,7 @@ experiment, a sine drive with L = 0, the estimate judged).
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 import os
 import shutil
@@ -38,8 +42,9 @@ from typing import Callable
 
 import numpy as np
 
-from hamrgen.codegen.firmware import build_host
-from hamrgen.codegen.render import Core, build_core, write
+from hamrgen._version import __version__
+from hamrgen.codegen.firmware import LIBRARY, build_host
+from hamrgen.codegen.render import Core, build_core, read_manifest, sources_hash, write
 from hamrgen.codegen.twin import CoreTwin
 from hamrgen.codegen.telemetry import TELEMETRY_DTYPE
 from hamrgen.design.pipeline import Design, add_reference
@@ -166,12 +171,13 @@ def _design_for(des: Design, spec: GaitSpec | None, say: Progress) -> Design:
 
 def firmware(des: Design, cache: Path | None = None, say: Progress | None = None
              ) -> tuple[Core, Path]:
-    """The generated core of ``des`` and its compiled host library, cached by design
-    hash (safe for concurrent workers: built aside, then renamed into place)."""
+    """The generated core of ``des`` and its compiled host library, cached by design and
+    generator (templates, firmware files) hash (safe for concurrent workers: built aside,
+    then renamed into place)."""
     say = say or (lambda s: None)
     core = build_core(des)
     root = Path(cache) if cache is not None else cache_dir() / "run-firmware"
-    folder = root / f"{core.design_hash[:20]}-{core.prefix}"
+    folder = root / f"{core.design_hash[:20]}-{sources_hash()[:12]}-{core.prefix}"
     lib = folder / "libhamr_ctrl.so"
     if not lib.is_file():
         say(f"run: generating and compiling the firmware ({len(core.refs)} reference(s))")
@@ -187,6 +193,63 @@ def firmware(des: Design, cache: Path | None = None, say: Progress | None = None
                     raise
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
+    return core, lib
+
+
+def _as_generated(folder: Path, core: Core) -> bool:
+    """Whether ``folder``'s manifest (core.json) says this generator (version, templates and
+    firmware files) made it for ``core`` (design hash, references, prefix), and every file
+    it lists is still as generated (not edited, none missing)."""
+    meta = read_manifest(folder)
+    if not meta.get("files") or (
+            meta.get("design_sha256"), meta.get("generator"), meta.get("sources_sha256"),
+            meta.get("prefix"), meta.get("refs")) != (
+            core.design_hash, f"hamrgen {__version__}", sources_hash(), core.prefix,
+            [r["key"] for r in core.refs]):
+        return False
+    try:
+        return all(hashlib.sha256((folder / name).read_bytes()).hexdigest() == sha
+                   for name, sha in meta["files"].items())
+    except OSError:
+        return False
+
+
+def build_folder_firmware(design_file: Path, des: Design, say: Progress | None = None
+                          ) -> tuple[Core, Path] | None:
+    """The generated core of ``des`` and its host library from the ``firmware/`` folder
+    beside ``design_file`` (``hamrgen build`` writes build/<robot>/design.json and
+    build/<robot>/firmware/), when that folder is as this generator made it from ``des``;
+    else None (the caller takes the cache). A missing or stale host library is built in a
+    copy of the sources and renamed into place: a concurrent run loads the old library or
+    the new one, never a half-written one."""
+    folder = Path(design_file).parent / "firmware"
+    core = build_core(des)
+    if not _as_generated(folder, core):
+        return None
+    lib = folder / LIBRARY
+    names = list(read_manifest(folder)["files"])
+    try:
+        # firmware/Makefile builds the library from the top-level sources
+        newest_ns = max((folder / n).stat().st_mtime_ns for n in names if "/" not in n)
+        if not lib.is_file() or lib.stat().st_mtime_ns < newest_ns:
+            if say:
+                say(f"run: compiling the host library in {folder}")
+            with tempfile.TemporaryDirectory(prefix="hamrgen-run-lib.") as tmp:
+                for n in names:
+                    (Path(tmp) / n).parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copy2(folder / n, Path(tmp) / n)
+                fd, name = tempfile.mkstemp(prefix=f".{LIBRARY}.", suffix=".tmp", dir=folder)
+                os.close(fd)
+                part = Path(name)
+                try:
+                    shutil.copy(build_host(Path(tmp)), part)   # with its mode (mkstemp: 0600)
+                    os.replace(part, lib)
+                finally:
+                    part.unlink(missing_ok=True)
+    except (OSError, UserError):   # read-only folder, no compiler: the cache path says why
+        return None
+    if say:
+        say(f"run: the firmware of {folder} (generated from this design)")
     return core, lib
 
 
@@ -303,12 +366,14 @@ def _leg_tip_estimate(des: Design, q_hat_m: np.ndarray) -> np.ndarray:
 def run(des: Design, spec: RunSpec, robot: Robot | None = None, closed: dict | None = None,
         fw: tuple[Core, Path] | None = None, cache: Path | None = None,
         allow_hard_stop: bool = False, check_twin: bool = True,
-        progress: Progress | None = None) -> RunResult:
+        progress: Progress | None = None, design_file: Path | None = None) -> RunResult:
     """One whole-robot run of ``spec`` with ``des``'s firmware on ``robot`` (default: the
     design's robot; another description is a robot the design was not made for).
     ``closed``: for an open-loop baseline, the trajectory of the closed-loop run to match
     (default: made here, same spec and seed). ``fw``: the design's own compiled core
-    (core, host library), used whenever the run needs no other reference.
+    (core, host library), used whenever the run needs no other reference; without it,
+    ``design_file`` (the file ``des`` was read from) offers the firmware folder beside it
+    (:func:`build_folder_firmware`) before the cache.
     ``allow_hard_stop``: record an actuator held on its hard stop (``metrics["hard_stop"]``)
     instead of stopping the run with UnstableError. ``check_twin`` False leaves the twin
     check to the caller (``result.stream`` for :func:`twin_check`, batched over runs)."""
@@ -323,6 +388,8 @@ def run(des: Design, spec: RunSpec, robot: Robot | None = None, closed: dict | N
     if gspec is not None:
         gspec = gspec.validated()
     fw_des = _design_for(des, gspec, say)
+    if fw is None and fw_des is des and design_file is not None:
+        fw = build_folder_firmware(design_file, des, say)
     core, lib = fw if (fw is not None and fw_des is des) else firmware(fw_des, cache, say)
     n = spec.ticks(robot.loop_hz)
     plant = WholeRobotPlant(robot, seed=spec.seed)
@@ -399,7 +466,7 @@ def run(des: Design, spec: RunSpec, robot: Robot | None = None, closed: dict | N
                                f"{('swing', 'lift')[stop['channel'] % 2]}",
             "over_limit": stop["held_s"] > HARD_STOP_LIMIT_S + 1e-12},
         "firmware": {"design_sha256": core.design_hash, "references": len(core.refs),
-                                      "own_reference": fw_des is not des},
+                     "own_reference": fw_des is not des, "path": str(lib.parent)},
         **extra})
     return RunResult(spec, traj, metrics, time.perf_counter() - t_start,
                      None if check_twin else (core, stream))
@@ -442,6 +509,7 @@ def _metrics(des, robot, spec: RunSpec, gspec, traj, plant, window, strides) -> 
     return out
 
 
-__all__ = ["RunSpec", "RunResult", "RunError", "run", "firmware", "matched_sinusoids", "hard_stop_hold",
+__all__ = ["RunSpec", "RunResult", "RunError", "run", "firmware", "build_folder_firmware",
+           "matched_sinusoids", "hard_stop_hold",
            "twin_check",
            "estimator_drive", "MODES", "PAPER_RANGES"]
