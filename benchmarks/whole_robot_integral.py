@@ -7,8 +7,8 @@ reference of the design runs closed loop on the whole robot (``hamrgen.run``: th
 generated firmware in charge, the Python twin check left out for speed: the firmware
 is the compiled C either way) for each seed (the sensor-noise realisation). Prints a
 markdown table: per reference the worst channel's E_cont, median / worst over the seeds;
-and, for the derived T_i, per reference the fraction of ticks a lift command sits on a
-drive rail and the lifts' largest deflection (against the hard stop). Not a test.
+and per T_i and reference the fraction of ticks a lift command sits on a
+drive rail and the lifts' largest deflection (against the hard stop), seed 0. Not a test.
 
 Run: PYTHONPATH=. python benchmarks/whole_robot_integral.py --design build/hamr/design.json
      [--ti 0,25,50,derived,200] [--seeds 3]
@@ -50,24 +50,24 @@ def main() -> None:
                                        key=lambda kv: (kv[1].spec.gait != "trot", kv[1].spec.freq_Hz))]
     head = " | ".join(f"{s.gait} {s.freq_Hz:g}" for s in specs)
     print(f"| T_i ticks | {head} |\n|---|{'---|' * len(specs)}")
-    limits = None
+    limits, sat = None, []
     for t_i in args.ti.split(","):
         des, k_i = variant(base, t_i)
         t0 = time.perf_counter()
-        cells, sat = [], []
+        cells = []
         for s in specs:
             vals = []
             for seed in range(args.seeds):
                 r = run(des, RunSpec(s.gait, s.freq_Hz, seed=seed), allow_hard_stop=True,
                         check_twin=False)
                 vals.append(r.metrics["E_cont_max"])
-                if t_i == "derived" and seed == 0:
+                if seed == 0:
                     tr = r.trajectory
                     a, b = tr["window"]
                     lo, hi = des.board.dac_limits
                     lift = tr["fw_dac_counts"][a:b, 1::2]
                     q = np.abs(tr["q_m"][a:b, 1::2]).max() * 1e6
-                    sat.append((s, float(((lift <= lo) | (lift >= hi)).mean(axis=0).max()), q))
+                    sat.append((t_i, s, float(((lift <= lo) | (lift >= hi)).mean(axis=0).max()), q))
                     if limits is None:
                         limits = WholeRobotPlant(des.robot).hard_stop_m
             cells.append(f"{np.median(vals):.1f}/{max(vals):.1f}")
@@ -77,10 +77,12 @@ def main() -> None:
               flush=True)
     if sat:
         stop_um = float(np.abs(limits[1::2]).min()) * 1e6
-        print(f"\nderived T_i, seed 0: lift command on a drive rail (worst lift, fraction of the "
-              f"measured ticks) and the lifts' largest |q| (hard stop {stop_um:.0f} µm)")
-        for s, f, q in sat:
-            print(f"  {s.gait} {s.freq_Hz:g} Hz: {100 * f:5.1f} %   |q| {q:5.0f} µm")
+        print(f"\nseed 0: lift command on a drive rail (worst lift, % of the measured ticks) / "
+              f"the lifts' largest |q| in µm (hard stop {stop_um:.0f} µm)")
+        print(f"| T_i ticks | {head} |\n|---|{'---|' * len(specs)}")
+        for t_i in args.ti.split(","):
+            row = [f"{100 * f:.1f} / {q:.0f}" for t, _, f, q in sat if t == t_i]
+            print(f"| {t_i} | {' | '.join(row)} |")
 
 
 if __name__ == "__main__":

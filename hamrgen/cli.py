@@ -127,6 +127,19 @@ def _design_options(args: argparse.Namespace, base=None):
     for k, v in over.items():
         if not (np.isfinite(v) and v > 0):
             raise UserError(f"--{k.replace('_', '-')} {v:g}: must be a positive number")
+    k_i = getattr(args, "k_i", None)
+    if k_i is not None:
+        if k_i == "derived":
+            over["k_i"] = None
+        else:
+            try:
+                over["k_i"] = float(k_i)
+            except ValueError:
+                raise UserError(f"--k-i {k_i}: give a number >= 0 (0: no integral action) or "
+                                "'derived'") from None
+            if not (np.isfinite(over["k_i"]) and over["k_i"] >= 0):
+                raise UserError(f"--k-i {k_i}: must be a number >= 0 (0: no integral action) "
+                                "or 'derived'")
     return replace(opts, **over)
 
 
@@ -536,6 +549,11 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--k-p", type=float, default=None, help="LQR position weight, 1/m^2")
         p.add_argument("--k-d", type=float, default=None, help="LQR velocity weight, (s/m)^2")
         p.add_argument("--k-u", type=float, default=None, help="LQR drive weight, 1/V^2")
+        p.add_argument("--k-i", default=None, metavar="K|derived",
+                       help="LQR weight on the integrated position error, 1/m^2: integral "
+                            "action against loads the model lacks (default 0: none, the "
+                            "paper's law; 'derived': from the closed loop and the fastest "
+                            "stride, docs/design.md 'Integral action')")
         p.add_argument("--process-noise-scale", type=float, default=None,
                        help="multiplier of the identified process noise W^p")
 

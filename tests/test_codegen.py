@@ -45,6 +45,18 @@ def built(des, tmp_path_factory):
     return core, out, build_host(out)
 
 
+@pytest.fixture(scope="module")
+def built_i(des, tmp_path_factory):
+    """The same design with integral action (k_i derived): the integrators, their reset
+    and anti-windup in the tick."""
+    des_i = design(des.identification, replace(des.options, k_i=None), des.reference_set, reuse=des)
+    out = tmp_path_factory.mktemp("fw_i") / "firmware"
+    core = build_core(des_i)
+    assert "zi0" in core.programs[0].signals
+    write(core, des_i, out)
+    return core, out, build_host(out)
+
+
 def test_generated_c_is_integer_only_and_headed(built):
     core, out, _ = built
     for name in ("hamr_ctrl.c", "hamr_ctrl.h", "hamr_ctrl_host.h", "hamr_meta.h", "hamr_tables.c"):
@@ -55,9 +67,11 @@ def test_generated_c_is_integer_only_and_headed(built):
             assert bad not in code, (name, bad)
 
 
-def test_twin_and_compiled_c_agree_on_every_tick(built):
-    """>= 1e5 ticks of random, rail/alternating and realistic inputs, with command changes."""
-    core, out, lib = built
+@pytest.mark.parametrize("which", ["built", "built_i"])
+def test_twin_and_compiled_c_agree_on_every_tick(which, request):
+    """>= 1e5 ticks of random, rail/alternating and realistic inputs, with command changes
+    (enable and disable: the integrators' reset), on the proportional and the integral core."""
+    core, out, lib = request.getfixturevalue(which)
     n, ticks = 64, 1600
     host, twin = HostCore(lib, n), CoreTwin(core, n)
     rng = np.random.default_rng(7)
@@ -319,11 +333,12 @@ def run_ubsan(folder: Path, tmp: Path, vm: np.ndarray, v: np.ndarray):
     return subprocess.run([str(exe)], input=data, capture_output=True)
 
 
-def test_out_of_range_counts_are_ubsan_clean_and_the_twin_agrees(built, tmp_path):
+@pytest.mark.parametrize("which", ["built", "built_i"])
+def test_out_of_range_counts_are_ubsan_clean_and_the_twin_agrees(which, request, tmp_path):
     """Any uint16_t count: the core saturates it at the ADC full scale first (UBSan finds
     nothing, the DAC stays in its limits, the twin gives the same counts and telemetry);
     the same program on the core with the saturation taken out overflows int32."""
-    core, out, lib = built
+    core, out, lib = request.getfixturevalue(which)
     vm, v = out_of_range_stream()
     proc = run_ubsan(out, tmp_path, vm, v)
     assert proc.returncode == 0 and proc.stderr == b"", proc.stderr.decode()[-800:]

@@ -99,11 +99,28 @@ def _augmented(m):
     return A, B
 
 
-def test_lqr_gain_solves_the_control_riccati_equation(des):
-    """The default design has integral action: (L, -L_i) is the gain of the model augmented
-    by the integrated position error, from its own Riccati solution."""
+@pytest.fixture(scope="module")
+def des_i(des):
+    """The same design with integral action (k_i derived): the gains only."""
+    return design(des.identification, replace(des.options, k_i=None), des.reference_set,
+                  reuse=des)
+
+
+def test_lqr_gain_solves_the_control_riccati_equation(des, des_i):
     m, c = des.models[0], des.controllers[0]
-    assert c.integral and des.tuning["sources"]["k_i"] == "derived"
+    assert not c.integral and des.options.k_i == 0.0     # the default: the paper's law
+    A, B, S = m.A, m.B, c.S
+    G = np.linalg.solve(c.R + B.T @ S @ B, B.T @ S @ A)
+    residual = A.T @ S @ A - S - A.T @ S @ B @ G + c.Q
+    assert np.abs(residual).max() < 1e-8 * np.abs(S).max()
+    assert np.allclose(c.L, G)
+    assert np.all(np.abs(np.linalg.eigvals(A - B @ c.L)) < 1)
+    u = c.law(np.full(2, 112.5), np.array([1e-3, 0, 0, 0]), np.zeros(4))
+    assert np.all(u <= 225.0) and np.all(u >= 0.0)  # saturated to the drive range
+    # with integral action (L, -L_i) is the gain of the model augmented by the integrated
+    # position error, from its own Riccati solution
+    c = des_i.controllers[0]
+    assert c.integral and des_i.tuning["sources"]["k_i"] == "derived"
     A, B = _augmented(m)
     S = c.S
     G = np.linalg.solve(c.R + B.T @ S @ B, B.T @ S @ A)
@@ -112,11 +129,11 @@ def test_lqr_gain_solves_the_control_riccati_equation(des):
     assert np.allclose(c.L, G[:, :4]) and np.allclose(c.Li, -G[:, 4:])
     assert np.all(np.abs(np.linalg.eigvals(A - B @ G)) < 1)
     u = c.law(np.full(2, 112.5), np.array([1e-3, 0, 0, 0]), np.zeros(4), np.array([1e-3, 0]))
-    assert np.all(u <= 225.0) and np.all(u >= 0.0)  # saturated to the drive range
+    assert np.all(u <= 225.0) and np.all(u >= 0.0)
 
 
-def test_k_i_zero_is_the_papers_law_and_k_i_is_derived_from_the_closed_loop(des):
-    m, o = des.models[0], des.options
+def test_k_i_zero_is_the_papers_law_and_k_i_is_derived_from_the_closed_loop(des, des_i):
+    m, o = des.models[0], des_i.options
     plain = design_controller(m, o.k_p, o.k_d, o.k_u, 0.0, 225.0, k_i=0.0)
     assert not plain.integral and plain.S.shape == (4, 4)
     L, _, _ = control.dlqr(m.A, m.B, plain.Q, plain.R)
@@ -137,12 +154,11 @@ def test_k_i_zero_is_the_papers_law_and_k_i_is_derived_from_the_closed_loop(des)
         design_controller(m, o.k_p, o.k_d, o.k_u, 0.0, 225.0, k_i=-1.0)
 
 
-def test_integral_action_removes_a_constant_load_offset(des):
+def test_integral_action_removes_a_constant_load_offset(des, des_i):
     """On the identified model with a constant force on the actuators (a stance load, as
     volts at the input), the proportional law leaves a steady position error, the law with
     integral action none."""
-    m, c = des.models[0], des.controllers[0]
-    plain = design_controller(m, des.options.k_p, des.options.k_d, des.options.k_u, 0.0, 225.0, 0.0)
+    m, c, plain = des.models[0], des_i.controllers[0], des.controllers[0]
     load_V = np.array([-20.0, 30.0])
 
     def steady_error(ctl, ticks=4000):
@@ -211,21 +227,13 @@ def test_float_loop_estimator_and_controller_at_20_Hz(des):
     e_track = cycle_metric(r.q, r.q_ref, r.q_ref, r.t_s, 20.0)
     assert e_cont.max() < 15 and e_track.max() < 15
     assert np.all(r.dac >= 0) and np.all(r.dac <= 4095)
-    # and feedback matters: without it the tracking is worse. With integral action the
-    # loop holds the *estimate* on the reference, so in air the true position keeps the
-    # estimator's own small offset (E_track a point above the proportional law's here);
-    # the proportional law alone must beat the feed-forward on the true position too
-    ff_cont, ff_track = feedforward_only(des)
-    assert e_cont.max() < 0.8 * ff_cont
-    plain = design(des.identification, replace(des.options, k_i=0.0), des.reference_set, reuse=des)
-    r0 = run_experiment(plain, 20.0, False, "trot")
-    assert cycle_metric(r0.q, r0.q_ref, r0.q_ref, r0.t_s, 20.0).max() < 0.95 * ff_track
+    # and feedback matters: without it the true tracking is worse
+    assert e_track.max() < 0.95 * feedforward_only_track(des)
 
 
-def feedforward_only(des):
+def feedforward_only_track(des):
     r = run_experiment(des, 20.0, False, "trot", feedback=False)
-    return (cycle_metric(r.q_hat, r.q_ref, r.q_ref, r.t_s, 20.0).max(),
-            cycle_metric(r.q, r.q_ref, r.q_ref, r.t_s, 20.0).max())
+    return cycle_metric(r.q, r.q_ref, r.q_ref, r.t_s, 20.0).max()
 
 
 def test_identified_model_is_as_good_as_the_plants_own_linearisation(des):
@@ -341,6 +349,8 @@ def test_identify_rejects_data_without_enough_excitation(tmp_path):
     (["reference", "--gait", "trot", "--freq", "20", "--s3", "40", "--out", "r.png"], "--s3"),
     (["reference", "--gait", "walk", "--freq", "20", "--out", "r.png"], "invalid choice"),
     (["design", "--k-p", "-1", "--out", "d.json"], "--k-p"),
+    (["design", "--k-i", "-1", "--out", "d.json"], "--k-i -1: must be a number >= 0"),
+    (["design", "--k-i", "lots", "--out", "d.json"], "--k-i lots: give a number >= 0"),
     (["design", "--out", "d.txt"], ".json"),
 ])
 def test_cli_bad_input(tmp_path, args, words):

@@ -162,11 +162,26 @@ def _integrator_run(core, xr_m: float, run: list[bool]) -> tuple[list[int], list
     return zi, cmd
 
 
-def test_integrator_integrates_resets_when_disabled_and_holds_on_a_rail(core):
+@pytest.fixture(scope="module")
+def core_i():
+    """The checked-in design with integral action (k_i derived; the gains only)."""
+    from hamrgen.design.pipeline import design
+    d = load_design()
+    return build_core(design(d.identification, replace(d.options, k_i=None), d.reference_set,
+                             reuse=d))
+
+
+def test_stacked_twin_equals_the_per_leg_twin_with_integral_action(core_i):
+    seen = _run_both(core_i, 6, 700, 3)
+    assert {0, 1} <= seen["gate"] and len(seen["dac"]) > 100
+
+
+def test_integrator_integrates_resets_when_disabled_and_holds_on_a_rail(core_i):
     """Integral action in the tick: the integrated error grows while the loop runs, is 0 on
     a tick the core does not drive (no wound-up integral when it is enabled again), and
     does not grow while the command sits on a drive rail (anti-windup)."""
-    assert "zi0" in core.programs[0].signals          # the checked-in design has integral action
+    core = core_i
+    assert "zi0" in core.programs[0].signals
     lo, hi = core.programs[0].dac_limits
     zi, cmd = _integrator_run(core, 5e-6, [True] * 20 + [False] + [True] * 3)
     assert all(lo < c < hi for c in cmd[:20])

@@ -45,6 +45,11 @@ def whole_lines(doc: dict | None) -> list[str]:
                      f"{r['nu']:.2f} | {r['sigma']:.2f} | {r['epsilon']:.3f} | {r['cot']:.2f} | "
                      f"{r['stride_speed_cv']:.3f} | {r['heading_drift_deg_per_s']:+.1f} | "
                      f"{r['E_cont_max']:.1f}{flag} | {r['E_track_max']:.1f} | {r['E_est_leg_tip_max']:.1f} |")
+    if ctl:
+        law = ("LQR with integral action (`--k-i`)" if ctl[0].get("integral_action") else
+               "LQR without integral action, the paper's law (`--k-i derived` adds it: "
+               "docs/design.md, \"Integral action\")")
+        lines += ["", f"Control law: {law}."]
     held = [r for r in doc["runs"] if (r.get("hard_stop") or {}).get("over_limit")]
     for r in held:
         h = r["hard_stop"]

@@ -479,6 +479,7 @@ def run(des: Design, spec: RunSpec, robot: Robot | None = None, closed: dict | N
                                f"{('swing', 'lift')[stop['channel'] % 2]}",
             "over_limit": stop["held_s"] > HARD_STOP_LIMIT_S + 1e-12},
         "firmware": {"design_sha256": core.design_hash, "references": len(core.refs),
+                     "integral_action": bool(fw_des.controllers[0].integral),
                      "own_reference": fw_des is not des, "path": str(lib.parent)},
         **extra})
     return RunResult(spec, traj, metrics, time.perf_counter() - t_start,
