@@ -290,3 +290,22 @@ def test_the_build_folders_firmware_is_taken_only_as_generated(des, tmp_path):
     r = run(des, RunSpec("trot", 30.0, seconds=0.24), cache=tmp_path / "cache", design_file=design)
     assert r.metrics["bit_exact"]
     assert Path(r.metrics["firmware"]["path"]).parent == tmp_path / "cache"
+
+
+def test_whole_validation_judges_the_worst_of_its_seeds(des):
+    """The build's whole-robot stage runs each controller reference on every seed of
+    CONTROLLER_SEEDS and reports the worst E_cont (with the median), the ticks and the
+    twin check of all of them."""
+    from hamrgen.sil.whole_run import firmware
+    from hamrgen.sil.whole_validation import CONTROLLER_SEEDS, validate_whole
+    core, lib = firmware(des)
+    v = validate_whole(des, core, lib, freqs_Hz=(30.0,), gaits=("trot",))
+    est, ctl = v.runs
+    assert est["mode"] == "estimator" and "seeds" not in est
+    seeds = ctl["seeds"]
+    assert [s["seed"] for s in seeds] == list(CONTROLLER_SEEDS)
+    e = [s["E_cont_max"] for s in seeds]
+    assert len(set(e)) > 1                         # the seeds are different runs
+    assert ctl["E_cont_max"] == max(e) and ctl["E_cont_median"] == sorted(e)[1]
+    assert ctl["ticks"] == len(CONTROLLER_SEEDS) * est["ticks"]   # the same length each
+    assert v.bit_exact and v.document()["E_cont_max"] == max(e)

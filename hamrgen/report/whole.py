@@ -10,6 +10,10 @@ import numpy as np
 FIGURE = "whole_robot.png"
 
 
+def _median(r: dict) -> str:
+    return f" ({r['E_cont_median']:.1f})" if "E_cont_median" in r else ""
+
+
 def whole_lines(doc: dict | None) -> list[str]:
     """report.md's "Whole robot" section (without the heading)."""
     if not doc or not doc.get("runs"):
@@ -37,14 +41,21 @@ def whole_lines(doc: dict | None) -> list[str]:
         f"{pr['trot']['epsilon'][0]}-{pr['trot']['epsilon'][1]}; pronk "
         f"{pr['pronk']['v_mm_per_s'][0]}-{pr['pronk']['v_mm_per_s'][1]} mm/s:", "",
         "| gait | f Hz | v mm/s | BL/s | nu | sigma | epsilon | COT | stride CV | heading deg/s "
-        "| E_cont max % | E_track max % | leg-tip E_est max % |",
+        "| E_cont max % (worst seed; median) | E_track max % | leg-tip E_est max % |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in ctl:
         flag = " **(over)**" if r["E_cont_max"] > b["E_cont"] else ""
         lines.append(f"| {r['gait']} | {r['freq_Hz']:g} | {r['v_mm_per_s']:.0f} | {r['v_bl_per_s']:.2f} | "
                      f"{r['nu']:.2f} | {r['sigma']:.2f} | {r['epsilon']:.3f} | {r['cot']:.2f} | "
                      f"{r['stride_speed_cv']:.3f} | {r['heading_drift_deg_per_s']:+.1f} | "
-                     f"{r['E_cont_max']:.1f}{flag} | {r['E_track_max']:.1f} | {r['E_est_leg_tip_max']:.1f} |")
+                     f"{r['E_cont_max']:.1f}{flag}{_median(r)} | {r['E_track_max']:.1f} | "
+                     f"{r['E_est_leg_tip_max']:.1f} |")
+    seeds = len((ctl[0].get("seeds") or [None])) if ctl else 0
+    if seeds > 1:
+        lines += ["", f"Each controller run is made with {seeds} sensor-noise realisations (seeds "
+                  f"{', '.join(str(x['seed']) for x in ctl[0]['seeds'])}); the locomotion "
+                  "metrics are the first's, E_cont and E_track the worst over them (the running "
+                  "robot's E_cont varies from one to the next, most at 50 Hz)."]
     if ctl:
         law = ("LQR with integral action (`--k-i`)" if ctl[0].get("integral_action") else
                "LQR without integral action, the paper's law (`--k-i derived` adds it: "

@@ -23,6 +23,10 @@ from hamrgen.sil.whole_run import PAPER_RANGES, RunSpec, run, twin_check
 E_EST_TIP_BOUND = 15.0
 E_CONT_BOUND = 16.0
 SEED = 0
+#: sensor-noise realisations of each controller run: the running robot's E_cont varies
+#: from one to the next (at 50 Hz by up to 10 points: the front feet land on some strides
+#: and not others), so the bound is judged on the worst of them
+CONTROLLER_SEEDS = (0, 1, 2)
 
 
 @dataclass(frozen=True)
@@ -80,20 +84,50 @@ def validate_whole(des, core, lib: Path, freqs_Hz=None, gaits=None,
     freqs = tuple(freqs_Hz or des.reference_set.freqs_Hz)
     gaits = tuple(gaits or des.reference_set.gaits)
     specs = [RunSpec("sine", f, seed=SEED) for f in freqs]
-    specs += [RunSpec(g, f, seed=SEED) for g in gaits for f in freqs]
+    specs += [RunSpec(g, f, seed=s) for g in gaits for f in freqs for s in CONTROLLER_SEEDS]
     results = []
     for i, spec in enumerate(specs):
         what = "estimator" if spec.gait == "sine" else spec.gait
-        say(f"whole robot: {what} at {spec.freq_Hz:g} Hz ({i + 1} of {len(specs)})")
+        say(f"whole robot: {what} at {spec.freq_Hz:g} Hz, seed {spec.seed} ({i + 1} of {len(specs)})")
         res = run(des, spec, fw=(core, lib), allow_hard_stop=True, check_twin=False)
         results.append(res)
     say(f"whole robot: twin check of every tick of the {len(results)} runs")
     checked = twin_check(core, [r.stream[1] for r in results])
-    runs = []
     for res, (bad, first) in zip(results, checked):
         res.metrics.update(bit_exact=bad == 0, mismatched_ticks=bad, first_mismatch=first)
-        runs.append(_summary(res))
-    return WholeValidation(tuple(runs), time.perf_counter() - t0)
+    return WholeValidation(tuple(_grouped(results)), time.perf_counter() - t0)
 
 
-__all__ = ["WholeValidation", "validate_whole", "E_EST_TIP_BOUND", "E_CONT_BOUND"]
+def _grouped(results) -> list[dict]:
+    """One summary per (gait, frequency): the first seed's run, with every seed's E_cont,
+    E_track and speed beside it; E_cont_max / E_track_max become the worst over the seeds,
+    bit-exactness and DAC range hold for all of them."""
+    groups: dict[tuple, list] = {}
+    for res in results:
+        groups.setdefault((res.spec.gait, res.spec.freq_Hz), []).append(res)
+    out = []
+    for rs in groups.values():
+        row = _summary(rs[0])
+        if len(rs) > 1 or "E_cont" in rs[0].metrics:
+            seeds = [{"seed": r.spec.seed, "E_cont_max": r.metrics.get("E_cont_max"),
+                      "E_track_max": r.metrics.get("E_track_max"),
+                      "v_mm_per_s": r.metrics["locomotion"]["v_mm_per_s"]} for r in rs]
+            row["seeds"] = seeds
+            if "E_cont" in rs[0].metrics:
+                e = sorted(x["E_cont_max"] for x in seeds)
+                row["E_cont_max"] = e[-1]
+                row["E_cont_median"] = e[len(e) // 2]
+                row["E_track_max"] = max(x["E_track_max"] for x in seeds)
+        holds = [dict(r.metrics["hard_stop"], seed=r.spec.seed) for r in rs if r.metrics["hard_stop"]]
+        row["hard_stop"] = max(holds, key=lambda h: h["held_s"]) if holds else None  # the longest
+        row["ticks"] = sum(r.metrics["ticks"] for r in rs)
+        row["bit_exact"] = all(r.metrics["bit_exact"] for r in rs)
+        row["dac_in_range"] = all(r.metrics["dac_in_range"] for r in rs)
+        bad = [r.metrics["mismatched_ticks"] for r in rs]
+        row["mismatched_ticks"] = sum(b for b in bad if b is not None)
+        out.append(row)
+    return out
+
+
+__all__ = ["WholeValidation", "validate_whole", "E_EST_TIP_BOUND", "E_CONT_BOUND",
+           "CONTROLLER_SEEDS"]
