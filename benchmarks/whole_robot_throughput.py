@@ -31,8 +31,7 @@ from pathlib import Path
 
 import mujoco
 
-from hamrgen.codegen.firmware import build_host
-from hamrgen.codegen.render import build_core, write
+from hamrgen.codegen.firmware import generate
 from hamrgen.plant.whole_robot import WholeRobotPlant
 from hamrgen.sil.checks import TEST_DESIGN, load_design
 from hamrgen.sil.host import HostCore
@@ -52,11 +51,9 @@ def main() -> None:
     ap.add_argument("--freq", type=float, default=30.0)
     args = ap.parse_args()
     des = load_design(args.design)
-    core = build_core(des)
     with tempfile.TemporaryDirectory() as tmp:
-        folder = Path(tmp) / "firmware"
-        write(core, des, folder)
-        lib = build_host(folder)
+        fw = generate(des, Path(tmp) / "firmware").compile()
+        core, lib = fw.core, fw.library
         ref = ref_index(core, args.gait, args.freq)
 
         def fresh(native: bool = True, profile: bool = False):

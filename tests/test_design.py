@@ -376,6 +376,25 @@ def test_cli_reference_plots(tmp_path):
     assert (tmp_path / "p.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def _identify_then_design_k_p(runner, tmp_path):
+    """`identify`, then `design --k-p 2e11` on its file, with ``runner`` (in-process or a
+    subprocess): the design reuses the identification (no new records, the same model)
+    and takes the new gain. Returns both designs."""
+    out = tmp_path / "d.json"
+    proc = runner("identify", "--out", str(out), "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    first, _ = artifact.load(out)
+    assert first.references == {}
+    proc = runner("design", "--out", str(out), "--k-p", "2e11")
+    assert proc.returncode == 0, proc.stderr
+    assert "reusing the calibration and models" in proc.stderr
+    assert "recording" not in proc.stderr
+    second, _ = artifact.load(out)
+    assert np.array_equal(second.models[0].A, first.models[0].A)
+    assert second.options.k_p == 2e11
+    return first, second
+
+
 def test_cli_design_reuses_identification_on_one_reference(tmp_path, monkeypatch):
     """The default run's version of the slow test below: `identify` then `design --k-p`
     in-process, with the CLI's default reference set (10 references, ~40 s of
@@ -385,36 +404,15 @@ def test_cli_design_reuses_identification_on_one_reference(tmp_path, monkeypatch
     real = tuning.tuned_design
     monkeypatch.setattr(tuning, "tuned_design", lambda ident, opts, rs, *a, **k: real(
         ident, opts, one if rs == ReferenceSet() else rs, *a, **k))
-    out = tmp_path / "d.json"
-    proc = run_main("identify", "--out", str(out), "--quiet")
-    assert proc.returncode == 0, proc.stderr
-    first, _ = artifact.load(out)
-    assert first.references == {}
-    proc = run_main("design", "--out", str(out), "--k-p", "2e11")
-    assert proc.returncode == 0, proc.stderr
-    assert "reusing the calibration and models" in proc.stderr
-    assert "recording" not in proc.stderr
-    second, _ = artifact.load(out)
-    assert np.array_equal(second.models[0].A, first.models[0].A)
-    assert second.options.k_p == 2e11 and second.robot.text == first.robot.text
+    first, second = _identify_then_design_k_p(run_main, tmp_path)
+    assert second.robot.text == first.robot.text
     assert set(second.references) == {"trot-30Hz"}
 
 
 @pytest.mark.slow
 def test_cli_design_reuses_identification_when_a_gain_changes(tmp_path):
     """Two CLI processes, the default 10 references (~60-100 s): slow."""
-    out = tmp_path / "d.json"
-    proc = cli("identify", "--out", str(out), "--quiet")
-    assert proc.returncode == 0, proc.stderr
-    first, _ = artifact.load(out)
-    assert first.references == {}
-    proc = cli("design", "--out", str(out), "--k-p", "2e11")
-    assert proc.returncode == 0, proc.stderr
-    assert "reusing the calibration and models" in proc.stderr
-    assert "recording" not in proc.stderr
-    second, _ = artifact.load(out)
-    assert np.array_equal(second.models[0].A, first.models[0].A)
-    assert second.options.k_p == 2e11
+    _, second = _identify_then_design_k_p(cli, tmp_path)
     assert set(second.references) == {f"{g}-{f}Hz" for g in ("trot", "pronk") for f in (10, 20, 30, 40, 50)}
 
 

@@ -22,8 +22,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from hamrgen.codegen.firmware import build_host  # noqa: E402
-from hamrgen.codegen.render import build_core, write  # noqa: E402
+from hamrgen.codegen.firmware import generate  # noqa: E402
 from hamrgen.sil.checks import TEST_DESIGN, closed_loop_seed, encode_ops, load_design  # noqa: E402
 
 
@@ -50,11 +49,9 @@ def main() -> int:
     ap.add_argument("--ticks", type=int, default=300)
     args = ap.parse_args()
     des = load_design(args.design)
-    core = build_core(des)
     with tempfile.TemporaryDirectory() as tmp:
-        fw = Path(tmp) / "fw"
-        write(core, des, fw)
-        lib = build_host(fw)
+        fw = generate(des, Path(tmp) / "fw").compile()
+        core, lib = fw.core, fw.library
         seeds = {"closed_loop_trot30": closed_loop_seed(des, core, lib, ticks=args.ticks,
                                                         freq_Hz=30.0), **small_seeds()}
     if args.out.exists():

@@ -422,5 +422,23 @@ def write(core: Core, des: Design, out: Path) -> list[Path]:
     return [out / n for n in sorted(files) if n in render_names(core)]
 
 
+def as_generated(folder: Path, core: Core) -> bool:
+    """Whether ``folder``'s manifest (written by :func:`write`) says this generator
+    (version, templates, firmware files, code generator) made it for ``core`` (design hash,
+    references, prefix), and every file it lists is still as generated (none edited or
+    missing)."""
+    meta = read_manifest(folder)
+    if not meta.get("files") or (
+            meta.get("design_sha256"), meta.get("generator"), meta.get("sources_sha256"),
+            meta.get("prefix"), meta.get("refs")) != (
+            core.design_hash, f"hamrgen {__version__}", sources_hash(), core.prefix,
+            [r["key"] for r in core.refs]):
+        return False
+    try:
+        return all(_sha((folder / name).read_bytes()) == sha for name, sha in meta["files"].items())
+    except OSError:
+        return False
+
+
 def render_names(core: Core) -> list[str]:
     return generated_names(core.prefix)

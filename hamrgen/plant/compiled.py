@@ -88,17 +88,23 @@ def compile_shared(src: str, out: Path, what: str = "the plant", libs: tuple[str
         os.replace(so_tmp, out)  # atomic: concurrent processes never see a partial file
 
 
-def load_batched(fns: list[ca.Function], stem: str, extra_source: str = "",
-                 libs: tuple[str, ...] = ()) -> ctypes.CDLL:
-    """Shared library holding ``fns`` and their ``<name>_batch`` loops (plus
-    ``extra_source`` appended, compiled with the extra arguments ``libs``), compiled once
-    and cached under ``cache_dir()`` as ``<stem>_<hash>.so``."""
-    src = _source(fns) + extra_source
+def load_cached(src: str, stem: str, what: str = "the plant", libs: tuple[str, ...] = ()
+                ) -> ctypes.CDLL:
+    """The shared library of C source ``src`` (compiled with the extra arguments ``libs``),
+    compiled once and cached under ``cache_dir()`` as ``<stem>_<hash>.so``, the hash of the
+    source and the compiler arguments."""
     key = hashlib.sha256((src + " ".join(CFLAGS + libs)).encode()).hexdigest()[:16]
     so = cache_dir() / f"{stem}_{key}.so"
     if not so.exists():
-        compile_shared(src, so, libs=libs)
+        compile_shared(src, so, what, libs=libs)
     return ctypes.CDLL(str(so))
+
+
+def load_batched(fns: list[ca.Function], stem: str, extra_source: str = "",
+                 libs: tuple[str, ...] = ()) -> ctypes.CDLL:
+    """Shared library holding ``fns`` and their ``<name>_batch`` loops (plus
+    ``extra_source`` appended), compiled once and cached (:func:`load_cached`)."""
+    return load_cached(_source(fns) + extra_source, stem, libs=libs)
 
 
 class CompiledPlant:
@@ -112,12 +118,7 @@ class CompiledPlant:
     def __init__(self, period_s: float, substeps: int):
         tick = tick_function(period_s, substeps)
         flat = outputs_function()
-        src = _source([tick, flat])
-        key = hashlib.sha256((src + " ".join(CFLAGS)).encode()).hexdigest()[:16]
-        so = cache_dir() / f"hamr_plant_{key}.so"
-        if not so.exists():
-            compile_shared(src, so)
-        self._lib = ctypes.CDLL(str(so))
+        self._lib = load_cached(_source([tick, flat]), "hamr_plant")
         dbl = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
         self._tick = self._lib.hamr_plant_tick_batch
         #: address of ``int tick_batch(int n, const double *x, const double *u,

@@ -15,7 +15,6 @@ a noise gain (a noise burst), and an open-loop DAC override (the experiments' si
 from __future__ import annotations
 
 import ctypes
-import hashlib
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -23,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from hamrgen.sil.host import HostCore
-from hamrgen.plant.compiled import CFLAGS, cache_dir, compile_shared
+from hamrgen.plant.compiled import load_cached
 
 N_CH = 8
 
@@ -48,11 +47,7 @@ class _Fns(ctypes.Structure):
 @lru_cache(maxsize=1)
 def _kernel() -> ctypes.CDLL:
     src = (Path(__file__).with_name("lockstep.c")).read_text()
-    key = hashlib.sha256((src + " ".join(CFLAGS)).encode()).hexdigest()[:16]
-    so = cache_dir() / f"sil_lockstep_{key}.so"
-    if not so.exists():
-        compile_shared(src, so, "the SIL loop", libs=("-lm",))
-    lib = ctypes.CDLL(str(so))
+    lib = load_cached(src, "sil_lockstep", "the SIL loop", libs=("-lm",))
     lib.sil_run.restype = ctypes.c_int
     return lib
 

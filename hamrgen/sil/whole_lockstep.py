@@ -19,7 +19,6 @@ transmission stays past its hard stop for more than ``hard_stop_s``.
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import time
 from dataclasses import dataclass
 from functools import lru_cache
@@ -27,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hamrgen.plant.compiled import CFLAGS, cache_dir, compile_shared
+from hamrgen.plant.compiled import load_cached
 from hamrgen.plant.whole_robot import (RECORD_LAYOUT, RECORD_QPOS, TICK_EVAL_FAILED,
                                        UnstableError, WholeRobotPlant)
 from hamrgen.sil.host import HostCore
@@ -55,11 +54,7 @@ class _Spec(ctypes.Structure):
 @lru_cache(maxsize=1)
 def _kernel() -> ctypes.CDLL:
     src = Path(__file__).with_name("whole_lockstep.c").read_text()
-    key = hashlib.sha256((src + " ".join(CFLAGS)).encode()).hexdigest()[:16]
-    so = cache_dir() / f"sil_whole_lockstep_{key}.so"
-    if not so.exists():
-        compile_shared(src, so, "the whole-robot SIL loop", libs=("-lm",))
-    lib = ctypes.CDLL(str(so))
+    lib = load_cached(src, "sil_whole_lockstep", "the whole-robot SIL loop", libs=("-lm",))
     lib.wl_run.restype = ctypes.c_int
     lib.wl_run.argtypes = [ctypes.c_void_p, ctypes.c_int32] + [ctypes.c_void_p] * 13
     return lib

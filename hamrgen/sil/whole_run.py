@@ -30,7 +30,6 @@ experiment, a sine drive with L = 0, the estimate judged).
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import math
 import os
 import shutil
@@ -42,9 +41,8 @@ from typing import Callable
 
 import numpy as np
 
-from hamrgen._version import __version__
 from hamrgen.codegen.firmware import LIBRARY, build_host
-from hamrgen.codegen.render import Core, build_core, read_manifest, sources_hash, write
+from hamrgen.codegen.render import Core, as_generated, build_core, read_manifest, sources_hash, write
 from hamrgen.codegen.twin import CoreTwin
 from hamrgen.codegen.telemetry import TELEMETRY_DTYPE
 from hamrgen.design.pipeline import Design, add_reference
@@ -169,13 +167,13 @@ def _design_for(des: Design, spec: GaitSpec | None, say: Progress) -> Design:
     return out
 
 
-def firmware(des: Design, cache: Path | None = None, say: Progress | None = None
-             ) -> tuple[Core, Path]:
+def firmware(des: Design, cache: Path | None = None, say: Progress | None = None,
+             core: Core | None = None) -> tuple[Core, Path]:
     """The generated core of ``des`` and its compiled host library, cached by design and
     generator (templates, firmware files) hash (safe for concurrent workers: built aside,
-    then renamed into place)."""
+    then renamed into place). ``core``: ``des``'s, when the caller has it."""
     say = say or (lambda s: None)
-    core = build_core(des)
+    core = core or build_core(des)
     root = Path(cache) if cache is not None else cache_dir() / "run-firmware"
     folder = root / f"{core.design_hash[:20]}-{sources_hash()[:12]}-{core.prefix}"
     lib = folder / "libhamr_ctrl.so"
@@ -196,35 +194,17 @@ def firmware(des: Design, cache: Path | None = None, say: Progress | None = None
     return core, lib
 
 
-def _as_generated(folder: Path, core: Core) -> bool:
-    """Whether ``folder``'s manifest (core.json) says this generator (version, templates and
-    firmware files) made it for ``core`` (design hash, references, prefix), and every file
-    it lists is still as generated (not edited, none missing)."""
-    meta = read_manifest(folder)
-    if not meta.get("files") or (
-            meta.get("design_sha256"), meta.get("generator"), meta.get("sources_sha256"),
-            meta.get("prefix"), meta.get("refs")) != (
-            core.design_hash, f"hamrgen {__version__}", sources_hash(), core.prefix,
-            [r["key"] for r in core.refs]):
-        return False
-    try:
-        return all(hashlib.sha256((folder / name).read_bytes()).hexdigest() == sha
-                   for name, sha in meta["files"].items())
-    except OSError:
-        return False
-
-
-def build_folder_firmware(design_file: Path, des: Design, say: Progress | None = None
-                          ) -> tuple[Core, Path] | None:
+def build_folder_firmware(design_file: Path, des: Design, say: Progress | None = None,
+                          core: Core | None = None) -> tuple[Core, Path] | None:
     """The generated core of ``des`` and its host library from the ``firmware/`` folder
     beside ``design_file`` (``hamrgen build`` writes build/<robot>/design.json and
     build/<robot>/firmware/), when that folder is as this generator made it from ``des``;
     else None (the caller takes the cache). A missing or stale host library is built in a
     copy of the sources and renamed into place: a concurrent run loads the old library or
-    the new one, never a half-written one."""
+    the new one, never a half-written one. ``core``: ``des``'s, when the caller has it."""
     folder = Path(design_file).parent / "firmware"
-    core = build_core(des)
-    if not _as_generated(folder, core):
+    core = core or build_core(des)
+    if not as_generated(folder, core):
         return None
     lib = folder / LIBRARY
     names = list(read_manifest(folder)["files"])
@@ -401,9 +381,13 @@ def run(des: Design, spec: RunSpec, robot: Robot | None = None, closed: dict | N
     if gspec is not None:
         gspec = gspec.validated()
     fw_des = _design_for(des, gspec, say)
-    if fw is None and fw_des is des and design_file is not None:
-        fw = build_folder_firmware(design_file, des, say)
-    core, lib = fw if (fw is not None and fw_des is des) else firmware(fw_des, cache, say)
+    if fw is not None and fw_des is des:
+        core, lib = fw
+    else:
+        core = build_core(fw_des)   # once, for the build folder's check and the cache
+        found = (build_folder_firmware(design_file, des, say, core)
+                 if fw_des is des and design_file is not None else None)
+        core, lib = found or firmware(fw_des, cache, say, core)
     n = spec.ticks(robot.loop_hz)
     plant = WholeRobotPlant(robot, seed=spec.seed)
     host = HostCore(lib, 1)
@@ -420,7 +404,8 @@ def run(des: Design, spec: RunSpec, robot: Robot | None = None, closed: dict | N
         else:
             if closed is None:
                 say(f"run: the closed-loop run the {spec.open_loop} sinusoids are matched to")
-                closed = run(des, dataclasses.replace(spec, open_loop=None), robot, fw=fw,
+                own = (core, lib) if fw_des is des else fw   # the firmware just found
+                closed = run(des, dataclasses.replace(spec, open_loop=None), robot, fw=own,
                              cache=cache, allow_hard_stop=allow_hard_stop, progress=say).trajectory
             volts, extra["matched"] = matched_sinusoids(
                 closed, spec.gait, spec.freq_Hz, spec.open_loop, n, plant.period_s, des.u0_V,

@@ -108,23 +108,19 @@ def _grouped(results) -> list[dict]:
     out = []
     for rs in groups.values():
         row = _summary(rs[0])
-        if len(rs) > 1 or "E_cont" in rs[0].metrics:
-            seeds = [{"seed": r.spec.seed, "E_cont_max": r.metrics.get("E_cont_max"),
-                      "E_track_max": r.metrics.get("E_track_max"),
-                      "v_mm_per_s": r.metrics["locomotion"]["v_mm_per_s"]} for r in rs]
-            row["seeds"] = seeds
-            if "E_cont" in rs[0].metrics:
-                e = sorted(x["E_cont_max"] for x in seeds)
-                row["E_cont_max"] = e[-1]
-                row["E_cont_median"] = e[len(e) // 2]
-                row["E_track_max"] = max(x["E_track_max"] for x in seeds)
+        if "E_cont" in rs[0].metrics:   # a controller run: judged on the worst seed
+            row["seeds"] = [{"seed": r.spec.seed, "E_cont_max": r.metrics["E_cont_max"],
+                             "E_track_max": r.metrics["E_track_max"],
+                             "v_mm_per_s": r.metrics["locomotion"]["v_mm_per_s"]} for r in rs]
+            e = sorted(x["E_cont_max"] for x in row["seeds"])
+            row["E_cont_max"], row["E_cont_median"] = e[-1], e[len(e) // 2]
+            row["E_track_max"] = max(x["E_track_max"] for x in row["seeds"])
         holds = [dict(r.metrics["hard_stop"], seed=r.spec.seed) for r in rs if r.metrics["hard_stop"]]
         row["hard_stop"] = max(holds, key=lambda h: h["held_s"]) if holds else None  # the longest
         row["ticks"] = sum(r.metrics["ticks"] for r in rs)
         row["bit_exact"] = all(r.metrics["bit_exact"] for r in rs)
         row["dac_in_range"] = all(r.metrics["dac_in_range"] for r in rs)
-        bad = [r.metrics["mismatched_ticks"] for r in rs]
-        row["mismatched_ticks"] = sum(b for b in bad if b is not None)
+        row["mismatched_ticks"] = sum(r.metrics["mismatched_ticks"] for r in rs)
         out.append(row)
     return out
 
