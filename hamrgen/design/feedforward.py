@@ -93,15 +93,22 @@ def _raise_if(interrupted: threading.Event) -> None:
 
 
 def periodic_feedforward(ffm: FeedforwardModel, x_ref: np.ndarray, v_min_V: float,
-                         v_max_V: float, w_vel: float = 0.01, w_du: float = 1e-4) -> Feedforward:
+                         v_max_V: float, w_vel: float = 0.01, w_du: float = 1e-4,
+                         load_V: np.ndarray | None = None) -> Feedforward:
     """Solve the periodic trajectory optimisation for one leg's reference ``x_ref`` (N, 4)
     sampled at the N ticks of one stride.
+
+    ``load_V`` (N, 2): a known periodic load on the two actuators, as the drive voltage
+    that would exert it, added to the model's input tick by tick (None: the in-air model,
+    the paper's and the design's). An experiment's hook (benchmarks/pronk_bound_evidence.py
+    learns one from a run); the design does not use it.
 
     A Ctrl-C during it raises KeyboardInterrupt (never a DesignError), however CasADi and
     IPOPT handled it."""
     with _watch_interrupt() as interrupted:
         try:
-            ff = _periodic_feedforward(ffm, x_ref, v_min_V, v_max_V, w_vel, w_du, interrupted)
+            ff = _periodic_feedforward(ffm, x_ref, v_min_V, v_max_V, w_vel, w_du, interrupted,
+                                       load_V)
         except Exception:
             if interrupted.is_set():
                 raise KeyboardInterrupt from None
@@ -113,7 +120,8 @@ def periodic_feedforward(ffm: FeedforwardModel, x_ref: np.ndarray, v_min_V: floa
 
 def _periodic_feedforward(ffm: FeedforwardModel, x_ref: np.ndarray, v_min_V: float,
                           v_max_V: float, w_vel: float, w_du: float,
-                          interrupted: threading.Event) -> Feedforward:
+                          interrupted: threading.Event,
+                          load_V: np.ndarray | None = None) -> Feedforward:
     n = x_ref.shape[0]
     opti = ca.Opti()
     X = opti.variable(4, n)
@@ -124,17 +132,19 @@ def _periodic_feedforward(ffm: FeedforwardModel, x_ref: np.ndarray, v_min_V: flo
     s_q = max(np.abs(x_ref[:, [0, 2]]).max(), 1e-6)
     s_v = max(np.abs(x_ref[:, [1, 3]]).max(), 1e-6)
     s_c = 10.0
-    cost = 0
-    for k in range(n):
-        k1 = (k + 1) % n
-        xk = X[:, k]
-        phi = ca.vertcat(*features(xk[[0, 2]]))
-        opti.subject_to(X[:, k1] == A @ xk + B @ (0.5 * (V[:, k] + V[:, k1]) - u0) + G @ phi)
-        opti.subject_to(V[:, k1] == u0 + a * (V[:, k] - u0) + b * (C[:, k] - u0))
-        eq = xk[[0, 2]] - x_ref[k, [0, 2]]
-        ev = xk[[1, 3]] - x_ref[k, [1, 3]]
-        dc = C[:, k1] - C[:, k]
-        cost += ca.sumsqr(eq) / s_q ** 2 + w_vel * ca.sumsqr(ev) / s_v ** 2 + w_du * ca.sumsqr(dc) / s_c ** 2
+    # The whole stride as matrix expressions (column k is tick k, ``nxt`` its successor,
+    # wrapping: the periodicity): one constraint per equation instead of one per tick
+    # keeps the graph small; the NLP and its optimum are the tick-by-tick one's.
+    def nxt(M):
+        return ca.horzcat(M[:, 1:], M[:, :1])
+    phi = ca.vertcat(*features([X[0, :], X[2, :]]))    # (7, n)
+    load = 0 if load_V is None else ca.DM(np.asarray(load_V, float).reshape(n, 2).T)
+    opti.subject_to(nxt(X) == A @ X + B @ (0.5 * (V + nxt(V)) - u0 + load) + G @ phi)
+    opti.subject_to(nxt(V) == u0 + ca.repmat(a, 1, n) * (V - u0) + ca.repmat(b, 1, n) * (C - u0))
+    R = ca.DM(x_ref.T)
+    cost = (ca.sumsqr(X[[0, 2], :] - R[[0, 2], :]) / s_q ** 2
+            + w_vel * ca.sumsqr(X[[1, 3], :] - R[[1, 3], :]) / s_v ** 2
+            + w_du * ca.sumsqr(nxt(C) - C) / s_c ** 2)
     opti.subject_to(opti.bounded(v_min_V, ca.vec(C), v_max_V))
     opti.minimize(cost / n)
     opti.set_initial(X, x_ref.T)

@@ -23,7 +23,7 @@ import numpy as np
 from hamrgen.design.controller import Controller, design_controller
 from hamrgen.design.estimator import Estimator, design_estimator
 from hamrgen.design.feedforward import Feedforward, periodic_feedforward
-from hamrgen.design.references import (TABLE1_AMPLITUDE_M, TABLE_POINTS, GaitSpec, Reference,
+from hamrgen.design.references import (TABLE1_AMPLITUDE_M, GaitSpec, Reference,
                                        build_reference)
 from hamrgen.ident.calibration import ChannelCalibration
 from hamrgen.ident.ffmodel import FeedforwardModel
@@ -300,14 +300,8 @@ def add_reference(des: Design, spec: GaitSpec) -> None:
     board = des.board
     ref = build_reference(robot, spec)
     n = int(round(robot.loop_hz / spec.freq_Hz))
-    ph = np.arange(n) / n
-    grid = np.arange(TABLE_POINTS + 1) / TABLE_POINTS
-    ffs = []
-    for i, ffm in enumerate(des.ff_models):
-        # reference sampled at the stride's ticks, in the leg's own phase
-        x_leg = np.stack([np.interp(ph, grid, np.r_[ref.x_ref[i, :, j], ref.x_ref[i, 0, j]])
-                          for j in range(4)], axis=1)
-        ffs.append(periodic_feedforward(ffm, x_leg, board.v_min_V, board.v_max_V))
+    ffs = [periodic_feedforward(ffm, ref.stride_ticks(i, n), board.v_min_V, board.v_max_V)
+           for i, ffm in enumerate(des.ff_models)]
     des.references[spec.key] = ref
     des.feedforward[spec.key] = ffs
 

@@ -161,6 +161,14 @@ class Reference:
     leg_xz_m: np.ndarray
     phase_offsets: tuple[float, ...]
 
+    def stride_ticks(self, leg: int, n: int) -> np.ndarray:
+        """Leg ``leg``'s reference state sampled at the ``n`` ticks of one stride, in the
+        leg's own phase (the feed-forward's grid), shape (n, 4), by linear interpolation."""
+        ph = np.arange(n) / n
+        grid = np.arange(TABLE_POINTS + 1) / TABLE_POINTS
+        return np.stack([np.interp(ph, grid, np.r_[self.x_ref[leg, :, j], self.x_ref[leg, 0, j]])
+                         for j in range(4)], axis=1)
+
     def at(self, t_s: np.ndarray) -> np.ndarray:
         """Reference state at times ``t_s`` (n,), shape (n, 4, 4), by linear interpolation."""
         n = TABLE_POINTS
@@ -199,7 +207,8 @@ def build_reference(robot: Robot, spec: GaitSpec, stop_margin: float = 0.95) -> 
             raise DesignError(f"reference {spec.key} for leg {leg} reaches "
                             f"{np.abs(q).max() * 1e6:.0f} um, outside the actuator range "
                             f"(+-{stop_margin * stop * 1e6:.0f} um, {stop_margin:.0%} of the hard "
-                            "stop); lower the amplitude or S2")
+                            f"stop); lower the amplitude or "
+                            f"{'S2' if spec.gait == 'trot' else 'S3'}")
         # periodic central differences give the velocity reference
         dphase = 1.0 / TABLE_POINTS
         qd = (np.roll(q, -1, axis=0) - np.roll(q, 1, axis=0)) / (2 * dphase) * spec.freq_Hz
