@@ -463,9 +463,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.design:
         des, _ = artifact.load(args.design)
         design_file = Path(args.design)
+        spec.check((robot or des.robot).loop_hz)
     else:
-        des, design_file = _design_for_run(robot or load(None), say)
-    spec.check((robot or des.robot).loop_hz)
+        target = robot or load(None)
+        spec.check(target.loop_hz)        # before the design's two minutes, not after
+        des, design_file = _design_for_run(target, say)
     res = run_whole(des, spec, robot, allow_hard_stop=args.allow_hard_stop, progress=say,
                     design_file=design_file)
     files = save_run(res, Path(args.out), video=not args.no_video)

@@ -61,6 +61,27 @@ def failing_sil() -> dict:
 # ---------------------------------------------------------------------------- verdict
 
 
+def _whole(tip: float = 5.0, cont: float = 25.0, dac: bool = True) -> dict:
+    """A whole-robot stage document of the shape `hamrgen.sil.whole_validation` writes."""
+    runs = [{"mode": "estimator", "freq_Hz": f, "E_est_leg_tip_max": tip} for f in (10.0, 30.0)]
+    runs += [{"mode": "closed-loop", "gait": "pronk", "freq_Hz": 10.0, "E_cont_max": cont}]
+    return {"runs": runs, "bounds": {"E_est_leg_tip": 15.0, "E_cont": 16.0}, "dac_in_range": dac,
+            "bit_exact": True}
+
+
+def test_the_whole_robots_estimator_is_part_of_the_verdict_and_its_e_cont_is_not():
+    """Leg-tip E_est of the full-robot estimator experiment and the DAC range are judged;
+    E_cont on the running robot is reported beside the verdict (issue 13)."""
+    assert checks(synthetic_sil(), _whole())["within_bounds"]          # E_cont 25 %: reported only
+    c = checks(synthetic_sil(), _whole(tip=15.4))
+    assert not c["within_bounds"]
+    assert c["over_bounds"] == ["E_est_leg_tip.whole.10 = 15.40 % > 15 % (by 0.40 points)",
+                                "E_est_leg_tip.whole.30 = 15.40 % > 15 % (by 0.40 points)"]
+    assert verdict_exit_code(c) == 3
+    assert not checks(synthetic_sil(), _whole(dac=False))["dac_in_range"]
+    assert checks(synthetic_sil(), None) == checks(synthetic_sil())    # no whole stage: the SIL's
+
+
 def test_checks_name_each_failing_metric_with_its_margin():
     ok = checks(synthetic_sil())
     assert ok["within_bounds"] and ok["fixed_minus_float_within_budget"]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -44,6 +45,11 @@ def test_closed_loop_trot_moves_forward_bit_exact(trot):
     assert m["E_est_leg_tip_max"] < 15.0
     assert "E_cont" in m and set(m["E_cont"]) == {f"{l}.{a}" for l in ("FL", "FR", "RL", "RR")
                                                    for a in ("swing", "lift")}
+    # the paper's statistic: the mean over the four transmissions, per actuator kind
+    for kind in ("swing", "lift"):
+        vals = [v for k, v in m["E_cont"].items() if k.endswith(kind)]
+        assert m["E_cont_by_actuator"][kind] == pytest.approx(np.mean(vals), abs=0.01)
+        assert m["E_cont_by_actuator"][kind] <= m["E_cont_max"]
     t = trot.trajectory
     assert t["qpos"].shape[0] == t["q_m"].shape[0] == 675
     # the firmware's own reference: the design holds trot-30Hz, so no extra core was made
@@ -147,6 +153,8 @@ def test_hard_stop_holds_are_measured():
     (dict(gait="trot", freq_Hz=30.0, s3=40.0), "--s3 is the pronk"),
     (dict(gait="pronk", freq_Hz=30.0, s2=10.0), "--s2 is the trot"),
     (dict(gait="trot", freq_Hz=30.0, seconds=0.05), "too short"),
+    # 5 strides of ticks counted from t = 0 end one tick short of the fifth stride's end
+    (dict(gait="pronk", freq_Hz=20.0, seconds=0.25), r"too short.*at least 0\.2504 s"),
     (dict(gait="sine", freq_Hz=30.0, open_loop="coupled"), "open loop already"),
 ])
 def test_bad_specs_are_named(kw, match):
@@ -155,8 +163,10 @@ def test_bad_specs_are_named(kw, match):
 
 
 def run_cli(*args, cwd=None):
+    # elsewhere than the checkout, this checkout's package still (not an installed copy)
+    env = None if cwd is None else {**os.environ, "PYTHONPATH": str(REPO)}
     return subprocess.run([sys.executable, "-m", "hamrgen", *args], capture_output=True, text=True,
-                          cwd=cwd)
+                          cwd=cwd, env=env)
 
 
 def test_cli_bad_input_is_one_line_and_writes_nothing(tmp_path, write_robot, hamr_text):
@@ -172,6 +182,11 @@ def test_cli_bad_input_is_one_line_and_writes_nothing(tmp_path, write_robot, ham
     p = run_cli("run", "--robot", str(robot), "--design", str(des), "--gait", "trot", "--freq", "30",
                 "--out", str(out))
     assert p.returncode == 2 and "[body]" in p.stderr and "Traceback" not in p.stderr
+    # a spec too short to measure, with no design to reuse: refused before designing one
+    p = run_cli("run", "--gait", "pronk", "--freq", "20", "--seconds", "0.25", "--out", str(out),
+                cwd=tmp_path)
+    assert p.returncode == 2 and "too short" in p.stderr and "Traceback" not in p.stderr
+    assert "designing" not in p.stderr
     assert not out.exists() and not list(tmp_path.glob("r.*"))
 
 
@@ -307,5 +322,27 @@ def test_whole_validation_judges_the_worst_of_its_seeds(des):
     e = [s["E_cont_max"] for s in seeds]
     assert len(set(e)) > 1                         # the seeds are different runs
     assert ctl["E_cont_max"] == max(e) and ctl["E_cont_median"] == sorted(e)[1]
+    assert ctl["E_cont_by_actuator"]["lift"] == max(s["E_cont_by_actuator"]["lift"] for s in seeds)
     assert ctl["ticks"] == len(CONTROLLER_SEEDS) * est["ticks"]   # the same length each
     assert v.bit_exact and v.document()["E_cont_max"] == max(e)
+
+
+def test_a_run_is_a_pure_function_a_worker_process_can_call(des):
+    """The sweep's unit of work (issue 13: `hamrgen run` as a pure function of robot,
+    design, gait, frequency, shape and seed): the design and spec pickle to a fresh
+    (spawned) worker process, and its result is the one this process computes, tick for
+    tick; another seed is another run."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    import hamrgen.api
+
+    spec = RunSpec("pronk", 20.0, s1=70.0, seconds=0.3, seed=3)
+    here = hamrgen.api.run(des, spec)
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        there = pool.submit(hamrgen.api.run, des, spec).result()
+    for name in ("q_m", "q_hat_m", "dac_counts", "vm_counts", "body_pos_m"):
+        np.testing.assert_array_equal(here.trajectory[name], there.trajectory[name], err_msg=name)
+    assert here.metrics == there.metrics
+    other = hamrgen.api.run(des, RunSpec("pronk", 20.0, s1=70.0, seconds=0.3, seed=4))
+    assert not np.array_equal(other.trajectory["vm_counts"], here.trajectory["vm_counts"])

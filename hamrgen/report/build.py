@@ -30,12 +30,24 @@ def _leaves(tree, path=()):
         yield path, tree
 
 
-def checks(sil: dict) -> dict:
+def checks(sil: dict, whole: dict | None = None) -> dict:
     """Acceptance checks of the SIL results: bounds, fixed-minus-float, bit-exactness.
+
+    ``whole``: the whole-robot stage's document, when it ran. Its full-robot estimator
+    experiment (leg-tip E_est against its bound, the paper's 6-15 %) and its DAC range are
+    part of the verdict; its E_cont on the running robot is reported beside it, not part
+    of it (issue 13: the default design does not meet 16 % there; report.md says where).
 
     ``over_bounds`` and ``over_budget`` name each failing metric and its margin, one line
     each (what ``hamrgen build`` prints when the verdict fails)."""
     over = []
+    if whole and whole.get("runs"):
+        bound = whole["bounds"]["E_est_leg_tip"]
+        for r in whole["runs"]:
+            if r["mode"] == "estimator" and r["E_est_leg_tip_max"] > bound:
+                val = r["E_est_leg_tip_max"]
+                over.append(f"E_est_leg_tip.whole.{r['freq_Hz']:g} = {val:.2f} % > {bound:g} % "
+                            f"(by {val - bound:.2f} points)")
     for metric, envs in BOUNDS.items():
         for path, val in _leaves(sil["fixed"][metric]):
             env, side = path[0], path[-1]
@@ -53,7 +65,8 @@ def checks(sil: dict) -> dict:
             "max_abs_fixed_minus_float_pp": worst,
             "fixed_minus_float_within_budget": worst <= FIXED_FLOAT_BUDGET_PP,
             "over_budget": over_budget,
-            "bit_exact": bool(sil["bit_exact"]), "dac_in_range": bool(sil["dac_in_range"])}
+            "bit_exact": bool(sil["bit_exact"]),
+            "dac_in_range": bool(sil["dac_in_range"]) and bool((whole or {}).get("dac_in_range", True))}
 
 
 def failed_metric_lines(checks: dict) -> list[str]:
@@ -195,7 +208,7 @@ def report_document(des, core, ident: dict, sil: dict, bench: dict, how: dict,
         "whole_robot": _without_key(bench.get("whole")),
         "identification": ident,
         "tuning": {**des.tuning, "resolved": dataclasses.asdict(des.options)},
-        "checks": checks(sil),
+        "checks": checks(sil, bench.get("whole")),
     }
     if limits:
         doc["limits"] = list(limits)

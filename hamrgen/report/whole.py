@@ -14,6 +14,11 @@ def _median(r: dict) -> str:
     return f" ({r['E_cont_median']:.1f})" if "E_cont_median" in r else ""
 
 
+def _by_actuator(r: dict) -> str:
+    b = r.get("E_cont_by_actuator")
+    return f"{b['swing']:.1f} / {b['lift']:.1f}" if b else "-"
+
+
 def whole_lines(doc: dict | None) -> list[str]:
     """report.md's "Whole robot" section (without the heading)."""
     if not doc or not doc.get("runs"):
@@ -41,14 +46,16 @@ def whole_lines(doc: dict | None) -> list[str]:
         f"{pr['trot']['epsilon'][0]}-{pr['trot']['epsilon'][1]}; pronk "
         f"{pr['pronk']['v_mm_per_s'][0]}-{pr['pronk']['v_mm_per_s'][1]} mm/s:", "",
         "| gait | f Hz | v mm/s | BL/s | nu | sigma | epsilon | COT | stride CV | heading deg/s "
-        "| E_cont max % (worst seed; median) | E_track max % | leg-tip E_est max % |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        "| E_cont max % (worst seed; median) | E_cont mean swing / lift % | E_track max % "
+        "| leg-tip E_est max % |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in ctl:
         flag = " **(over)**" if r["E_cont_max"] > b["E_cont"] else ""
         lines.append(f"| {r['gait']} | {r['freq_Hz']:g} | {r['v_mm_per_s']:.0f} | {r['v_bl_per_s']:.2f} | "
                      f"{r['nu']:.2f} | {r['sigma']:.2f} | {r['epsilon']:.3f} | {r['cot']:.2f} | "
                      f"{r['stride_speed_cv']:.3f} | {r['heading_drift_deg_per_s']:+.1f} | "
-                     f"{r['E_cont_max']:.1f}{flag}{_median(r)} | {r['E_track_max']:.1f} | "
+                     f"{r['E_cont_max']:.1f}{flag}{_median(r)} | {_by_actuator(r)} | "
+                     f"{r['E_track_max']:.1f} | "
                      f"{r['E_est_leg_tip_max']:.1f} |")
     seeds = len((ctl[0].get("seeds") or [None])) if ctl else 0
     if seeds > 1:
@@ -56,6 +63,10 @@ def whole_lines(doc: dict | None) -> list[str]:
                   f"{', '.join(str(x['seed']) for x in ctl[0]['seeds'])}); the locomotion "
                   "metrics are the first's, E_cont and E_track the worst over them (the running "
                   "robot's E_cont varies from one to the next, most at 50 Hz)."]
+    if ctl:
+        lines += ["", "E_cont max is the worst of the 8 actuators, the figure judged against the "
+                  "bound; E_cont mean is the paper's statistic (its Fig. 7: the mean over the "
+                  "four transmissions, swing and lift apart), worst seed."]
     if ctl:
         law = ("LQR with integral action (`--k-i`)" if ctl[0].get("integral_action") else
                "LQR without integral action, the paper's law (`--k-i derived` adds it: "
@@ -75,7 +86,8 @@ def whole_lines(doc: dict | None) -> list[str]:
 
 
 def whole_verdict_lines(doc: dict | None) -> list[str]:
-    """The whole robot's lines in the Verdict: reported beside it, not yet part of it."""
+    """The whole robot's lines in the Verdict: its leg-tip E_est is part of it (with the
+    other bounds above), its E_cont on the running robot reported beside it."""
     if not doc or not doc.get("runs"):
         return []
     b = doc["bounds"]
@@ -83,11 +95,12 @@ def whole_verdict_lines(doc: dict | None) -> list[str]:
     est = [r for r in doc["runs"] if r["mode"] == "estimator"]
     over = [f"{r['gait']} {r['freq_Hz']:g} Hz ({r['E_cont_max']:.1f} %)" for r in ctl
             if r["E_cont_max"] > b["E_cont"]]
-    line = (f"* whole robot, bit-exact on every tick: **{doc['bit_exact']}**; reported, not yet "
-            f"part of the verdict: leg-tip E_est within {b['E_est_leg_tip']:g} % "
-            f"{all(r['E_est_leg_tip_max'] <= b['E_est_leg_tip'] for r in est)} (worst "
-            f"{doc['E_est_leg_tip_max']:.1f} %), E_cont within {b['E_cont']:g} % on the running "
-            f"robot {not over} (worst {doc['E_cont_max']:.1f} %)")
+    line = (f"* whole robot, bit-exact on every tick: **{doc['bit_exact']}**; leg-tip E_est "
+            f"within {b['E_est_leg_tip']:g} % (part of the verdict): "
+            f"**{all(r['E_est_leg_tip_max'] <= b['E_est_leg_tip'] for r in est)}** (worst "
+            f"{doc['E_est_leg_tip_max']:.1f} %); reported, not part of the verdict: E_cont "
+            f"within {b['E_cont']:g} % on the running robot {not over} (worst "
+            f"{doc['E_cont_max']:.1f} %)")
     if over:
         line += f"; over: {', '.join(over)}"
     return [line]

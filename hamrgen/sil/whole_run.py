@@ -128,11 +128,13 @@ class RunSpec:
         if self.seed < 0:
             raise RunError(f"--seed {self.seed}: must be >= 0")
         if self.seconds is not None:
-            least = (self.settle_strides() + 1) / self.freq_Hz
-            if self.seconds < least:
+            # the run's ticks must hold the settling strides and one whole stride after
+            # them, counted as :func:`run` counts them (its first tick is t = 0)
+            least = (math.ceil((self.settle_strides() + 1) * loop_hz / self.freq_Hz) + 1) / loop_hz
+            if self.ticks(loop_hz) - 1 < (self.settle_strides() + 1) * loop_hz / self.freq_Hz:
                 raise RunError(f"--seconds {self.seconds:g}: too short to settle ({self.settle_strides()} "
                                f"strides) and measure one stride at {self.freq_Hz:g} Hz; give at "
-                               f"least {least:.3f} s")
+                               f"least {least:.4f} s")
         return self
 
 
@@ -471,6 +473,15 @@ def run(des: Design, spec: RunSpec, robot: Robot | None = None, closed: dict | N
                      None if check_twin else (core, stream))
 
 
+def by_actuator(e: np.ndarray) -> dict:
+    """The paper's statistic of a per-channel metric (8,), ordered leg by leg (swing, lift):
+    its mean over the four transmissions, swing and lift apart (the paper's Fig. 7 plots
+    this mean, with the spread, per actuator kind). The judged figure stays the worst
+    channel (``E_cont_max``): a mean hides the one leg that carries the load."""
+    e = np.asarray(e, float).reshape(-1, 2)
+    return {"swing": round(float(e[:, 0].mean()), 2), "lift": round(float(e[:, 1].mean()), 2)}
+
+
 def _metrics(des, robot, spec: RunSpec, gspec, traj, plant, window, strides) -> dict:
     a, b = window
     t_s, f = traj["t_s"], spec.freq_Hz
@@ -502,6 +513,7 @@ def _metrics(des, robot, spec: RunSpec, gspec, traj, plant, window, strides) -> 
         e_c = window_cycle_metric(traj["q_hat_m"], traj["q_ref_m"], traj["q_ref_m"], t_s, f, first_s, cycles)
         e_t = window_cycle_metric(traj["q_m"], traj["q_ref_m"], traj["q_ref_m"], t_s, f, first_s, cycles)
         out.update({"E_cont": per(e_c, ("swing", "lift")), "E_cont_max": round(float(e_c.max()), 2),
+                    "E_cont_by_actuator": by_actuator(e_c),
                     "E_track": per(e_t, ("swing", "lift")), "E_track_max": round(float(e_t.max()), 2)})
     if spec.gait in PAPER_RANGES:
         out["paper_ranges"] = PAPER_RANGES[spec.gait]
@@ -509,6 +521,6 @@ def _metrics(des, robot, spec: RunSpec, gspec, traj, plant, window, strides) -> 
 
 
 __all__ = ["RunSpec", "RunResult", "RunError", "run", "firmware", "build_folder_firmware",
-           "matched_sinusoids", "hard_stop_hold",
+           "matched_sinusoids", "hard_stop_hold", "by_actuator",
            "twin_check",
            "estimator_drive", "MODES", "PAPER_RANGES"]

@@ -71,6 +71,7 @@ def _summary(res) -> dict:
                                   "step_length_m")}}
     if "E_cont" in m:
         out.update({"E_cont": m["E_cont"], "E_cont_max": m["E_cont_max"],
+                    "E_cont_by_actuator": m["E_cont_by_actuator"],
                     "E_track_max": m["E_track_max"]})
     return out
 
@@ -110,11 +111,14 @@ def _grouped(results) -> list[dict]:
         row = _summary(rs[0])
         if "E_cont" in rs[0].metrics:   # a controller run: judged on the worst seed
             row["seeds"] = [{"seed": r.spec.seed, "E_cont_max": r.metrics["E_cont_max"],
+                             "E_cont_by_actuator": r.metrics["E_cont_by_actuator"],
                              "E_track_max": r.metrics["E_track_max"],
                              "v_mm_per_s": r.metrics["locomotion"]["v_mm_per_s"]} for r in rs]
             e = sorted(x["E_cont_max"] for x in row["seeds"])
             row["E_cont_max"], row["E_cont_median"] = e[-1], e[len(e) // 2]
             row["E_track_max"] = max(x["E_track_max"] for x in row["seeds"])
+            row["E_cont_by_actuator"] = {k: max(x["E_cont_by_actuator"][k] for x in row["seeds"])
+                                         for k in ("swing", "lift")}
         holds = [dict(r.metrics["hard_stop"], seed=r.spec.seed) for r in rs if r.metrics["hard_stop"]]
         row["hard_stop"] = max(holds, key=lambda h: h["held_s"]) if holds else None  # the longest
         row["ticks"] = sum(r.metrics["ticks"] for r in rs)
