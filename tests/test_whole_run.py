@@ -314,7 +314,7 @@ def test_whole_validation_judges_the_worst_of_its_seeds(des):
     from hamrgen.sil.whole_run import firmware
     from hamrgen.sil.whole_validation import CONTROLLER_SEEDS, validate_whole
     core, lib = firmware(des)
-    v = validate_whole(des, core, lib, freqs_Hz=(30.0,), gaits=("trot",))
+    v = validate_whole(des, core, lib, freqs_Hz=(30.0,), gaits=("trot",), long_run_s=1.0)
     est, ctl = v.runs
     assert est["mode"] == "estimator" and "seeds" not in est
     seeds = ctl["seeds"]
@@ -325,6 +325,20 @@ def test_whole_validation_judges_the_worst_of_its_seeds(des):
     assert ctl["E_cont_by_actuator"]["lift"] == max(s["E_cont_by_actuator"]["lift"] for s in seeds)
     assert ctl["ticks"] == len(CONTROLLER_SEEDS) * est["ticks"]   # the same length each
     assert v.bit_exact and v.document()["E_cont_max"] == max(e)
+    # the long run: the windows that fit (15 strides from 0.2 s, and from the end; mid-run
+    # would not fit), its ticks twin-checked and counted
+    lr = v.document()["long_run"]
+    assert lr["freq_Hz"] == 30.0 and lr["bit_exact"]
+    assert [w["from_s"] for w in lr["windows"]] == [0.2, 0.49]
+    assert 0 < lr["windows"][0]["E_est_leg_tip_max"] < 100
+    assert v.document()["ticks"] == sum(r["ticks"] for r in v.runs) + lr["ticks"] == 4 * est["ticks"] + 2500
+    # report.md: the long run's table, and its last window beside the verdict
+    from hamrgen.report.whole import whole_lines, whole_verdict_lines
+    md = "\n".join(whole_lines(v.document()))
+    assert "Long run (reported, not part of the verdict)" in md and "| from | 0.2 s | 0.49 s |" in md
+    assert "E_cont mean swing / lift" in md
+    (verdict,) = whole_verdict_lines(v.document())
+    assert "long run's leg-tip E_est from 0.49 s" in verdict
 
 
 def test_a_run_is_a_pure_function_a_worker_process_can_call(des):

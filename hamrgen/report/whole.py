@@ -67,6 +67,17 @@ def whole_lines(doc: dict | None) -> list[str]:
         lines += ["", "E_cont max is the worst of the 8 actuators, the figure judged against the "
                   "bound; E_cont mean is the paper's statistic (its Fig. 7: the mean over the "
                   "four transmissions, swing and lift apart), worst seed."]
+    lr = doc.get("long_run")
+    if lr and lr.get("windows"):
+        w = lr["windows"]
+        lines += ["", f"Long run (reported, not part of the verdict): the estimator experiment at "
+                  f"{lr['freq_Hz']:g} Hz for {lr['seconds']:g} s, E_est over 15 strides from each "
+                  "time, worst channel. The windows above see a run's first second; the position "
+                  "estimate drifts over seconds (docs/design.md, \"Drift over long runs\").", "",
+                  "| from | " + " | ".join(f"{x['from_s']:g} s" for x in w) + " |",
+                  "|---" * (len(w) + 1) + "|",
+                  "| leg-tip E_est max % | " + " | ".join(f"{x['E_est_leg_tip_max']:.1f}" for x in w) + " |",
+                  "| actuator E_est max % | " + " | ".join(f"{x['E_est_max']:.1f}" for x in w) + " |"]
     if ctl:
         law = ("LQR with integral action (`--k-i`)" if ctl[0].get("integral_action") else
                "LQR without integral action, the paper's law (`--k-i derived` adds it: "
@@ -103,6 +114,10 @@ def whole_verdict_lines(doc: dict | None) -> list[str]:
             f"{doc['E_cont_max']:.1f} %)")
     if over:
         line += f"; over: {', '.join(over)}"
+    lr = (doc.get("long_run") or {}).get("windows")
+    if lr:
+        line += (f"; the long run's leg-tip E_est from {lr[-1]['from_s']:g} s: "
+                 f"{lr[-1]['E_est_leg_tip_max']:.1f} % (reported: the estimate drifts over seconds)")
     return [line]
 
 

@@ -13,12 +13,14 @@ Every run is checked against the Python twin tick by tick.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from hamrgen.sil.whole_run import PAPER_RANGES, RunSpec, run, twin_check
+from hamrgen.sil.locomotion import window_cycle_metric
+from hamrgen.sil.whole_run import MEASURE_STRIDES, PAPER_RANGES, RunSpec, run, twin_check
 
 E_EST_TIP_BOUND = 15.0
 E_CONT_BOUND = 16.0
@@ -27,16 +29,22 @@ SEED = 0
 #: from one to the next (at 50 Hz by up to 10 points: the front feet land on some strides
 #: and not others), so the bound is judged on the worst of them
 CONTROLLER_SEEDS = (0, 1, 2)
+#: one long run of the estimator experiment (sine drive, L = 0) beside the paper's 15
+#: strides: the validation windows see a run's first second, while the position estimate
+#: drifts over seconds (docs/design.md, "Drift over long runs"); reported, not judged
+LONG_RUN_S = 10.0     # its twin check replays one stream (~4,000 ticks/s): ~9 s in all
 
 
 @dataclass(frozen=True)
 class WholeValidation:
     runs: tuple[dict, ...]            # one summary per run
     seconds: float
+    long_run: dict | None = None      # the estimator experiment over LONG_RUN_S, by window
 
     @property
     def bit_exact(self) -> bool:
-        return all(r["bit_exact"] for r in self.runs)
+        return (all(r["bit_exact"] for r in self.runs)
+                and (self.long_run is None or self.long_run["bit_exact"]))
 
     @property
     def dac_in_range(self) -> bool:
@@ -47,13 +55,13 @@ class WholeValidation:
         ctl = [r for r in self.runs if r["mode"] == "closed-loop"]
         return {"runs": list(self.runs), "seconds": round(self.seconds, 1),
                 "bit_exact": self.bit_exact, "dac_in_range": self.dac_in_range,
-                "ticks": sum(r["ticks"] for r in self.runs),
+                "ticks": sum(r["ticks"] for r in self.runs) + (self.long_run or {}).get("ticks", 0),
                 "bounds": {"E_est_leg_tip": E_EST_TIP_BOUND, "E_cont": E_CONT_BOUND},
                 "E_est_leg_tip_max": max((r["E_est_leg_tip_max"] for r in est), default=None),
                 "E_cont_max": max((r["E_cont_max"] for r in ctl), default=None),
                 "within_bounds": (all(r["E_est_leg_tip_max"] <= E_EST_TIP_BOUND for r in est)
                                   and all(r["E_cont_max"] <= E_CONT_BOUND for r in ctl)),
-                "paper_ranges": PAPER_RANGES}
+                "paper_ranges": PAPER_RANGES, "long_run": self.long_run}
 
 
 def _summary(res) -> dict:
@@ -77,26 +85,63 @@ def _summary(res) -> dict:
 
 
 def validate_whole(des, core, lib: Path, freqs_Hz=None, gaits=None,
-                   progress: Callable[[str], None] | None = None) -> WholeValidation:
+                   progress: Callable[[str], None] | None = None,
+                   long_run_s: float | None = LONG_RUN_S) -> WholeValidation:
     """Estimator and controller validation on the whole robot with ``core`` (compiled in
-    ``lib``, generated from ``des``)."""
+    ``lib``, generated from ``des``), and the estimator experiment over ``long_run_s`` at
+    the middle stride frequency (None: not run)."""
     say = progress or (lambda s: None)
     t0 = time.perf_counter()
     freqs = tuple(freqs_Hz or des.reference_set.freqs_Hz)
     gaits = tuple(gaits or des.reference_set.gaits)
     specs = [RunSpec("sine", f, seed=SEED) for f in freqs]
     specs += [RunSpec(g, f, seed=s) for g in gaits for f in freqs for s in CONTROLLER_SEEDS]
+    long_spec = None
+    if long_run_s:
+        long_spec = RunSpec("sine", sorted(freqs)[len(freqs) // 2], seconds=long_run_s, seed=SEED)
+        specs.append(long_spec)
     results = []
     for i, spec in enumerate(specs):
         what = "estimator" if spec.gait == "sine" else spec.gait
-        say(f"whole robot: {what} at {spec.freq_Hz:g} Hz, seed {spec.seed} ({i + 1} of {len(specs)})")
+        length = f", {spec.seconds:g} s" if spec.seconds else ""
+        say(f"whole robot: {what} at {spec.freq_Hz:g} Hz{length}, seed {spec.seed} "
+            f"({i + 1} of {len(specs)})")
         res = run(des, spec, fw=(core, lib), allow_hard_stop=True, check_twin=False)
         results.append(res)
     say(f"whole robot: twin check of every tick of the {len(results)} runs")
     checked = twin_check(core, [r.stream[1] for r in results])
     for res, (bad, first) in zip(results, checked):
         res.metrics.update(bit_exact=bad == 0, mismatched_ticks=bad, first_mismatch=first)
-    return WholeValidation(tuple(_grouped(results)), time.perf_counter() - t0)
+    long_doc = None
+    if long_spec is not None:
+        long_res = results.pop()
+        long_doc = _long_run(long_res)
+        if not long_res.metrics["bit_exact"]:   # a mismatch anywhere fails the stage
+            results.append(long_res)
+    return WholeValidation(tuple(_grouped(results)), time.perf_counter() - t0, long_doc)
+
+
+def _long_run(res) -> dict:
+    """Actuator and leg-tip E_est over the paper's 15 strides from 0.2 s (the short runs'
+    settling), from mid-run and at the run's end (worst channel); windows that do not fit
+    the run are left out."""
+    tr, f = res.trajectory, res.spec.freq_Hz
+    t = tr["t_s"]
+    strides = int(MEASURE_STRIDES)
+    tip, tip_hat = (tr[k].reshape(len(t), -1) for k in ("leg_xz_m", "leg_xz_hat_m"))
+    last = math.floor(100 * (float(t[-1]) - strides / f - 2 * float(t[1] - t[0]))) / 100
+    windows = []
+    for start in sorted({0.2, math.floor(100 * float(t[-1]) / 2) / 100, last}):
+        if start < 0.2 or start + strides / f > t[-1]:
+            continue
+        windows.append({
+            "from_s": start,
+            "E_est_max": round(float(window_cycle_metric(tr["q_hat_m"], tr["q_m"], tr["q_m"], t, f,
+                                                         start, strides).max()), 2),
+            "E_est_leg_tip_max": round(float(window_cycle_metric(tip_hat, tip, tip, t, f, start,
+                                                                 strides).max()), 2)})
+    return {"freq_Hz": f, "seconds": res.spec.seconds, "ticks": res.metrics["ticks"],
+            "bit_exact": res.metrics["bit_exact"], "windows": windows}
 
 
 def _grouped(results) -> list[dict]:
@@ -129,5 +174,5 @@ def _grouped(results) -> list[dict]:
     return out
 
 
-__all__ = ["WholeValidation", "validate_whole", "E_EST_TIP_BOUND", "E_CONT_BOUND",
+__all__ = ["WholeValidation", "validate_whole", "E_EST_TIP_BOUND", "E_CONT_BOUND", "LONG_RUN_S",
            "CONTROLLER_SEEDS"]
