@@ -84,14 +84,17 @@ def validate(des: Design, firmware: Firmware, seed: int = 11, replicas: int = RE
 
 
 def run(des: Design, spec: RunSpec, robot: Robot | None = None,
-        progress: Progress | None = None) -> RunResult:
+        progress: Progress | None = None, design_file: str | Path | None = None) -> RunResult:
     """The whole robot on its floor with ``des``'s firmware in charge: one run of ``spec``
     (gait, stride frequency, shape S1/S2/S3, closed loop or an open-loop sinusoid
     baseline, seconds, seed), a pure function of its arguments (the sweep's unit of work).
-    ``robot``: the plant, when it is not the robot the design was made for. The result
-    holds the trajectory (docs/trajectory-format.md) and the paper's metrics; every tick
-    was checked against the Python twin (``result.bit_exact``)."""
-    return run_whole(des, spec, robot, progress=progress)
+    ``robot``: the plant, when it is not the robot the design was made for.
+    ``design_file``: where ``des`` was loaded from; the ``firmware/`` folder beside it
+    (``hamrgen build``'s) is used when its manifest matches, as `hamrgen run` does. The
+    result holds the trajectory (docs/trajectory-format.md) and the paper's metrics; every
+    tick was checked against the Python twin (``result.bit_exact``)."""
+    return run_whole(des, spec, robot, progress=progress,
+                     design_file=None if design_file is None else Path(design_file))
 
 
 @dataclass(frozen=True)

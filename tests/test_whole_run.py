@@ -300,6 +300,9 @@ def test_the_build_folders_firmware_is_taken_only_as_generated(des, tmp_path):
         (folder / "core.json").write_text(manifest)
         (folder / "hamr_tables.c").write_bytes(tables)
     assert build_folder_firmware(design, des) is not None               # restored: taken again
+    import hamrgen.api                    # the Python API takes the folder the same way
+    r = hamrgen.api.run(des, RunSpec("trot", 30.0, seconds=0.24), design_file=str(design))
+    assert r.metrics["bit_exact"] and Path(r.metrics["firmware"]["path"]) == folder
 
     edit_manifest("design_sha256", "0" * 64)
     r = run(des, RunSpec("trot", 30.0, seconds=0.24), cache=tmp_path / "cache", design_file=design)
