@@ -35,20 +35,18 @@ CONDITIONS = [(False, None), (True, None), (False, "trot"), (True, "trot")]
 
 def rig(des, f: float) -> list[str]:
     cells = []
-    default = ex.SETTLE_CYCLES
     for start in STARTS_S:
-        ex.SETTLE_CYCLES = default if start is None else int(round(start * f))
-        try:   # the run's length and cycle_metric's window both read SETTLE_CYCLES
-            runs = ex.run_experiments(des, f, CONDITIONS, seed=11)
-            row = []
-            for (contact, gait), r in zip(CONDITIONS, runs):
-                e = f"{ex.cycle_metric(r.q_hat, r.q, r.q, r.t_s, f).max():.1f}"
-                if gait:
-                    e += (f" / {ex.cycle_metric(r.q_hat, r.q_ref, r.q_ref, r.t_s, f).max():.1f}"
-                          f" / {ex.cycle_metric(r.q, r.q_ref, r.q_ref, r.t_s, f).max():.1f}")
-                row.append(e)
-        finally:
-            ex.SETTLE_CYCLES = default
+        settle = ex.SETTLE_CYCLES if start is None else int(round(start * f))
+        runs = ex.run_experiments(des, f, CONDITIONS, seed=11, settle_cycles=settle)
+
+        def metric(a, b, r):
+            return ex.cycle_metric(a, b, b, r.t_s, f, settle).max()
+        row = []
+        for (contact, gait), r in zip(CONDITIONS, runs):
+            e = f"{metric(r.q_hat, r.q, r):.1f}"
+            if gait:
+                e += f" / {metric(r.q_hat, r.q_ref, r):.1f} / {metric(r.q, r.q_ref, r):.1f}"
+            row.append(e)
         cells.append(row)
     return cells
 

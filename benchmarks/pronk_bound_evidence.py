@@ -37,8 +37,8 @@ import time
 import numpy as np
 
 from hamrgen.design.feedforward import periodic_feedforward
-from hamrgen.design.pipeline import Design, add_reference, derived_k_i, design
-from hamrgen.design.references import PHASE_OFFSETS, GaitSpec
+from hamrgen.design.pipeline import Design, derived_k_i, design
+from hamrgen.design.references import PHASE_OFFSETS
 from hamrgen.errors import DesignError
 from hamrgen.ident.ffmodel import features
 from hamrgen.plant.whole_robot import WholeRobotPlant
@@ -58,9 +58,8 @@ def _run(des, spec: RunSpec):
 
 def only(des: Design, key: str) -> Design:
     """``des`` with the one reference ``key`` (a smaller, faster core)."""
-    return Design(des.identification, des.options, des.reference_set, des.estimators,
-                  des.controllers, {key: des.references[key]}, {key: des.feedforward[key]},
-                  des.requested, des.tuning)
+    return dataclasses.replace(des, references={key: des.references[key]},
+                               feedforward={key: des.feedforward[key]})
 
 
 def landing(des: Design, key: str) -> str:
@@ -192,15 +191,11 @@ def main() -> None:
         for s1 in (50.0, 80.0):
             cells = []
             for s3 in s3s:
-                spec = GaitSpec("pronk", f, s1=s1, s3=float(s3))
-                d = Design(base.identification, base.options, base.reference_set, base.estimators,
-                           base.controllers, {}, {}, base.requested, base.tuning)
-                try:
-                    add_reference(d, spec)
+                try:   # a shape the design lacks: run() builds its one-reference firmware
+                    r = _run(base, RunSpec("pronk", f, s1=s1, s3=float(s3)))
                 except DesignError:
                     cells.append("infeasible")
                     continue
-                r = _run(d, RunSpec("pronk", f, s1=s1, s3=float(s3)))
                 cells.append(f"{r.metrics['E_cont_max']:.1f}")
             print(f"| {f:g} | {s1:g} | " + " | ".join(cells) + " |", flush=True)
     print(f"\n({time.perf_counter() - t0:.0f} s)")

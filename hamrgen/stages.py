@@ -308,11 +308,12 @@ def stage_whole(des, core, lib: Path, paths: BuildPaths, say) -> tuple[dict, str
     say(f"whole robot: {doc['ticks']} ticks in {doc['seconds']:g} s, "
         + ("bit-exact" if v.bit_exact else "MISMATCH against the twin"))
     if not v.bit_exact:
-        bad = next(r for r in v.runs if not r["bit_exact"])
+        bad = next(r for r in v.checked if not r["bit_exact"])
+        seconds = f" --seconds {bad['seconds']:g}" if bad.get("seconds") else ""
         raise WholeMismatch(f"whole-robot run {bad['gait']} {bad['freq_Hz']:g} Hz: the firmware "
                             f"differs from its twin at {bad['first_mismatch']}; reproduce with "
                             f"`hamrgen run --design {paths.design} --gait {bad['gait']} --freq "
-                            f"{bad['freq_Hz']:g} --out run.npz`")
+                            f"{bad['freq_Hz']:g}{seconds} --out run.npz`")
     return doc, "ran"
 
 

@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import json
 import math
+import multiprocessing
 import os
 import subprocess
 import sys
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+import hamrgen.api
 from hamrgen.codegen.firmware import LIBRARY, generate
 from hamrgen.robot.load import load
 from hamrgen.sil.checks import TEST_DESIGN, load_design
@@ -300,7 +303,7 @@ def test_the_build_folders_firmware_is_taken_only_as_generated(des, tmp_path):
         (folder / "core.json").write_text(manifest)
         (folder / "hamr_tables.c").write_bytes(tables)
     assert build_folder_firmware(design, des) is not None               # restored: taken again
-    import hamrgen.api                    # the Python API takes the folder the same way
+    # the Python API takes the folder the same way
     r = hamrgen.api.run(des, RunSpec("trot", 30.0, seconds=0.24), design_file=str(design))
     assert r.metrics["bit_exact"] and Path(r.metrics["firmware"]["path"]) == folder
 
@@ -349,11 +352,6 @@ def test_a_run_is_a_pure_function_a_worker_process_can_call(des):
     design, gait, frequency, shape and seed): the design and spec pickle to a fresh
     (spawned) worker process, and its result is the one this process computes, tick for
     tick; another seed is another run."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    import hamrgen.api
-
     spec = RunSpec("pronk", 20.0, s1=70.0, seconds=0.3, seed=3)
     here = hamrgen.api.run(des, spec)
     with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:

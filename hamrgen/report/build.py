@@ -12,7 +12,7 @@ import numpy as np
 from hamrgen._version import __version__
 from hamrgen.plant.from_robot import robot_params
 from hamrgen.plant.drives import voltage_frequency_response
-from hamrgen.report.whole import whole_lines, whole_verdict_lines
+from hamrgen.report.whole import leg_tip_over_bound, whole_lines, whole_verdict_lines
 from hamrgen.sil.experiments import BOUNDS
 
 #: Fixed-minus-float budget per metric, percentage points.
@@ -41,13 +41,10 @@ def checks(sil: dict, whole: dict | None = None) -> dict:
     ``over_bounds`` and ``over_budget`` name each failing metric and its margin, one line
     each (what ``hamrgen build`` prints when the verdict fails)."""
     over = []
-    if whole and whole.get("runs"):
+    for f, val in leg_tip_over_bound(whole):
         bound = whole["bounds"]["E_est_leg_tip"]
-        for r in whole["runs"]:
-            if r["mode"] == "estimator" and r["E_est_leg_tip_max"] > bound:
-                val = r["E_est_leg_tip_max"]
-                over.append(f"E_est_leg_tip.whole.{r['freq_Hz']:g} = {val:.2f} % > {bound:g} % "
-                            f"(by {val - bound:.2f} points)")
+        over.append(f"E_est_leg_tip.whole.{f:g} = {val:.2f} % > {bound:g} % "
+                    f"(by {val - bound:.2f} points)")
     for metric, envs in BOUNDS.items():
         for path, val in _leaves(sil["fixed"][metric]):
             env, side = path[0], path[-1]

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 
 FIGURE = "whole_robot.png"
 
@@ -17,6 +16,16 @@ def _median(r: dict) -> str:
 def _by_actuator(r: dict) -> str:
     b = r.get("E_cont_by_actuator")
     return f"{b['swing']:.1f} / {b['lift']:.1f}" if b else "-"
+
+
+def leg_tip_over_bound(doc: dict | None) -> list[tuple[float, float]]:
+    """(stride frequency, leg-tip E_est) of each full-robot estimator run over its bound:
+    the whole robot's part of the verdict."""
+    if not doc or not doc.get("runs"):
+        return []
+    bound = doc["bounds"]["E_est_leg_tip"]
+    return [(r["freq_Hz"], r["E_est_leg_tip_max"]) for r in doc["runs"]
+            if r["mode"] == "estimator" and r["E_est_leg_tip_max"] > bound]
 
 
 def whole_lines(doc: dict | None) -> list[str]:
@@ -103,12 +112,11 @@ def whole_verdict_lines(doc: dict | None) -> list[str]:
         return []
     b = doc["bounds"]
     ctl = [r for r in doc["runs"] if r["mode"] == "closed-loop"]
-    est = [r for r in doc["runs"] if r["mode"] == "estimator"]
     over = [f"{r['gait']} {r['freq_Hz']:g} Hz ({r['E_cont_max']:.1f} %)" for r in ctl
             if r["E_cont_max"] > b["E_cont"]]
     line = (f"* whole robot, bit-exact on every tick: **{doc['bit_exact']}**; leg-tip E_est "
             f"within {b['E_est_leg_tip']:g} % (part of the verdict): "
-            f"**{all(r['E_est_leg_tip_max'] <= b['E_est_leg_tip'] for r in est)}** (worst "
+            f"**{not leg_tip_over_bound(doc)}** (worst "
             f"{doc['E_est_leg_tip_max']:.1f} %); reported, not part of the verdict: E_cont "
             f"within {b['E_cont']:g} % on the running robot {not over} (worst "
             f"{doc['E_cont_max']:.1f} %)")

@@ -49,10 +49,11 @@ class Run:
 
 
 def cycle_metric(a: np.ndarray, b: np.ndarray, norm: np.ndarray, t_s: np.ndarray,
-                 freq_Hz: float) -> np.ndarray:
-    """Mean over MEASURE_CYCLES of per-cycle RMS(a - b) / ptp(norm), percent, per channel."""
+                 freq_Hz: float, settle_cycles: int = SETTLE_CYCLES) -> np.ndarray:
+    """Mean over MEASURE_CYCLES after ``settle_cycles`` of per-cycle RMS(a - b) / ptp(norm),
+    percent, per channel."""
     out = []
-    for c in range(SETTLE_CYCLES, SETTLE_CYCLES + MEASURE_CYCLES):
+    for c in range(settle_cycles, settle_cycles + MEASURE_CYCLES):
         sel = (t_s >= c / freq_Hz) & (t_s < (c + 1) / freq_Hz)
         e = np.sqrt(np.mean((a[sel] - b[sel]) ** 2, axis=0))
         out.append(e / np.ptp(norm[sel], axis=0))
@@ -67,13 +68,16 @@ def run_experiment(design: Design, freq_Hz: float, contact: bool, gait: str | No
 
 
 def run_experiments(design: Design, freq_Hz: float, conditions: list[tuple[bool, str | None]],
-                    seed: int = 11, loop=None, feedback: bool = True) -> list[Run]:
+                    seed: int = 11, loop=None, feedback: bool = True,
+                    settle_cycles: int = SETTLE_CYCLES) -> list[Run]:
     """Several experiments at one stride frequency, batched in one loop: ``conditions``
     are (contact, gait) pairs, gait None for estimator validation (the operator's
-    open-loop sine, as in `hamrgen simulate`, with the estimator judged)."""
+    open-loop sine, as in `hamrgen simulate`, with the estimator judged). The runs last
+    ``settle_cycles`` + MEASURE_CYCLES strides (a longer settling: the estimate after
+    seconds, benchmarks/estimator_drift.py)."""
     robot = design.robot
     h = robot.period_s
-    n = int(np.ceil((SETTLE_CYCLES + MEASURE_CYCLES) / freq_Hz / h)) + 1
+    n = int(np.ceil((settle_cycles + MEASURE_CYCLES) / freq_Hz / h)) + 1
     B = len(conditions)
     t = np.arange(n) * h
     plant = RobotPlant([robot] * B, contact=[c for c, _ in conditions], seed=seed)

@@ -130,8 +130,9 @@ class RunSpec:
         if self.seconds is not None:
             # the run's ticks must hold the settling strides and one whole stride after
             # them, counted as :func:`run` counts them (its first tick is t = 0)
-            least = (math.ceil((self.settle_strides() + 1) * loop_hz / self.freq_Hz) + 1) / loop_hz
-            if self.ticks(loop_hz) - 1 < (self.settle_strides() + 1) * loop_hz / self.freq_Hz:
+            need_ticks = (self.settle_strides() + 1) * loop_hz / self.freq_Hz + 1
+            if self.ticks(loop_hz) < need_ticks:
+                least = math.ceil(need_ticks) / loop_hz
                 raise RunError(f"--seconds {self.seconds:g}: too short to settle ({self.settle_strides()} "
                                f"strides) and measure one stride at {self.freq_Hz:g} Hz; give at "
                                f"least {least:.4f} s")

@@ -42,9 +42,13 @@ class WholeValidation:
     long_run: dict | None = None      # the estimator experiment over LONG_RUN_S, by window
 
     @property
+    def checked(self) -> tuple[dict, ...]:
+        """Every twin-checked run's summary: the grouped runs, then the long run."""
+        return self.runs + (() if self.long_run is None else (self.long_run,))
+
+    @property
     def bit_exact(self) -> bool:
-        return (all(r["bit_exact"] for r in self.runs)
-                and (self.long_run is None or self.long_run["bit_exact"]))
+        return all(r["bit_exact"] for r in self.checked)
 
     @property
     def dac_in_range(self) -> bool:
@@ -55,7 +59,7 @@ class WholeValidation:
         ctl = [r for r in self.runs if r["mode"] == "closed-loop"]
         return {"runs": list(self.runs), "seconds": round(self.seconds, 1),
                 "bit_exact": self.bit_exact, "dac_in_range": self.dac_in_range,
-                "ticks": sum(r["ticks"] for r in self.runs) + (self.long_run or {}).get("ticks", 0),
+                "ticks": sum(r["ticks"] for r in self.checked),
                 "bounds": {"E_est_leg_tip": E_EST_TIP_BOUND, "E_cont": E_CONT_BOUND},
                 "E_est_leg_tip_max": max((r["E_est_leg_tip_max"] for r in est), default=None),
                 "E_cont_max": max((r["E_cont_max"] for r in ctl), default=None),
@@ -112,12 +116,7 @@ def validate_whole(des, core, lib: Path, freqs_Hz=None, gaits=None,
     checked = twin_check(core, [r.stream[1] for r in results])
     for res, (bad, first) in zip(results, checked):
         res.metrics.update(bit_exact=bad == 0, mismatched_ticks=bad, first_mismatch=first)
-    long_doc = None
-    if long_spec is not None:
-        long_res = results.pop()
-        long_doc = _long_run(long_res)
-        if not long_res.metrics["bit_exact"]:   # a mismatch anywhere fails the stage
-            results.append(long_res)
+    long_doc = _long_run(results.pop()) if long_spec is not None else None
     return WholeValidation(tuple(_grouped(results)), time.perf_counter() - t0, long_doc)
 
 
@@ -140,8 +139,10 @@ def _long_run(res) -> dict:
                                                          start, strides).max()), 2),
             "E_est_leg_tip_max": round(float(window_cycle_metric(tip_hat, tip, tip, t, f, start,
                                                                  strides).max()), 2)})
-    return {"freq_Hz": f, "seconds": res.spec.seconds, "ticks": res.metrics["ticks"],
-            "bit_exact": res.metrics["bit_exact"], "windows": windows}
+    m = res.metrics
+    return {"gait": res.spec.gait, "freq_Hz": f, "seconds": res.spec.seconds,
+            "ticks": m["ticks"], "bit_exact": m["bit_exact"],
+            "first_mismatch": m["first_mismatch"], "windows": windows}
 
 
 def _grouped(results) -> list[dict]:
