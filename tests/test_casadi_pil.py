@@ -10,7 +10,7 @@ import json
 import numpy as np
 import pytest
 
-from hamrgen.codegen.casadi_tick import casadi_first_state, casadi_tick, state_size
+from hamrgen.codegen.casadi_tick import ref_size, casadi_first_state, casadi_tick, state_size
 from hamrgen.report.build import casadi_lines
 from hamrgen.targets.cortex_m import casadi_pil as cp
 from hamrgen.targets.cortex_m import pil
@@ -32,7 +32,7 @@ def test_tick_init_then_tick_is_the_first_tick_rule(trot30):
     progs = core.programs
     rng = np.random.default_rng(3)
     vm, v = rng.integers(1700, 2400, 8).astype(float), rng.integers(1700, 2400, 8).astype(float)
-    ref = rng.normal(0, 1e-5, 24)
+    ref = rng.normal(0, 1e-5, ref_size(progs))
     first = casadi_tick(progs, first=True)(vm, v, np.zeros(state_size(progs)), ref, 0)
     steady = casadi_tick(progs)(vm, v, casadi_first_state(progs)(vm, v), ref, 0)
     for a, b in zip(first, steady):

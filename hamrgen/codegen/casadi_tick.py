@@ -3,7 +3,7 @@ the same statements, for the Cortex-M comparison of fixed-point against CasADi-g
 floating-point C (:mod:`hamrgen.targets.cortex_m.size`).
 
 Arguments: ``vm`` (8), ``v`` (8) ADC counts; ``state`` (legs x carried state, in the
-IR's carried order); ``ref`` (legs x [xr (4), uf (2)], the IR's input order); ``flags``
+IR's carried order); ``ref`` (legs x [xr (4), uf (2), ath when the design anchors], the IR's input order); ``flags``
 (2): resync (1: ticks were missed before this one, as ``hamr_ctrl_missed`` tells the core)
 and run (1: the core drives the actuators, else its integrators are held at 0). Results:
 DAC counts (8, rounded half up, not yet clipped to the DAC range) and the next state.
@@ -29,7 +29,13 @@ def state_size(progs: list[Program]) -> int:
 
 
 def ref_size(progs: list[Program]) -> int:
-    return sum(len([n for n in p.inputs if n[:2] in ("xr", "uf")]) for p in progs)
+    return sum(len([n for n in p.inputs if is_table_input(n)]) for p in progs)
+
+
+def is_table_input(name: str) -> bool:
+    """Inputs the caller looks up per tick (the ``ref`` argument): x_r, u_f and the
+    anchor threshold."""
+    return name[:2] in ("xr", "uf") or name == "ath"
 
 
 def casadi_tick(progs: list[Program], first: bool = False, name: str = "tick") -> ca.Function:
@@ -47,7 +53,7 @@ def casadi_tick(progs: list[Program], first: bool = False, name: str = "tick") -
         for a in range(2):
             sig[f"vm_raw{a}"], sig[f"v_raw{a}"] = vm_c[2 * leg + a], v_c[2 * leg + a]
         for inp in p.inputs:
-            if inp[:2] in ("xr", "uf"):
+            if is_table_input(inp):
                 sig[inp] = ref[i_ref]
                 i_ref += 1
         for state, _ in p.carried:

@@ -22,7 +22,7 @@ import numpy as np
 
 from hamrgen.codegen.plan import Program, Stmt, build_programs
 from hamrgen.codegen.render import reference_tables
-from hamrgen.codegen.twin import Sequencer
+from hamrgen.codegen.twin import Sequencer, anchor_tables
 from hamrgen.design.pipeline import Design
 from hamrgen.robot.shape import N_LEGS
 
@@ -126,6 +126,7 @@ class FloatLoop:
         self.feedback_terms, self.outputs = p.feedback, p.outputs
         self.dac_lsb_V, self.dac_max = p.dac_lsb_V, p.dac_max
         self.batch = batch
+        self.anchoring = "ath" in p.inputs
         self.reset()
 
     @classmethod
@@ -149,12 +150,19 @@ class FloatLoop:
 
     def step(self, vm_counts: np.ndarray, v_counts: np.ndarray, x_ref: np.ndarray,
              u_f_V: np.ndarray, feedback: bool | np.ndarray = True,
-             resync: np.ndarray | None = None, run: np.ndarray | None = None) -> np.ndarray:
+             resync: np.ndarray | None = None, run: np.ndarray | None = None,
+             anchor_V: np.ndarray | None = None) -> np.ndarray:
         """One tick. ``x_ref`` (B, 4, 4) and ``u_f_V`` (B, 4, 2); ``feedback``: for all, or
         per robot (B,) bools (False: the feed-forward alone); ``resync`` (B,) bools: ticks
-        were missed before this one (no correction, as in the core); returns DAC counts
-        (B, 8)."""
+        were missed before this one (no correction, as in the core); ``anchor_V`` (B, 4)
+        or (4,): the lift voltages from which each transmission may anchor (a design that
+        anchors: required); returns DAC counts (B, 8)."""
         s = self.sig
+        if self.anchoring:
+            if anchor_V is None:
+                raise ValueError("this design anchors: FloatLoop.step needs anchor_V "
+                                 "(Design.anchor_threshold_V / anchor_idle_V)")
+            s["ath"] = np.broadcast_to(np.asarray(anchor_V, float), (self.batch, N_LEGS))
         vm = np.asarray(vm_counts, float).reshape(self.batch, N_LEGS, 2)
         v = np.asarray(v_counts, float).reshape(self.batch, N_LEGS, 2)
         xr = np.broadcast_to(x_ref, (self.batch, N_LEGS, 4))
@@ -192,6 +200,11 @@ class FloatCore:
         tables = [reference_tables(des, r["key"], core.table_points) for r in core.refs]
         self.xr_table = np.array([t[0] for t in tables])   # (R, 4, P, 4) m, m/s
         self.uf_table = np.array([t[1] for t in tables])   # (R, 4, P, 2) V
+        # the anchor thresholds as the core holds them (its integers in volts)
+        ath, idle = anchor_tables(core)
+        sc = np.array([p.signals["ath"].scale if "ath" in p.signals else 0.0
+                       for p in core.programs])
+        self.ath_table_V, self.ath_idle_V = ath * sc, idle * sc
         self.seq = Sequencer([r["dphase"] for r in core.refs], [r["offsets"] for r in core.refs],
                              core.table_points, n)
         self.loop = FloatLoop(core.programs, n)
@@ -215,8 +228,9 @@ class FloatCore:
         xr = np.stack([self.xr_table[seq.ref, leg, idx[leg]] for leg in range(N_LEGS)], axis=1)
         uf = np.stack([self.uf_table[seq.ref, leg, idx[leg]] for leg in range(N_LEGS)], axis=1)
         self.x_ref, self.u_f_V = xr, uf
+        ath = np.where(seq.enabled[:, None], self.ath_table_V[seq.ref], self.ath_idle_V[None, :])
         dac = self.loop.step(vm_counts, v_counts, xr, uf, feedback=True, resync=seq.resync,
-                             run=seq.enabled)
+                             run=seq.enabled, anchor_V=ath)
         return np.where(seq.enabled[:, None], dac, self.u0_counts).astype(np.int32)
 
     @property

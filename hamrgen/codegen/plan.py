@@ -403,14 +403,32 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
                                       "V", "gated innovation")
         p.pick(f"ing{r}", "gok0", f"inn{r}", None)
     p.count("rec0", "gok0", "rec_p0", des.recovery_ticks, "recovery ticks left")
+    trust = "rec_p0"
+    if des.anchoring:
+        # Anchoring (hamrgen.design.anchor): the leg in the air, where the model holds. The
+        # lift's measured voltage at or above the threshold ath (its reference's, or the
+        # idle one) and both innovations within the model-trusting filter's own spread.
+        # ath <= v <= ath + 2 W is one |.| <= W test of g = v - ath - W (W: every v fits).
+        vs1 = p.signals["v1"]
+        p.add("ath", vs1.bound / HEADROOM, "V", "anchor threshold of the lift voltage", scale=vs1.scale)
+        w_V = vs1.bound
+        p.add("gan", 2 * w_V + vs1.bound, "V", "lift voltage above the anchor threshold, less W")
+        p.lin("gan", [(1.0, "v1"), (-1.0, "ath")], const=-w_V)
+        lim = des.anchor_innovation_V[leg_index]
+        p.flag("anc", [("gan", w_V)] + [(f"inn{r}", float(lim[r])) for r in range(2)],
+               veto="resync", doc="anchored: the leg in the air and the model holding")
+        p.add("mt", des.recovery_ticks + 1.0, "tick", "model-trusting gain this tick (!= 0)", scale=1.0)
+        p.lin("mt", [(1.0, "rec_p0"), (1.0, "anc")])
+        trust = "mt"
     for i in range(6):
         xs = p.signals[f"x{i}"]
         p.signals[f"xn{i}"] = Signal(f"xn{i}", xs.scale, xs.bound, xs.unit, "estimate (updated)")
-        # one of the two runs each tick (constant time per branch): recovery gain while
-        # ticks of recovery are left, else the nominal gain; each has its own residual
+        # one of the two runs each tick (constant time per branch): the recovery gain while
+        # ticks of recovery are left or anchored, else the nominal gain; each has its own
+        # residual
         for nm, gain, branch in (("xb", k_rec, True), ("xa", est.K, False)):
             p.lin(f"xn{i}", [(1.0, f"xp{i}")] + [(gain[i, r], f"ing{r}") for r in range(2)],
-                  carry=True, guard=("rec_p0", branch), resid=f"{nm}{i}")
+                  carry=True, guard=(trust, branch), resid=f"{nm}{i}")
     # controller
     lo, hi = board.dac_limits
     for i in range(4):
@@ -468,7 +486,8 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     p.u0_counts = board.u0_counts
     p.dac_lsb_V, p.dac_max = dac_lsb, board.dac_max
     p.inputs = (*(f"{n}{a}" for a in range(2) for n in ("vm_raw", "v_raw")),
-                *(f"xr{i}" for i in range(4)), "uf0", "uf1", "resync", "run")
+                *(f"xr{i}" for i in range(4)), "uf0", "uf1", *(("ath",) if des.anchoring else ()),
+                "resync", "run")
     p.carried = (*((f"{st}{a}", f"{src}{a}") for a in range(2)
                    for st, src in (("vm_p", "vm"), ("v_p", "v"), ("vlp_p", "vlp"), ("cb_p", "cb"))),
                  *((f"x{i}", f"xn{i}") for i in range(6)), ("rec_p0", "rec0"),

@@ -113,7 +113,7 @@ def table_points(des: Design) -> int:
     return max(DESIGN_POINTS, 1 << (ticks - 1).bit_length())
 #: How the routine's arguments hold the IR's inputs (carried state lives in ``t->``).
 INPUT_C = {"resync": "resync{}", "vm_raw": "in_vm[{}]", "v_raw": "in_v[{}]",
-           "xr": "xr[{}]", "uf": "uf[{}]", "run": "enabled{}"}
+           "xr": "xr[{}]", "uf": "uf[{}]", "run": "enabled{}", "ath": "ath{}"}
 
 
 def _source_dir(name: str) -> Path:
@@ -157,6 +157,8 @@ class Core:
     table_points: int = DESIGN_POINTS
     prefix: str = DEFAULT_PREFIX
     adc_max: int = 4095       # ADC full scale: the step saturates counts above it
+    #: the anchor threshold's integer per leg while disabled (None: the design does not anchor)
+    ath_idle: list[int] | None = None
 
 
 def sources_hash() -> str:
@@ -233,8 +235,21 @@ def build_core(des: Design, gaits: tuple[str, ...] | None = None,
             "dphase": int(round(ref.spec.freq_Hz / des.robot.loop_hz * 2 ** 32)),
             "offsets": [int(round(o * 2 ** 32)) % 2 ** 32 for o in ref.phase_offsets],
             "xr": xr.tolist(), "uf": uf.tolist()})
+        if des.anchoring:
+            refs[-1]["ath"] = anchor_counts(progs, des.anchor_threshold_V(k))
+    idle = anchor_counts(progs, des.anchor_idle_V) if des.anchoring else None
     return Core(progs, refs, progs[0].u0_counts, design_hash(des), points, prefix,
-                int(des.board.adc_max))
+                int(des.board.adc_max), idle)
+
+
+def anchor_counts(progs: list[Program], threshold_V: np.ndarray) -> list[int]:
+    """Anchor thresholds (legs,) in volts -> each leg's ``ath`` integers, clipped to the
+    signal's proven range (a threshold beyond it would anchor always or never, as clipped)."""
+    out = []
+    for prog, th in zip(progs, threshold_V):
+        sg = prog.signals["ath"]
+        out.append(int(np.clip(np.floor(th / sg.scale + 0.5), -sg.int_bound, sg.int_bound)))
+    return out
 
 
 def _shared_context(progs: list[Program]) -> dict:
@@ -362,6 +377,7 @@ def render(core: Core, des: Design, sources: tuple[SourceSet, ...] = FOLDER_SOUR
            # the robot's shape (robot/shape.py), the one definition of the counts
            "n_channels": N_CHANNELS, "n_legs": N_LEGS,
            "integral": any("zi0" in q.signals for q in core.programs),
+           "anchor": core.ath_idle is not None, "ath_idle": core.ath_idle or [],
            "tx": _shared_context(core.programs)}
     if len({q.dac_limits for q in core.programs}) != 1 or len({q.dac_lsb_V for q in core.programs}) != 1:
         raise CodegenError("the transmissions have different DAC limits or scales; one board "

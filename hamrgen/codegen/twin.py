@@ -41,11 +41,15 @@ class TransmissionTwin:
         self.first = True
 
     def step(self, vm_raw: np.ndarray, v_raw: np.ndarray, xr: np.ndarray, uf: np.ndarray,
-             resync: np.ndarray | None = None, run: np.ndarray | None = None) -> np.ndarray:
+             resync: np.ndarray | None = None, run: np.ndarray | None = None,
+             ath: np.ndarray | None = None) -> np.ndarray:
         """One tick. ``vm_raw``, ``v_raw`` (n, 2) counts; ``xr`` (n, 4), ``uf`` (n, 2) table
         integers; ``resync`` (n,) bool: ticks were missed before this one; ``run`` (n,)
-        bool: the core drives the actuators (None: all do). Returns DAC counts (n, 2) int32."""
+        bool: the core drives the actuators (None: all do); ``ath`` (n,) the anchor
+        threshold's integer (programs that anchor). Returns DAC counts (n, 2) int32."""
         s = self.sig
+        if "ath" in self.prog.inputs:
+            s["ath"] = np.asarray(ath).astype(np.int32)
         s["resync"] = (np.zeros(self.n, np.int32) if resync is None
                        else np.asarray(resync).astype(np.int32))
         s["run"] = (np.ones(self.n, np.int32) if run is None
@@ -160,8 +164,10 @@ class StackedTwin:
         def row(name: str) -> int:
             return rows.setdefault(name, len(rows))
 
+        self.anchoring = "ath" in p0.inputs
         self.in_names = (*(f"vm_raw{a}" for a in range(2)), *(f"v_raw{a}" for a in range(2)),
-                         *(f"xr{i}" for i in range(4)), *(f"uf{a}" for a in range(2)), "resync", "run")
+                         *(f"xr{i}" for i in range(4)), *(f"uf{a}" for a in range(2)),
+                         *(("ath",) if self.anchoring else ()), "resync", "run")
         self.in_rows = np.array([row(s) for s in self.in_names])
         for state, src in p0.carried:
             row(state), row(src)
@@ -281,14 +287,17 @@ class StackedTwin:
         return self.S[:, self.rows[name]].T.astype(np.int32)
 
     def step(self, vm_raw: np.ndarray, v_raw: np.ndarray, xr: np.ndarray, uf: np.ndarray,
-             resync: np.ndarray | None = None, run: np.ndarray | None = None) -> np.ndarray:
+             resync: np.ndarray | None = None, run: np.ndarray | None = None,
+             ath: np.ndarray | None = None) -> np.ndarray:
         """One tick. ``vm_raw``, ``v_raw`` (n, legs, 2) counts; ``xr`` (n, legs, 4),
         ``uf`` (n, legs, 2) table integers; ``resync`` (n,) bool: ticks were missed before
-        this one; ``run`` (n,) bool: the core drives the actuators (None: all do). Returns
-        DAC counts (n, legs, 2) int32."""
+        this one; ``run`` (n,) bool: the core drives the actuators (None: all do); ``ath``
+        (n, legs) the anchor thresholds' integers (programs that anchor). Returns DAC
+        counts (n, legs, 2) int32."""
         S, R = self.S, self.R
         # inputs pass through int32 as in the per-leg twin
-        block = np.concatenate([vm_raw, v_raw, xr, uf], axis=2).astype(np.int32)
+        parts = [vm_raw, v_raw, xr, uf] + ([np.asarray(ath)[..., None]] if self.anchoring else [])
+        block = np.concatenate(parts, axis=2).astype(np.int32)
         S[:, self.in_rows[:-2]] = block.transpose(1, 2, 0)
         S[:, self.in_rows[-2]] = 0 if resync is None else np.asarray(resync).astype(np.int32)
         S[:, self.in_rows[-1]] = 1 if run is None else np.asarray(run).astype(np.int32)
@@ -472,6 +481,14 @@ class Sequencer:
         return (((self.phase[:, None] + self.offsets[self.ref]) & mask) >> self.shift).astype(np.int64)
 
 
+def anchor_tables(core) -> tuple[np.ndarray, np.ndarray]:
+    """The anchor thresholds' integers: per reference and leg (R, legs), and idle (legs,)
+    (zeros when the design does not anchor: the input is then not read)."""
+    legs = len(core.programs)
+    table = np.array([r.get("ath", [0] * legs) for r in core.refs], np.int64).reshape(-1, legs)
+    return table, np.array(core.ath_idle or [0] * legs, np.int64)
+
+
 class CoreTwin:
     """The whole generated core (4 transmissions, phase, references, mailbox, input
     saturation, telemetry) in numpy, for ``n`` independent instances; mirrors
@@ -487,6 +504,7 @@ class CoreTwin:
         self.per_leg = per_leg
         self.xr_table = np.array([r["xr"] for r in core.refs], np.int64)   # (R, 4, P, 4)
         self.uf_table = np.array([r["uf"] for r in core.refs], np.int64)   # (R, 4, P, 2)
+        self.ath_table, self.ath_idle = anchor_tables(core)                # (R, 4), (4,)
         self.seq = Sequencer([r["dphase"] for r in core.refs], [r["offsets"] for r in core.refs],
                              self.xr_table.shape[2], n)
         self.n_legs = len(core.programs)
@@ -542,8 +560,9 @@ class CoreTwin:
         ref = seq.ref[:, None]
         self.xr = self.xr_table[ref, self._legs, idx]                        # (n, L, 4)
         uf = self.uf_table[ref, self._legs, idx]                             # (n, L, 2)
+        ath = np.where(seq.enabled[:, None], self.ath_table[seq.ref], self.ath_idle[None, :])
         out = self.legs.step(vm_c.reshape(n, L, 2), v_c.reshape(n, L, 2), self.xr, uf, seq.resync,
-                             seq.enabled)
+                             seq.enabled, ath)
         self.gate_open = (self.legs.S[:, self.legs.rows[self.gate_flag]] != 0).T.astype(np.uint8)
         self.ticks = (self.ticks + np.uint64(1)) & np.uint64(2 ** 32 - 1)
         return np.where(seq.enabled[:, None], out.reshape(n, 2 * L),
@@ -557,8 +576,9 @@ class CoreTwin:
             xr = self.xr_table[seq.ref, leg, idx]
             uf = self.uf_table[seq.ref, leg, idx]
             self.xr[:, leg] = xr
+            ath = np.where(seq.enabled, self.ath_table[seq.ref, leg], self.ath_idle[leg])
             out = t.step(vm_c[:, 2 * leg:2 * leg + 2], v_c[:, 2 * leg:2 * leg + 2], xr, uf,
-                         seq.resync, seq.enabled)
+                         seq.resync, seq.enabled, ath)
             self.gate_open[:, leg] = (t.sig[self.gate_flag] != 0)
             dac[:, 2 * leg:2 * leg + 2] = np.where(seq.enabled[:, None], out,
                                                     self.core.u0_counts)

@@ -22,6 +22,7 @@ import numpy as np
 
 from hamrgen.design.controller import Controller, design_controller
 from hamrgen.design.estimator import Estimator, design_estimator
+from hamrgen.design.anchor import idle_threshold_V, innovation_limit_V, reference_threshold_V
 from hamrgen.design.feedforward import Feedforward, periodic_feedforward
 from hamrgen.design.references import (TABLE1_AMPLITUDE_M, GaitSpec, Reference,
                                        build_reference)
@@ -54,6 +55,11 @@ class DesignOptions:
     innovation_gate_V: float | None = None    # innovations beyond skip the update (derived)
     recovery_process_noise_scale: float = 1.0  # after a gated tick: the identified W^p itself
     recovery_s: float | None = None  # how long the recovery gain is used, s (derived)
+    # Anchoring (docs/design.md, "Anchoring"): the recovery gain is also used where the leg
+    # is in the air, its lift drive in the top ``anchor_fraction`` of its range and both
+    # innovations within ``anchor_sigmas`` of the model-trusting filter's; 0: never
+    anchor_fraction: float = 0.3
+    anchor_sigmas: float = 3.0
 
     @property
     def resolved(self) -> bool:
@@ -225,16 +231,43 @@ class Design:
         return self.identification.adc_offsets_V
 
     @cached_property
-    def recovery_gains(self) -> np.ndarray:
-        """Kalman gains (4, 6, 2) of the recovery filter: the same models and calibration
-        with process-noise scale ``recovery_process_noise_scale`` (the DARE again, so
-        nothing extra is stored). Used for ``recovery_s`` after the innovation gate closed:
-        its error dynamics settle in milliseconds, where the nominal filter's slowest
-        error mode takes ~20 s (docs/design.md, section 4)."""
+    def recovery_estimators(self) -> tuple[Estimator, ...]:
+        """The recovery filter of each transmission: the same models and calibration with
+        process-noise scale ``recovery_process_noise_scale`` (the DARE again, so nothing
+        extra is stored)."""
         ident = self.identification
-        return np.stack([design_estimator(m, *ident.leg_calibration(i),
-                                          self.options.recovery_process_noise_scale).K
-                         for i, m in enumerate(self.models)])
+        return tuple(design_estimator(m, *ident.leg_calibration(i),
+                                      self.options.recovery_process_noise_scale)
+                     for i, m in enumerate(self.models))
+
+    @property
+    def recovery_gains(self) -> np.ndarray:
+        """Kalman gains (4, 6, 2) of the recovery filter. Used for ``recovery_s`` after the
+        innovation gate closed and while anchored: its error dynamics settle in
+        milliseconds, where the nominal filter's slowest error mode takes ~20 s
+        (docs/design.md, section 4)."""
+        return np.stack([e.K for e in self.recovery_estimators])
+
+    @property
+    def anchoring(self) -> bool:
+        return self.options.anchor_fraction > 0
+
+    @cached_property
+    def anchor_innovation_V(self) -> np.ndarray:
+        """(4, 2): the innovations within which a tick may anchor (hamrgen.design.anchor)."""
+        return np.stack([innovation_limit_V(e, self.options.anchor_sigmas)
+                         for e in self.recovery_estimators])
+
+    @property
+    def anchor_idle_V(self) -> np.ndarray:
+        """(4,): the lift voltage above which a disabled core anchors."""
+        return np.array([idle_threshold_V(m, self.u0_V, TABLE1_AMPLITUDE_M["sine"],
+                                          self.options.anchor_fraction) for m in self.models])
+
+    def anchor_threshold_V(self, key: str) -> np.ndarray:
+        """(4,): the lift voltage above which reference ``key`` anchors."""
+        return np.array([reference_threshold_V(f.cmd_V[:, 1], self.options.anchor_fraction)
+                         for f in self.feedforward[key]])
 
     @property
     def recovery_ticks(self) -> int:

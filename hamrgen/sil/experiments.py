@@ -87,7 +87,13 @@ def run_experiments(design: Design, freq_Hz: float, conditions: list[tuple[bool,
     u_f = np.zeros((n, B, 4, 2))
     fb = np.zeros(B, bool)
     ground = np.zeros((B, 4))
+    # anchor thresholds: the reference's, or the idle ones (the core disabled, the operator
+    # drives the sine)
+    anchor = np.zeros((B, 4))
     for b, (contact, gait) in enumerate(conditions):
+        if design.anchoring:
+            anchor[b] = (design.anchor_idle_V if gait is None else
+                         design.anchor_threshold_V(f"{gait}-{freq_Hz:g}Hz"))
         if gait is None:
             amp = small_signal_drive_V(plant.params[4 * b:4 * b + 4], freq_Hz,
                                        SINE_AMPLITUDE_M).reshape(8)
@@ -111,7 +117,8 @@ def run_experiments(design: Design, freq_Hz: float, conditions: list[tuple[bool,
     fb_arg = bool(fb[0]) if np.all(fb == fb[0]) else fb
     for k in range(n):
         q[k] = plant.truth().q_m
-        d = loop.step(s.vm_counts, s.v_counts, x_ref[k], u_f[k], feedback=fb_arg)
+        d = loop.step(s.vm_counts, s.v_counts, x_ref[k], u_f[k], feedback=fb_arg,
+                      anchor_V=anchor if design.anchoring else None)
         q_hat[k] = loop.x_hat[:, :, [0, 2]].reshape(B, 8)
         dac[k] = d
         s = plant.step(d)

@@ -115,6 +115,7 @@ def reference_inputs(des, core, streams: list[Stream]) -> Inputs:
     flags = np.zeros(n, np.uint8)
     xr = np.zeros((n, 4, 4))
     uf = np.zeros((n, 4, 2))
+    ath = np.zeros((n, 4))
     dac = np.zeros((n, 8), np.int32)
     for k in range(length):
         for b in np.flatnonzero(command[k]):
@@ -128,15 +129,19 @@ def reference_inputs(des, core, streams: list[Stream]) -> Inputs:
         rows = offset[live] + k
         dac[rows] = d[live]
         xr[rows], uf[rows] = fc.x_ref[live], fc.u_f_V[live]
+        ath[rows] = np.where(fc.seq.enabled[live, None], fc.ath_table_V[fc.seq.ref[live]],
+                             fc.ath_idle_V[None, :])
         flags[rows] = ((FIRST if k == 0 else 0) | np.where(fc.seq.enabled[live], ENABLED, 0)
                        | np.where(fc.seq.resync[live], RESYNC, 0))
-    cols = []   # the CasADi function's ref vector: per leg, the IR's xr/uf inputs in order
+    cols = []   # the CasADi function's ref vector: per leg, the IR's table inputs in order
     for leg, p in enumerate(progs):
         for name in p.inputs:
             if name[:2] == "xr":
                 cols.append(xr[:, leg, int(name[2:])])
             elif name[:2] == "uf":
                 cols.append(uf[:, leg, int(name[2:])])
+            elif name == "ath":
+                cols.append(ath[:, leg])
     ref = np.stack(cols, axis=1)
     assert ref.shape[1] == ref_size(progs)
     return Inputs(flags, np.concatenate([vm[:k, b] for b, k in enumerate(steps)]),
