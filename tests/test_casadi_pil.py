@@ -52,7 +52,7 @@ def test_host_double_build_matches_the_float_core_and_fails_on_wrong_inputs(trot
     streams = [*streams, dataclasses.replace(trot, name="trot with missed ticks", ops=ops)]
     inputs = cp.reference_inputs(des, core, streams)
     n = sum(s.steps for s in streams)
-    assert inputs.ref.shape == (n, 24) and inputs.float_dac.shape == (n, 8)
+    assert inputs.ref.shape == (n, ref_size(core.programs)) and inputs.float_dac.shape == (n, 8)
     assert np.count_nonzero(inputs.flags & cp.FIRST) == len(streams)
     assert np.count_nonzero(inputs.flags & cp.RESYNC) == 3     # after the dropped ticks, 300, 901
     assert 0 < np.count_nonzero(inputs.flags & cp.ENABLED) < n          # estimator streams: u_0

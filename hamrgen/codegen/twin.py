@@ -48,8 +48,9 @@ class TransmissionTwin:
         bool: the core drives the actuators (None: all do); ``ath`` (n,) the anchor
         threshold's integer (programs that anchor). Returns DAC counts (n, 2) int32."""
         s = self.sig
-        if "ath" in self.prog.inputs:
-            s["ath"] = np.asarray(ath).astype(np.int32)
+        if "ath" in self.prog.inputs:   # None: at the signal's bound (no anchoring, in effect)
+            s["ath"] = (np.full(self.n, self.prog.signals["ath"].int_bound, np.int32) if ath is None
+                        else np.asarray(ath).astype(np.int32))
         s["resync"] = (np.zeros(self.n, np.int32) if resync is None
                        else np.asarray(resync).astype(np.int32))
         s["run"] = (np.ones(self.n, np.int32) if run is None
@@ -296,6 +297,8 @@ class StackedTwin:
         counts (n, legs, 2) int32."""
         S, R = self.S, self.R
         # inputs pass through int32 as in the per-leg twin
+        if self.anchoring and ath is None:   # at the signal's bound (no anchoring, in effect)
+            ath = np.broadcast_to([p.signals["ath"].int_bound for p in self.progs], (len(xr), self.legs))
         parts = [vm_raw, v_raw, xr, uf] + ([np.asarray(ath)[..., None]] if self.anchoring else [])
         block = np.concatenate(parts, axis=2).astype(np.int32)
         S[:, self.in_rows[:-2]] = block.transpose(1, 2, 0)

@@ -181,6 +181,15 @@ class RobotPlant:
         """Plant state, shape (4 B, N_STATES) (a copy: evaluation only)."""
         return self._tp.x.copy()
 
+    def set_param(self, name: str, value: float) -> None:
+        """Change true parameter ``name`` (``hamrgen.plant.params.PARAM_NAMES``) of every
+        transmission, effective from the next tick: a plant that has moved away from the
+        one the design was calibrated on (tests and benchmarks: a leakage change after
+        calibration, say)."""
+        if name not in PARAM_INDEX:
+            raise ValueError(f"unknown plant parameter {name!r}; see hamrgen.plant.params.PARAM_NAMES")
+        self._tp.params[:, PARAM_INDEX[name]] = float(value)
+
     def set_contact(self, contact: bool | Sequence[bool] | np.ndarray,
                     ground_offset_m: float | np.ndarray | None = None) -> None:
         """Switch ground contact per robot (a bool, or B bools), effective from the next tick.

@@ -13,6 +13,7 @@ from hamrgen._version import __version__
 from hamrgen.plant.from_robot import robot_params
 from hamrgen.plant.drives import voltage_frequency_response
 from hamrgen.report.whole import leg_tip_over_bound, whole_lines, whole_verdict_lines
+from hamrgen.whole.validation import long_run_over_bound
 from hamrgen.sil.experiments import BOUNDS
 
 #: Fixed-minus-float budget per metric, percentage points.
@@ -34,9 +35,11 @@ def checks(sil: dict, whole: dict | None = None) -> dict:
     """Acceptance checks of the SIL results: bounds, fixed-minus-float, bit-exactness.
 
     ``whole``: the whole-robot stage's document, when it ran. Its full-robot estimator
-    experiment (leg-tip E_est against its bound, the paper's 6-15 %) and its DAC range are
-    part of the verdict; its E_cont on the running robot is reported beside it, not part
-    of it (issue 13: the default design does not meet 16 % there; report.md says where).
+    experiment (leg-tip E_est against its bound, the paper's 6-15 %), its long run (the
+    estimate over the last 15 strides of 30 s and its drift: ``long_run_over_bound``) and
+    its DAC range are part of the verdict; its E_cont on the running robot is reported
+    beside it, not part of it (issue 23: the default design does not meet 16 % there yet;
+    report.md says where).
 
     ``over_bounds`` and ``over_budget`` name each failing metric and its margin, one line
     each (what ``hamrgen build`` prints when the verdict fails)."""
@@ -45,6 +48,7 @@ def checks(sil: dict, whole: dict | None = None) -> dict:
         bound = whole["bounds"]["E_est_leg_tip"]
         over.append(f"E_est_leg_tip.whole.{f:g} = {val:.2f} % > {bound:g} % "
                     f"(by {val - bound:.2f} points)")
+    over += long_run_over_bound(whole)
     for metric, envs in BOUNDS.items():
         for path, val in _leaves(sil["fixed"][metric]):
             env, side = path[0], path[-1]

@@ -79,10 +79,15 @@ def whole_lines(doc: dict | None) -> list[str]:
     lr = doc.get("long_run")
     if lr and lr.get("windows"):
         w = lr["windows"]
-        lines += ["", f"Long run (reported, not part of the verdict): the estimator experiment at "
+        lb = (b.get("long_run") or {})
+        judged = (f"part of the verdict: over the last window actuator E_est <= "
+                  f"{lb['E_est']:g} %, leg-tip <= {lb['E_est_leg_tip']:g} %, and at most "
+                  f"{lb['drift_pp']:g} points above the first window" if lb else
+                  "reported, not part of the verdict")
+        lines += ["", f"Long run ({judged}): the estimator experiment at "
                   f"{lr['freq_Hz']:g} Hz for {lr['seconds']:g} s, E_est over 15 strides from each "
-                  "time, worst channel. The windows above see a run's first second; the position "
-                  "estimate drifts over seconds (docs/design.md, \"Drift over long runs\").", "",
+                  "time, worst channel. The windows above see a run's first second; an estimate "
+                  "that drifts does so over seconds (docs/design.md, \"Anchoring\").", "",
                   "| from | " + " | ".join(f"{x['from_s']:g} s" for x in w) + " |",
                   "|---" * (len(w) + 1) + "|",
                   "| leg-tip E_est max % | " + " | ".join(f"{x['E_est_leg_tip_max']:.1f}" for x in w) + " |",
@@ -164,8 +169,9 @@ def whole_verdict_lines(doc: dict | None) -> list[str]:
         line += f"; over: {', '.join(over)}"
     lr = (doc.get("long_run") or {}).get("windows")
     if lr:
-        line += (f"; the long run's leg-tip E_est from {lr[-1]['from_s']:g} s: "
-                 f"{lr[-1]['E_est_leg_tip_max']:.1f} % (reported: the estimate drifts over seconds)")
+        line += (f"; the long run's E_est from {lr[-1]['from_s']:g} s: actuator "
+                 f"{lr[-1]['E_est_max']:.1f} % (first window {lr[0]['E_est_max']:.1f} %), leg tip "
+                 f"{lr[-1]['E_est_leg_tip_max']:.1f} %")
     return [line]
 
 

@@ -69,18 +69,26 @@ def run_experiment(design: Design, freq_Hz: float, contact: bool, gait: str | No
 
 def run_experiments(design: Design, freq_Hz: float, conditions: list[tuple[bool, str | None]],
                     seed: int = 11, loop=None, feedback: bool = True,
-                    settle_cycles: int = SETTLE_CYCLES) -> list[Run]:
+                    settle_cycles: int = SETTLE_CYCLES,
+                    plant_overrides: dict[str, float] | None = None,
+                    estimator_ground_m: float = 0.0) -> list[Run]:
     """Several experiments at one stride frequency, batched in one loop: ``conditions``
     are (contact, gait) pairs, gait None for estimator validation (the operator's
     open-loop sine, as in `hamrgen simulate`, with the estimator judged). The runs last
     ``settle_cycles`` + MEASURE_CYCLES strides (a longer settling: the estimate after
-    seconds, benchmarks/estimator_drift.py)."""
+    seconds, benchmarks/long_runs.py). ``plant_overrides``: true plant parameters changed
+    after the design was made (:meth:`RobotPlant.set_param`): the robot drifted.
+    ``estimator_ground_m``: the surface of the estimator trials with contact relative to
+    the leg tips' rest height (0: the paper's single-leg setup; above: the foot meets it
+    with the leg retracted)."""
     robot = design.robot
     h = robot.period_s
     n = int(np.ceil((settle_cycles + MEASURE_CYCLES) / freq_Hz / h)) + 1
     B = len(conditions)
     t = np.arange(n) * h
     plant = RobotPlant([robot] * B, contact=[c for c, _ in conditions], seed=seed)
+    for name, value in (plant_overrides or {}).items():
+        plant.set_param(name, value)
     loop = loop or FloatLoop.of(design, B)
     loop.reset()
     x_ref = np.zeros((n, B, 4, 4))
@@ -95,6 +103,7 @@ def run_experiments(design: Design, freq_Hz: float, conditions: list[tuple[bool,
             anchor[b] = (design.anchor_idle_V if gait is None else
                          design.anchor_threshold_V(f"{gait}-{freq_Hz:g}Hz"))
         if gait is None:
+            ground[b] = estimator_ground_m
             amp = small_signal_drive_V(plant.params[4 * b:4 * b + 4], freq_Hz,
                                        SINE_AMPLITUDE_M).reshape(8)
             u_f[:, b] = sine_drive_V(design.u0_V, amp, freq_Hz, t).reshape(n, 4, 2)

@@ -36,9 +36,14 @@ SEED = 0
 #: and not others), so the bound is judged on the worst of them
 CONTROLLER_SEEDS = (0, 1, 2)
 #: one long run of the estimator experiment (sine drive, L = 0) beside the paper's 15
-#: strides: the validation windows see a run's first second, while the position estimate
-#: drifts over seconds (docs/design.md, "Drift over long runs"); reported, not judged
-LONG_RUN_S = 10.0     # its twin check replays one stream (~4,000 ticks/s): ~9 s in all
+#: strides: those windows see a run's first second, and an estimate that drifts does so
+#: over seconds (docs/design.md, "Anchoring"). Judged: over its last 15 strides actuator
+#: E_est <= LONG_RUN_E_EST_BOUND, leg-tip E_est <= LONG_RUN_TIP_BOUND, and the actuator
+#: E_est at most LONG_RUN_DRIFT_PP above its first window's
+LONG_RUN_S = 30.0     # its twin check replays one stream (~4,000 ticks/s): ~30 s in all
+LONG_RUN_E_EST_BOUND = 8.0
+LONG_RUN_TIP_BOUND = 10.0
+LONG_RUN_DRIFT_PP = 2.0
 #: the ground-range runs: one sensor-noise realisation at each end of the floor's range
 GROUND_SEED = 0
 #: the ground-range metrics reported per end (worst channel for E_cont and E_track)
@@ -73,7 +78,10 @@ class WholeValidation:
         return {"runs": list(self.runs), "seconds": round(self.seconds, 1),
                 "bit_exact": self.bit_exact, "dac_in_range": self.dac_in_range,
                 "ticks": sum(r["ticks"] for r in self.checked),
-                "bounds": {"E_est_leg_tip": E_EST_TIP_BOUND, "E_cont": E_CONT_BOUND},
+                "bounds": {"E_est_leg_tip": E_EST_TIP_BOUND, "E_cont": E_CONT_BOUND,
+                           "long_run": {"E_est": LONG_RUN_E_EST_BOUND,
+                                        "E_est_leg_tip": LONG_RUN_TIP_BOUND,
+                                        "drift_pp": LONG_RUN_DRIFT_PP}},
                 "E_est_leg_tip_max": max((r["E_est_leg_tip_max"] for r in est), default=None),
                 "E_cont_max": max((r["E_cont_max"] for r in ctl), default=None),
                 "within_bounds": (all(r["E_est_leg_tip_max"] <= E_EST_TIP_BOUND for r in est)
@@ -241,5 +249,32 @@ def _grouped(results) -> list[dict]:
     return out
 
 
+def long_run_over_bound(doc: dict | None) -> list[str]:
+    """One line per long-run figure beyond its bound (the whole robot's long-run part of
+    the verdict): the last window's actuator and leg-tip E_est, and its rise over the
+    first window's."""
+    lr = (doc or {}).get("long_run") or {}
+    w = lr.get("windows") or []
+    if len(w) < 2:
+        return []
+    b = (doc.get("bounds") or {}).get("long_run") or {
+        "E_est": LONG_RUN_E_EST_BOUND, "E_est_leg_tip": LONG_RUN_TIP_BOUND, "drift_pp": LONG_RUN_DRIFT_PP}
+    first, last = w[0], w[-1]
+    where = f"E_est.whole.long_run.{lr['freq_Hz']:g}Hz.from_{last['from_s']:g}s"
+    out = []
+    if last["E_est_max"] > b["E_est"]:
+        out.append(f"{where} = {last['E_est_max']:.2f} % > {b['E_est']:g} % "
+                   f"(by {last['E_est_max'] - b['E_est']:.2f} points)")
+    if last["E_est_leg_tip_max"] > b["E_est_leg_tip"]:
+        out.append(f"{where}.leg_tip = {last['E_est_leg_tip_max']:.2f} % > {b['E_est_leg_tip']:g} % "
+                   f"(by {last['E_est_leg_tip_max'] - b['E_est_leg_tip']:.2f} points)")
+    rise = last["E_est_max"] - first["E_est_max"]
+    if rise > b["drift_pp"]:
+        out.append(f"{where} rose {rise:.2f} points over the window from {first['from_s']:g} s "
+                   f"(> {b['drift_pp']:g}: the estimate drifts)")
+    return out
+
+
 __all__ = ["WholeValidation", "validate_whole", "E_EST_TIP_BOUND", "E_CONT_BOUND", "LONG_RUN_S",
+           "LONG_RUN_E_EST_BOUND", "LONG_RUN_TIP_BOUND", "LONG_RUN_DRIFT_PP", "long_run_over_bound",
            "CONTROLLER_SEEDS", "GROUND_SEED", "GROUND_METRICS"]
