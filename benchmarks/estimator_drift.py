@@ -1,6 +1,6 @@
 """The position estimate over long runs: every validation window in hamrgen (the paper's 15
 cycles after a short settling) sees the first second of a run; this prints what the
-estimate does after 5 and 19 s. Not a test (docs/design.md, "Drift over long runs").
+estimate does after 5 and 19 s. Not a test (docs/design.md, "Anchoring"; benchmarks/long_runs.py is its successor).
 
 A. The rig (the SIL's float loop, which the fixed-point core matches to 0.001 % of
    peak-to-peak), 30 Hz, for process-noise scales around the design's: E_est (estimator

@@ -209,7 +209,8 @@ def report_document(des, core, ident: dict, sil: dict, bench: dict, how: dict,
         "pil": _without_key(bench.get("pil")),
         "whole_robot": _without_key(bench.get("whole")),
         "identification": ident,
-        "tuning": {**des.tuning, "resolved": dataclasses.asdict(des.options)},
+        "tuning": {**des.tuning, "resolved": dataclasses.asdict(des.options),
+                   "anchor": anchor_document(des)},
         "checks": checks(sil, bench.get("whole")),
     }
     if limits:
@@ -374,6 +375,18 @@ def _bytes(value: int | None, why: str) -> str:
     return f"{value} B" if value is not None else f"not measured ({why})"
 
 
+def anchor_document(des) -> dict | None:
+    """The anchoring's derived thresholds (docs/design.md, "Anchoring"), per leg."""
+    if not des.anchoring:
+        return None
+    u0 = des.u0_V
+    return {"fraction": des.options.anchor_fraction, "sigmas": des.options.anchor_sigmas,
+            "innovation_limit_V": np.round(des.anchor_innovation_V, 3).tolist(),
+            "idle_lift_above_u0_V": np.round(des.anchor_idle_V - u0, 2).tolist(),
+            "reference_lift_above_u0_V": {k: np.round(des.anchor_threshold_V(k) - u0, 2).tolist()
+                                          for k in sorted(des.feedforward)}}
+
+
 def tuning_lines(tuning: dict) -> list[str]:
     """The chosen estimator and controller tuning, where each value came from, and the
     search's candidates (docs/design.md, "Tuning")."""
@@ -393,6 +406,20 @@ def tuning_lines(tuning: dict) -> list[str]:
                   f"takes that long to bring the largest error the gate lets through "
                   f"({rec['largest_error_V']:.3g} V) down to one ADC LSB "
                   f"({rec['adc_lsb_V']:.3g} V): tau ln(gate / LSB)."]
+    anc = tuning.get("anchor")
+    if anc:
+        refs = anc["reference_lift_above_u0_V"]
+        lo = min(min(v) for v in refs.values()) if refs else float("nan")
+        hi = max(max(v) for v in refs.values()) if refs else float("nan")
+        lim = [x for leg in anc["innovation_limit_V"] for x in leg]
+        lines += ["", f"Anchoring (docs/design.md, \"Anchoring\"): the recovery gain also runs "
+                  f"where a leg's lift drive is in the top {anc['fraction']:g} of its reference's "
+                  f"range (u_0 + {lo:.1f} to {hi:.1f} V over the references; "
+                  f"u_0 + {min(anc['idle_lift_above_u0_V']):.1f} to "
+                  f"{max(anc['idle_lift_above_u0_V']):.1f} V while disabled) and both innovations "
+                  f"are within {anc['sigmas']:g} standard deviations of the model-trusting "
+                  f"filter's ({min(lim):.2f} to {max(lim):.2f} V): derived from the references, "
+                  "the identified model and its DARE."]
     search = tuning.get("search") or []
     if search:
         lines += ["", f"Search ({len(search)} evaluations of the float loop's validation metrics, "
