@@ -56,7 +56,7 @@ def test_host_double_build_matches_the_float_core_and_fails_on_wrong_inputs(trot
     assert np.count_nonzero(inputs.flags & cp.FIRST) == len(streams)
     assert np.count_nonzero(inputs.flags & cp.RESYNC) == 3     # after the dropped ticks, 300, 901
     assert 0 < np.count_nonzero(inputs.flags & cp.ENABLED) < n          # estimator streams: u_0
-    exe = cp.build_host(core, cp.generate(core, tmp_path / "d", "double"))
+    exe = cp.build_host(core, cp.generate(core, tmp_path / "d", "double"), fw)
 
     def host_diff(inp: cp.Inputs) -> tuple[int, int, str | None]:
         f = tmp_path / "in.bin"

@@ -12,9 +12,9 @@ int main(void)
 {
     /* static: the core and the samples stay off the stack */
     static hamr_ctrl_t ctrl;
-    static uint16_t vm[BENCH_TICKS][8];
-    static uint16_t v[BENCH_TICKS][8];
-    static uint16_t dac[8];
+    static uint16_t vm[BENCH_TICKS][HAMR_N_CHANNELS];
+    static uint16_t v[BENCH_TICKS][HAMR_N_CHANNELS];
+    static uint16_t dac[HAMR_N_CHANNELS];
     uint32_t k;
     uint32_t c;
     uint32_t t0;
@@ -23,7 +23,7 @@ int main(void)
     uint64_t counts = 0u;
     uint32_t s = 1u;
     for (k = 0u; k < BENCH_TICKS; ++k) {
-        for (c = 0u; c < 8u; ++c) {
+        for (c = 0u; c < HAMR_N_CHANNELS; ++c) {
             s = (s * 1664525u) + 1013904223u;
             vm[k][c] = (uint16_t)(1700u + (s >> 22));
             v[k][c] = (uint16_t)(1700u + ((s >> 12) & 0x3FFu));

@@ -7,12 +7,12 @@
 static uint32_t last_start;    /* timer 1 value at the start of the last served period */
 static uint32_t period;        /* periods since start, up to the current tick */
 static uint32_t missed_total;
-static uint16_t dac_latch[8];
+static uint16_t dac_latch[HAMR_N_CHANNELS];
 
 void hal_init(void)
 {
     uint32_t i;
-    for (i = 0u; i < 8u; ++i) { dac_latch[i] = 0u; }
+    for (i = 0u; i < HAMR_N_CHANNELS; ++i) { dac_latch[i] = 0u; }
     period = 0u;
     missed_total = 0u;
 }
@@ -45,20 +45,20 @@ uint32_t hal_missed_ticks(void)
     return missed;
 }
 
-void hal_adc_read(uint16_t vm[8], uint16_t v[8])
+void hal_adc_read(uint16_t vm[HAMR_N_CHANNELS], uint16_t v[HAMR_N_CHANNELS])
 {
     uint32_t row = (period - 1u) % hal_qemu_adc_rows;
     uint32_t i;
-    for (i = 0u; i < 8u; ++i) {
+    for (i = 0u; i < HAMR_N_CHANNELS; ++i) {
         vm[i] = hal_qemu_adc_vm[row][i];
         v[i] = hal_qemu_adc_v[row][i];
     }
 }
 
-void hal_dac_write(const uint16_t dac[8])
+void hal_dac_write(const uint16_t dac[HAMR_N_CHANNELS])
 {
     uint32_t i;
-    for (i = 0u; i < 8u; ++i) { dac_latch[i] = dac[i]; }
+    for (i = 0u; i < HAMR_N_CHANNELS; ++i) { dac_latch[i] = dac[i]; }
 }
 
 void hal_wait_tick(void)
@@ -70,10 +70,10 @@ void hal_wait_tick(void)
 uint32_t hal_qemu_period(void) { return period; }
 uint32_t hal_qemu_missed_total(void) { return missed_total; }
 
-void hal_qemu_dac(uint16_t dac[8])
+void hal_qemu_dac(uint16_t dac[HAMR_N_CHANNELS])
 {
     uint32_t i;
-    for (i = 0u; i < 8u; ++i) { dac[i] = dac_latch[i]; }
+    for (i = 0u; i < HAMR_N_CHANNELS; ++i) { dac[i] = dac_latch[i]; }
 }
 
 void hal_qemu_overrun(uint32_t n)

@@ -25,11 +25,11 @@ extern "C" {
 #endif
 #define HAL_QEMU_PERIOD_COUNTS (25000000u / HAL_QEMU_LOOP_HZ)
 
-/* Recorded ADC counts (adc_table.c): hal_qemu_adc_rows rows of 8 channels. The rows are
-   reached through pointers, as the length is the linked table's (an array of unknown
-   size with external linkage is what MISRA rule 8.11 rules out). */
-extern const uint16_t (*const hal_qemu_adc_vm)[8];
-extern const uint16_t (*const hal_qemu_adc_v)[8];
+/* Recorded ADC counts (adc_table.c): hal_qemu_adc_rows rows of HAMR_N_CHANNELS channels.
+   The rows are reached through pointers, as the length is the linked table's (an array of
+   unknown size with external linkage is what MISRA rule 8.11 rules out). */
+extern const uint16_t (*const hal_qemu_adc_vm)[HAMR_N_CHANNELS];
+extern const uint16_t (*const hal_qemu_adc_v)[HAMR_N_CHANNELS];
 extern const uint32_t hal_qemu_adc_rows;
 
 /* Start timer 1 and the SysTick interrupt (give SysTick its priority first). */
@@ -39,7 +39,7 @@ uint32_t hal_qemu_period(void);
 /* Ticks missed in total since start. */
 uint32_t hal_qemu_missed_total(void);
 /* The DAC counts of the last hal_dac_write(). */
-void hal_qemu_dac(uint16_t dac[8]);
+void hal_qemu_dac(uint16_t dac[HAMR_N_CHANNELS]);
 /* Overrun injection (tests of hal_missed_ticks): called in the tick interrupt, busy-waits
    so that the next n ticks are missed (n < 1000). */
 void hal_qemu_overrun(uint32_t n);

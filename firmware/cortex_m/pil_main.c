@@ -7,14 +7,15 @@
  * Semihosting is for this harness only; the drop-in skeleton (skel_main.c) has none.
  *
  * Input "pil_in.bin" (or argv[1]): records of PIL_REC bytes, one per tick:
- *   uint8 op, uint8 ref, uint8 enable, uint8 unused, uint16 vm[8], uint16 v[8] (little endian)
+ *   uint8 op, uint8 ref, uint8 enable, uint8 unused, uint16 vm[HAMR_N_CHANNELS],
+ *   uint16 v[HAMR_N_CHANNELS] (little endian)
  *   op 0: step; 1: a missed tick (not stepped; the next step is told with
  *   hamr_ctrl_missed, as hamr_fw.c does); 2: hamr_ctrl_command(ref, enable), then step;
  *   3: start of a new stream (hamr_ctrl_init; no step).
  * Output "pil_out.bin" (or argv[2]): a header of 4 uint32 (magic 0x4C495048 "HPIL",
  * record bytes, telemetry bytes, SysTick counts of an empty measurement), then per stepped
- * tick: uint16 dac[8], uint32 SysTick counts of the tick (0 on the host), the core's
- * telemetry struct as bytes (zeroed before the call, so padding compares equal).
+ * tick: uint16 dac[HAMR_N_CHANNELS], uint32 SysTick counts of the tick (0 on the host),
+ * the core's telemetry struct as bytes (zeroed before the call, so padding compares equal).
  *
  * The measured span is what hamr_fw_tick() does between the HAL calls: hamr_ctrl_missed
  * (when ticks were missed) and hamr_ctrl_step. Under `qemu-system-arm -icount shift=S`
@@ -28,9 +29,11 @@
 /* The core under the hamr_ names: the core itself for the default prefix, else the
    generated hamr_ctrl.h that maps them onto <prefix>_ (so any prefix builds). */
 #include "hamr_ctrl.h"
-#define PIL_N_CH 8u   /* 4 legs x (swing, lift) */
 
-#define PIL_REC 36u
+/* an input record: op, ref, enable, unused, then the ADC counts of V^m and of V */
+#define PIL_VM 4u
+#define PIL_V (PIL_VM + (2u * HAMR_N_CHANNELS))
+#define PIL_REC (PIL_V + (2u * HAMR_N_CHANNELS))
 #define PIL_CHUNK 256u
 #define PIL_MAGIC 0x4C495048u
 
@@ -43,7 +46,10 @@
 #define PIL_START() ((void)0)
 #endif
 
-#define PIL_OUT_REC (sizeof(hamr_telemetry_t) + 20u)   /* bytes of one output record */
+/* an output record: the DAC counts, the tick's SysTick counts, the core's telemetry */
+#define PIL_OUT_TIME (2u * HAMR_N_CHANNELS)
+#define PIL_OUT_TEL (PIL_OUT_TIME + 4u)
+#define PIL_OUT_REC (sizeof(hamr_telemetry_t) + PIL_OUT_TEL)   /* bytes of one output record */
 
 static void pil_put_u32(unsigned char *p, uint32_t x)
 {
@@ -64,9 +70,9 @@ static int pil_record(hamr_ctrl_t *ctrl, const unsigned char *r, unsigned char *
                       uint32_t *missed, unsigned long ticks)
 {
     static hamr_telemetry_t tel;
-    uint16_t vm[PIL_N_CH];
-    uint16_t v[PIL_N_CH];
-    uint16_t dac[PIL_N_CH];
+    uint16_t vm[HAMR_N_CHANNELS];
+    uint16_t v[HAMR_N_CHANNELS];
+    uint16_t dac[HAMR_N_CHANNELS];
     uint32_t t0;
     uint32_t t1;
     uint32_t c;
@@ -85,20 +91,20 @@ static int pil_record(hamr_ctrl_t *ctrl, const unsigned char *r, unsigned char *
         (void)fprintf(stderr, "pil: command rejected in record %lu\n", ticks);
         rc = -1;
     } else {
-        for (c = 0u; c < PIL_N_CH; ++c) {
-            vm[c] = get_u16(&r[4u + (2u * c)]);
-            v[c] = get_u16(&r[20u + (2u * c)]);
+        for (c = 0u; c < HAMR_N_CHANNELS; ++c) {
+            vm[c] = get_u16(&r[PIL_VM + (2u * c)]);
+            v[c] = get_u16(&r[PIL_V + (2u * c)]);
         }
         t0 = PIL_NOW();
         if (*missed != 0u) { hamr_ctrl_missed(ctrl, *missed); }
         hamr_ctrl_step(ctrl, vm, v, dac);
         t1 = PIL_NOW();
         *missed = 0u;
-        for (c = 0u; c < PIL_N_CH; ++c) {
+        for (c = 0u; c < HAMR_N_CHANNELS; ++c) {
             o[2u * c] = (unsigned char)(dac[c] & 0xFFu);
             o[(2u * c) + 1u] = (unsigned char)(dac[c] >> 8);
         }
-        pil_put_u32(&o[16], (t0 - t1) & 0x00FFFFFFu);
+        pil_put_u32(&o[PIL_OUT_TIME], (t0 - t1) & 0x00FFFFFFu);
         (void)memset(&tel, 0, sizeof tel);
         /* nothing preempts this loop: a snapshot that fails is a defect of the core */
         if (hamr_ctrl_telemetry(ctrl, &tel) != 0) {
@@ -107,7 +113,7 @@ static int pil_record(hamr_ctrl_t *ctrl, const unsigned char *r, unsigned char *
         } else {
             const unsigned char *b = (const unsigned char *)&tel;
             size_t j;
-            for (j = 0u; j < sizeof tel; ++j) { o[20u + j] = b[j]; }
+            for (j = 0u; j < sizeof tel; ++j) { o[PIL_OUT_TEL + j] = b[j]; }
         }
     }
     return rc;

@@ -29,7 +29,7 @@
  *                     .data copy from flash), uint32 telemetry bytes, uint32 loop rate
  *                     Hz, uint16 DAC u_0 count
  *     0x81 telemetry: uint32 period, uint32 ticks run, uint32 ticks missed,
- *                     uint32 bad frames received, uint16 dac[8], the core's telemetry
+ *                     uint32 bad frames received, uint16 dac[HAMR_N_CHANNELS], the core's telemetry
  *                     struct as bytes (every SKEL_TELEMETRY_DIV ticks)
  *     0x82 ack:       uint8 type acknowledged, uint8 status (0 done, 1 rejected by the
  *                     core, 2 bad length, 3 unknown type), uint32 ticks run when applied,
@@ -73,12 +73,15 @@ typedef struct {
     uint32_t ticks;
     uint32_t missed;
     uint32_t bad_frames;
-    uint16_t dac[8];
+    uint16_t dac[HAMR_N_CHANNELS];
     int tel_rc;               /* hamr_fw_telemetry()'s return: 0, else not sent (torn) */
     hamr_telemetry_t tel;
 } skel_snapshot_t;
 
-#define SKEL_TEL_PAYLOAD (2u + 16u + 16u + (uint32_t)sizeof(hamr_telemetry_t))
+/* a telemetry payload: type, counter, 4 uint32, the DAC counts, the core's record */
+#define SKEL_TEL_DAC 18u
+#define SKEL_TEL_REC (SKEL_TEL_DAC + (2u * HAMR_N_CHANNELS))
+#define SKEL_TEL_PAYLOAD (SKEL_TEL_REC + (uint32_t)sizeof(hamr_telemetry_t))
 typedef char skel_requires_telemetry_in_a_frame[(SKEL_TEL_PAYLOAD <= HAMR_LINK_MAX_PAYLOAD) ? 1 : -1];
 
 static volatile uint32_t ticks_run;
@@ -281,12 +284,12 @@ static void send_telemetry(const skel_snapshot_t *s)
     skel_put_u32(&p[6], s->ticks);
     skel_put_u32(&p[10], s->missed);
     skel_put_u32(&p[14], s->bad_frames);
-    for (c = 0u; c < 8u; ++c) {
-        p[18u + (2u * c)] = (uint8_t)(s->dac[c] & 0xFFu);
-        p[19u + (2u * c)] = (uint8_t)(s->dac[c] >> 8);
+    for (c = 0u; c < HAMR_N_CHANNELS; ++c) {
+        p[SKEL_TEL_DAC + (2u * c)] = (uint8_t)(s->dac[c] & 0xFFu);
+        p[SKEL_TEL_DAC + (2u * c) + 1u] = (uint8_t)(s->dac[c] >> 8);
     }
     tel = (const uint8_t *)&s->tel;   /* the record as bytes (host order: both ends little endian) */
-    for (c = 0u; c < (uint32_t)sizeof s->tel; ++c) { p[34u + c] = tel[c]; }
+    for (c = 0u; c < (uint32_t)sizeof s->tel; ++c) { p[SKEL_TEL_REC + c] = tel[c]; }
     send_payload(p, sizeof p);
 }
 

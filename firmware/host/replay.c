@@ -1,18 +1,24 @@
 /* replay.c - replay a recorded SIL input stream through the core (sanitizer runs).
  *
- * stdin: records of 36 bytes, one per tick: uint8 op (0 step, 1 dropped tick: the next
- * step is told with hamr_ctrl_missed, as hamr_fw.c does; 2 command then step), uint8 ref,
- * uint8 enable, uint8 unused, uint16 vm[8], uint16 v[8] (little endian). stdout: uint16 dac[8] per stepped tick. Exit 0, or 1 on a bad record. */
+ * stdin: records of REPLAY_REC bytes, one per tick: uint8 op (0 step, 1 dropped tick:
+ * the next step is told with hamr_ctrl_missed, as hamr_fw.c does; 2 command then step),
+ * uint8 ref, uint8 enable, uint8 unused, uint16 vm[HAMR_N_CHANNELS], uint16
+ * v[HAMR_N_CHANNELS] (little endian; cortex_m/pil_main.c's records). stdout: uint16
+ * dac[HAMR_N_CHANNELS] per stepped tick. Exit 0, or 1 on a bad record. */
 #include <stdio.h>
 #include "hamr_ctrl.h"
+
+#define REPLAY_VM 4u
+#define REPLAY_V (REPLAY_VM + (2u * HAMR_N_CHANNELS))
+#define REPLAY_REC (REPLAY_V + (2u * HAMR_N_CHANNELS))
 
 int main(void)
 {
     static hamr_ctrl_t ctrl;
-    unsigned char rec[36];
-    uint16_t vm[8];
-    uint16_t v[8];
-    uint16_t dac[8];
+    unsigned char rec[REPLAY_REC];
+    uint16_t vm[HAMR_N_CHANNELS];
+    uint16_t v[HAMR_N_CHANNELS];
+    uint16_t dac[HAMR_N_CHANNELS];
     unsigned long ticks = 0u;
     uint32_t missed = 0u;
     uint32_t c;
@@ -28,9 +34,9 @@ int main(void)
             if ((rec[0] == 2u) && (hamr_ctrl_command(&ctrl, rec[1], rec[2]) != 0)) {
                 rc = 1;
             } else {
-                for (c = 0u; c < 8u; ++c) {
-                    vm[c] = (uint16_t)((uint32_t)rec[4u + (2u * c)] | ((uint32_t)rec[5u + (2u * c)] << 8));
-                    v[c] = (uint16_t)((uint32_t)rec[20u + (2u * c)] | ((uint32_t)rec[21u + (2u * c)] << 8));
+                for (c = 0u; c < HAMR_N_CHANNELS; ++c) {
+                    vm[c] = (uint16_t)((uint32_t)rec[REPLAY_VM + (2u * c)] | ((uint32_t)rec[REPLAY_VM + (2u * c) + 1u] << 8));
+                    v[c] = (uint16_t)((uint32_t)rec[REPLAY_V + (2u * c)] | ((uint32_t)rec[REPLAY_V + (2u * c) + 1u] << 8));
                 }
                 hamr_ctrl_step(&ctrl, vm, v, dac);
                 if (fwrite(dac, sizeof dac, 1u, stdout) != 1u) { rc = 1; }

@@ -45,6 +45,7 @@ import math
 from pathlib import Path
 from dataclasses import dataclass, fields
 from functools import lru_cache
+from itertools import accumulate
 from typing import Sequence
 
 import mujoco
@@ -165,16 +166,27 @@ class _Ctx(ctypes.Structure):
                 ("fail_value", ctypes.c_double)]
 
 
-#: One tick's record (``WholeRobotPlant.record``, ``hamr_whole_record``): name -> (first
-#: column, shape); channels leg-major (swing, lift), feet in leg order; then qpos (nq).
+#: One tick's record (``WholeRobotPlant.record``, ``hamr_whole_record``): its fields in
+#: column order with their shapes; channels leg-major (swing, lift), feet in leg order; then
+#: qpos (nq).
+_RECORD_FIELDS: tuple[tuple[str, tuple[int, ...]], ...] = (
+    ("q_m", (N_CHANNELS,)), ("qdot_m_per_s", (N_CHANNELS,)), ("vm_V", (N_CHANNELS,)),
+    ("v_V", (N_CHANNELS,)), ("i_m_A", (N_CHANNELS,)), ("leg_xz_m", (N_LEGS, 2)),
+    ("body_pos_m", (3,)), ("body_quat", (4,)), ("body_vel_m_per_s", (3,)),
+    ("body_omega_rad_per_s", (3,)), ("feet_world_m", (N_LEGS, 3)),
+    ("feet_vel_world_m_per_s", (N_LEGS, 3)), ("contact_force_world_N", (N_LEGS, 3)),
+    ("in_contact", (N_LEGS,)),
+)
+_FIELD_COLUMNS = list(accumulate((math.prod(shape) for _, shape in _RECORD_FIELDS), initial=0))
+#: name -> (first column, shape)
 RECORD_LAYOUT: dict[str, tuple[int, tuple[int, ...]]] = {
-    "q_m": (0, (8,)), "qdot_m_per_s": (8, (8,)), "vm_V": (16, (8,)), "v_V": (24, (8,)),
-    "i_m_A": (32, (8,)), "leg_xz_m": (40, (4, 2)), "body_pos_m": (48, (3,)),
-    "body_quat": (51, (4,)), "body_vel_m_per_s": (55, (3,)), "body_omega_rad_per_s": (58, (3,)),
-    "feet_world_m": (61, (4, 3)), "feet_vel_world_m_per_s": (73, (4, 3)),
-    "contact_force_world_N": (85, (4, 3)), "in_contact": (97, (4,)),
-}
-RECORD_QPOS = 101   # first column of qpos
+    name: (c, shape) for (name, shape), c in zip(_RECORD_FIELDS, _FIELD_COLUMNS)}
+RECORD_QPOS = _FIELD_COLUMNS[-1]   # first column of qpos
+#: the record's columns as C macros (REC_Q_M, ..., REC_QPOS) for the native code that writes
+#: (whole_robot_native.c) or reads it (hamrgen/whole/lockstep.c): prepended to their source
+RECORD_DEFINES = "".join(f"#define REC_{name.upper()} {c}\n" for name, (c, _) in RECORD_LAYOUT.items()
+                         ) + f"#define REC_QPOS {RECORD_QPOS}\n"
+_R = {name: slice(c, c + math.prod(shape)) for name, (c, shape) in RECORD_LAYOUT.items()}
 
 #: failure codes of ``hamr_whole_tick``
 TICK_OK, TICK_EVAL_FAILED, TICK_NAN, TICK_CHASSIS_LOW = 0, 1, 2, 3
@@ -204,7 +216,8 @@ def _native(h_s: float):
     inc = pkg / "include"
     if not libs or not (inc / "mujoco" / "mujoco.h").is_file():
         return None
-    src = f"#define NL {N_LEGS}\n" + (Path(__file__).resolve().parent / "whole_robot_native.c").read_text()
+    src = (f"#define NL {N_LEGS}\n" + RECORD_DEFINES
+           + (Path(__file__).resolve().parent / "whole_robot_native.c").read_text())
     lib = load_batched([tick_function(h_s, RK4_PER_SUBSTEP, external=True),
                         leg_pose_function(N_EXT_STATES), outputs_function(N_EXT_STATES)],
                        "hamr_whole_native", extra_source="\n" + src,
@@ -367,10 +380,12 @@ class WholeRobotPlant:
         self._radius = float(robot.data["body"]["foot_radius_m"])
         self._tip_sites = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{leg}_tip")
                                     for leg in LEG_NAMES])
-        # the MJCF declares per leg lift then swing, legs in order: 8 consecutive qpos/dofs
+        # the MJCF declares per leg lift then swing, legs in order: a hinge per channel, in
+        # consecutive qpos/dofs
         self._q0, self._d0 = int(self._qadr[0, 1]), int(self._dadr[0, 1])
-        self._leg_views = (np.array_equal(self._qadr[:, [1, 0]].ravel(), self._q0 + np.arange(8))
-                           and np.array_equal(self._dadr[:, [1, 0]].ravel(), self._d0 + np.arange(8)))
+        hinges = np.arange(N_CHANNELS)
+        self._leg_views = (np.array_equal(self._qadr[:, [1, 0]].ravel(), self._q0 + hinges)
+                           and np.array_equal(self._dadr[:, [1, 0]].ravel(), self._d0 + hinges))
         self._qleg = np.zeros((N_LEGS, 2))   # (lift, swing) = (phi, psi) in MJCF order
         self._vleg = np.zeros((N_LEGS, 2))
         self._native_lib = _native(self.h_s) if native else None
@@ -603,8 +618,8 @@ class WholeRobotPlant:
         self._vleg[:, 0] = self._pose[:, 3]
         self._vleg[:, 1] = self._pose[:, 2]
         if self._leg_views:
-            self.data.qpos[self._q0:self._q0 + 8] = self._qleg.ravel()
-            self.data.qvel[self._d0:self._d0 + 8] = self._vleg.ravel()
+            self.data.qpos[self._q0:self._q0 + N_CHANNELS] = self._qleg.ravel()
+            self.data.qvel[self._d0:self._d0 + N_CHANNELS] = self._vleg.ravel()
         else:
             self.data.qpos[self._qadr] = self._qleg[:, ::-1]
             self.data.qvel[self._dadr] = self._vleg[:, ::-1]
@@ -690,29 +705,32 @@ class WholeRobotPlant:
         m, d, x = self.model, self.data, self.x
         y = self.outputs()
         r = np.empty(RECORD_QPOS + m.nq)
-        r[0:8] = x[:, _Q].ravel()
-        r[8:16] = x[:, _QD].ravel()
-        r[16:24] = x[:, _VM].ravel()
-        r[24:32] = x[:, _V].ravel()
-        r[32:40] = y[:, OUTPUT_LAYOUT["i_m_A"]].ravel()
-        r[40:48] = y[:, OUTPUT_LAYOUT["leg_xz_m"]].ravel()
+        r[_R["q_m"]] = x[:, _Q].ravel()
+        r[_R["qdot_m_per_s"]] = x[:, _QD].ravel()
+        r[_R["vm_V"]] = x[:, _VM].ravel()
+        r[_R["v_V"]] = x[:, _V].ravel()
+        r[_R["i_m_A"]] = y[:, OUTPUT_LAYOUT["i_m_A"]].ravel()
+        r[_R["leg_xz_m"]] = y[:, OUTPUT_LAYOUT["leg_xz_m"]].ravel()
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
         mujoco.mj_comVel(m, d)
+        pose = slice(_R["body_pos_m"].start, _R["body_quat"].stop)              # the free joint's qpos
+        twist = slice(_R["body_vel_m_per_s"].start, _R["body_omega_rad_per_s"].stop)  # and qvel
         if self.floating:
-            r[48:55] = d.qpos[0:7]
-            r[55:61] = d.qvel[0:6]
+            r[pose] = d.qpos[0:7]
+            r[twist] = d.qvel[0:6]
         else:
-            r[48:51] = d.xpos[self._chassis]
-            r[51:55] = d.xquat[self._chassis]
-            r[55:61] = 0.0
+            r[_R["body_pos_m"]] = d.xpos[self._chassis]
+            r[_R["body_quat"]] = d.xquat[self._chassis]
+            r[twist] = 0.0
         vel = np.empty(6)
+        feet, feet_vel = _R["feet_world_m"].start, _R["feet_vel_world_m_per_s"].start
         for i, site in enumerate(self._tip_sites):
             mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, int(site), vel, 0)
-            r[61 + 3 * i:64 + 3 * i] = d.site_xpos[site]
-            r[73 + 3 * i:76 + 3 * i] = vel[3:6]
-        r[85:97] = self._force_world.ravel()
-        r[97:101] = self._in_contact
+            r[feet + 3 * i:feet + 3 * i + 3] = d.site_xpos[site]
+            r[feet_vel + 3 * i:feet_vel + 3 * i + 3] = vel[3:6]
+        r[_R["contact_force_world_N"]] = self._force_world.ravel()
+        r[_R["in_contact"]] = self._in_contact
         r[RECORD_QPOS:] = d.qpos
         return r
 

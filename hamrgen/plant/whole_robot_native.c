@@ -7,8 +7,9 @@
 #include <time.h>
 #include <mujoco/mujoco.h>
 
-/* NL comes from hamrgen/robot/shape.py (N_LEGS): whole_robot.py prepends its #define. */
-#ifndef NL
+/* NL comes from hamrgen/robot/shape.py (N_LEGS), the record's columns REC_* from
+   WholeRobotPlant.RECORD_LAYOUT: whole_robot.py prepends their #defines. */
+#if !defined(NL) || !defined(REC_QPOS)
 #error "compile through hamrgen.plant.whole_robot"
 #endif
 #define NPOSE 10
@@ -113,8 +114,8 @@ static void floor_inputs(const hamr_whole_cfg *c, const mjData *d, hamr_whole_st
   }
 }
 
-/* n_sub substeps with the amplifier commands v (4 x 2) held; x0, x1 the two state
- * buffers (4 x n_states), s->cur the current one. Returns 0, or 1 if a native call failed. */
+/* n_sub substeps with the amplifier commands v (NL x 2) held; x0, x1 the two state
+ * buffers (NL x n_states), s->cur the current one. Returns 0, or 1 if a native call failed. */
 int hamr_whole_substeps(const mjModel *m, mjData *d, const hamr_whole_cfg *c,
                         hamr_whole_state *s, double *x0, double *x1, const double *v,
                         double *p, int n_sub) {
@@ -187,9 +188,9 @@ typedef struct {
   mjData *d;
   const hamr_whole_cfg *c;
   hamr_whole_state *s;
-  double *x0, *x1;      /* the two state buffers (4 x n_states), s->cur the current one */
-  double *v;            /* amplifier commands (4 x 2), written by hamr_whole_tick */
-  double *p;            /* parameters (4 x n_params) */
+  double *x0, *x1;      /* the two state buffers (NL x n_states), s->cur the current one */
+  double *v;            /* amplifier commands (NL x 2), written by hamr_whole_tick */
+  double *p;            /* parameters (NL x n_params) */
   int n_sub;            /* substeps per tick */
   int chassis_geom;
   int col_q[2], col_qd[2], col_vm[2], col_v[2];   /* state columns (swing, lift) */
@@ -197,7 +198,7 @@ typedef struct {
   double fail_value;    /* detail of the last failure (penetration, m) */
 } hamr_whole_ctx;
 
-/* One tick: hold the commands u (8, channel order = leg-major (swing, lift)) over n_sub
+/* One tick: hold the commands u (2 NL, channel order = leg-major (swing, lift)) over n_sub
  * substeps, then the checks of WholeRobotPlant._check. Returns 0; 1 if a native
  * evaluation failed; 2 NaN/Inf in the state; 3 the chassis more than 1 mm into the floor
  * (fail_value: its depth, m). */
@@ -227,10 +228,11 @@ int hamr_whole_tick(void *vctx, const double *u) {
   return 0;
 }
 
-/* The record of the current state (layout: WholeRobotPlant.RECORD_LAYOUT): q, qdot, V^m,
- * V, i^m (8 each), leg-tip l^x l^z (4 x 2), body position (3), quaternion (4), velocity
- * (3), angular velocity (3), feet (4 x 3) and their velocities (4 x 3, world), contact
- * forces (4 x 3, world), in contact (4, 0/1), qpos (nq). Recomputes MuJoCo's kinematics
+/* The record of the current state (layout: WholeRobotPlant.RECORD_LAYOUT, whose columns
+ * whole_robot.py prepends as the REC_* macros): q, qdot, V^m, V, i^m (2 NL each), leg-tip
+ * l^x l^z (NL x 2), body position (3), quaternion (4), velocity (3), angular velocity (3),
+ * feet (NL x 3) and their velocities (NL x 3, world), contact forces (NL x 3, world), in
+ * contact (NL, 0/1), qpos (nq). Recomputes MuJoCo's kinematics
  * and body velocities at the current state (derived quantities only: the next mj_step
  * recomputes them), so that the feet are those of this instant. Returns 0, 1 on failure. */
 int hamr_whole_record(void *vctx, double *r) {
@@ -246,34 +248,34 @@ int hamr_whole_record(void *vctx, double *r) {
   for (i = 0; i < NL; ++i)
     for (j = 0; j < 2; ++j) {
       const double *xi = x + i * ns;
-      r[2 * i + j] = xi[t->col_q[j]];
-      r[8 + 2 * i + j] = xi[t->col_qd[j]];
-      r[16 + 2 * i + j] = xi[t->col_vm[j]];
-      r[24 + 2 * i + j] = xi[t->col_v[j]];
-      r[32 + 2 * i + j] = y[i * HAMR_WHOLE_NOUT + t->out_im + j];
-      r[40 + 2 * i + j] = y[i * HAMR_WHOLE_NOUT + t->out_legxz + j];
+      r[REC_Q_M + 2 * i + j] = xi[t->col_q[j]];
+      r[REC_QDOT_M_PER_S + 2 * i + j] = xi[t->col_qd[j]];
+      r[REC_VM_V + 2 * i + j] = xi[t->col_vm[j]];
+      r[REC_V_V + 2 * i + j] = xi[t->col_v[j]];
+      r[REC_I_M_A + 2 * i + j] = y[i * HAMR_WHOLE_NOUT + t->out_im + j];
+      r[REC_LEG_XZ_M + 2 * i + j] = y[i * HAMR_WHOLE_NOUT + t->out_legxz + j];
     }
   mj_kinematics(m, d);
   mj_comPos(m, d);
   mj_comVel(m, d);
   if (c->floating) {
-    for (j = 0; j < 3; ++j) r[48 + j] = d->qpos[j];
-    for (j = 0; j < 4; ++j) r[51 + j] = d->qpos[3 + j];
-    for (j = 0; j < 6; ++j) r[55 + j] = d->qvel[j];
+    for (j = 0; j < 3; ++j) r[REC_BODY_POS_M + j] = d->qpos[j];
+    for (j = 0; j < 4; ++j) r[REC_BODY_QUAT + j] = d->qpos[3 + j];
+    for (j = 0; j < 6; ++j) r[REC_BODY_VEL_M_PER_S + j] = d->qvel[j];   /* and the angular */
   } else {
-    for (j = 0; j < 3; ++j) r[48 + j] = d->xpos[3 * c->chassis + j];
-    for (j = 0; j < 4; ++j) r[51 + j] = d->xquat[4 * c->chassis + j];
-    for (j = 0; j < 6; ++j) r[55 + j] = 0.0;
+    for (j = 0; j < 3; ++j) r[REC_BODY_POS_M + j] = d->xpos[3 * c->chassis + j];
+    for (j = 0; j < 4; ++j) r[REC_BODY_QUAT + j] = d->xquat[4 * c->chassis + j];
+    for (j = 0; j < 6; ++j) r[REC_BODY_VEL_M_PER_S + j] = 0.0;
   }
   for (i = 0; i < NL; ++i) {
     mj_objectVelocity(m, d, mjOBJ_SITE, c->tip_site[i], vel, 0);
     for (j = 0; j < 3; ++j) {
-      r[61 + 3 * i + j] = d->site_xpos[3 * c->tip_site[i] + j];
-      r[73 + 3 * i + j] = vel[3 + j];
-      r[85 + 3 * i + j] = s->force_world[i][j];
+      r[REC_FEET_WORLD_M + 3 * i + j] = d->site_xpos[3 * c->tip_site[i] + j];
+      r[REC_FEET_VEL_WORLD_M_PER_S + 3 * i + j] = vel[3 + j];
+      r[REC_CONTACT_FORCE_WORLD_N + 3 * i + j] = s->force_world[i][j];
     }
-    r[97 + i] = (double)s->in_contact[i];
+    r[REC_IN_CONTACT + i] = (double)s->in_contact[i];
   }
-  for (i = 0; i < m->nq; ++i) r[101 + i] = d->qpos[i];
+  for (i = 0; i < m->nq; ++i) r[REC_QPOS + i] = d->qpos[i];
   return 0;
 }

@@ -6,7 +6,7 @@
  * plant tick, a batched core step, a telemetry read), the plant's state layout as column
  * indices. Per tick k, for every robot (the timing of sil/plant.py):
  *   1. the firmware reads the ADC sample of t_k (stuck channels replaced by their value);
- *   2. it answers with 8 DAC counts (unless the tick is dropped: the DAC holds), or the
+ *   2. it answers with N_CH DAC counts (unless the tick is dropped: the DAC holds), or the
  *      experiment overrides them (open-loop drive);
  *   3. the plant integrates over [t_k, t_k+1) with the amplifier command
  *      clip(count * dac_lsb, v_min, v_max);
@@ -36,7 +36,7 @@ typedef struct {
     uint32_t core_size, tel_size;  /* bytes per core instance / telemetry record */
     const double *dac_lsb_V, *v_min_V, *v_max_V, *adc_lsb_V;   /* (B) */
     const int32_t *dac_max, *adc_max;                          /* (B) */
-    const double *offset_vm_V, *offset_v_V, *noise_vm_V, *noise_v_V;  /* (B, 8) */
+    const double *offset_vm_V, *offset_v_V, *noise_vm_V, *noise_v_V;  /* (B, N_CH) */
 } sil_spec_t;
 
 typedef struct {
@@ -54,12 +54,13 @@ static uint16_t adc_count(double v, double lsb, int32_t max)
 }
 
 /*
- * Run n_ticks. x, xtmp: plant state (4B, n_states) and scratch; params (4B, n_params);
- * noise (n_ticks, 2, B, 8) or NULL; vm, v: the current ADC sample (B, 8), updated;
- * dac_held (B, 8): the DAC output, updated; dac_override (n_ticks, B, 8) or NULL, -1 =
- * the firmware's; stuck_vm, stuck_v (B, 8) or NULL, -1 = live; drop: 1 = the firmware is
- * not stepped (dropped ticks). Records (n_ticks, B, 8): what the firmware read, its output,
- * the applied DAC, the true deflections; rec_tel (n_ticks, B, tel_size). ubuf (4B, 2).
+ * Run n_ticks. x, xtmp: plant state (N_LEGS B, n_states) and scratch; params (N_LEGS B,
+ * n_params); noise (n_ticks, 2, B, N_CH) or NULL; vm, v: the current ADC sample (B, N_CH),
+ * updated; dac_held (B, N_CH): the DAC output, updated; dac_override (n_ticks, B, N_CH) or
+ * NULL, -1 = the firmware's; stuck_vm, stuck_v (B, N_CH) or NULL, -1 = live; drop: 1 = the
+ * firmware is not stepped (dropped ticks). Records (n_ticks, B, N_CH): what the firmware
+ * read, its output, the applied DAC, the true deflections; rec_tel (n_ticks, B, tel_size).
+ * ubuf (N_LEGS B, 2).
  * Returns 0, 1 if the plant failed, 2 if the firmware wrote a count above the DAC range,
  * 3 if a telemetry snapshot failed.
  */

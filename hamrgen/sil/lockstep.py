@@ -123,7 +123,7 @@ class Lockstep:
         rec = {k: np.empty((n_ticks, B, N_CHANNELS), np.uint16) for k in ("vm", "v", "fw", "dac")}
         q = np.empty((n_ticks, B, N_CHANNELS))
         tel = np.empty((n_ticks, B, core.tel_size), np.uint8)
-        ubuf = np.empty((B * 4, 2))
+        ubuf = np.empty((B * N_LEGS, 2))
         ov = None if dac_override is None else np.ascontiguousarray(dac_override, np.int32)
         if ov is not None and ov.shape != (n_ticks, B, N_CHANNELS):
             raise ValueError(f"dac_override must have shape {(n_ticks, B, N_CHANNELS)}, got {ov.shape}")

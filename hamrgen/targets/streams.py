@@ -18,7 +18,11 @@ import numpy as np
 from hamrgen.codegen.twin import CoreTwin
 from hamrgen.robot.shape import N_CHANNELS
 
-REC_BYTES = 36                 # one input record (pil_main.c)
+#: one input record (pil_main.c's PIL_*): op, ref, enable, unused, then the ADC counts of
+#: V^m and of V (uint16, little endian)
+REC_VM = 4
+REC_V = REC_VM + 2 * N_CHANNELS
+REC_BYTES = REC_V + 2 * N_CHANNELS
 OP_STEP, OP_MISSED, OP_COMMAND, OP_RESET = 0, 1, 2, 3
 
 
@@ -56,15 +60,15 @@ class Stream:
         return int(np.count_nonzero(self.ops != OP_MISSED))
 
     def records(self) -> bytes:
-        """OP_RESET, then one 36-byte record per tick (pil_main.c's format)."""
+        """OP_RESET, then one ``REC_BYTES`` record per tick (pil_main.c's format)."""
         n = len(self.ops)
         rec = np.zeros((n + 1, REC_BYTES), np.uint8)
         rec[0, 0] = OP_RESET
         rec[1:, 0] = self.ops
         rec[1:, 1] = self.ref
         rec[1:, 2] = self.enable
-        rec[1:, 4:20] = np.ascontiguousarray(self.vm, "<u2").view(np.uint8).reshape(n, 16)
-        rec[1:, 20:36] = np.ascontiguousarray(self.v, "<u2").view(np.uint8).reshape(n, 16)
+        rec[1:, REC_VM:REC_V] = np.ascontiguousarray(self.vm, "<u2").view(np.uint8).reshape(n, -1)
+        rec[1:, REC_V:REC_BYTES] = np.ascontiguousarray(self.v, "<u2").view(np.uint8).reshape(n, -1)
         return rec.tobytes()
 
 

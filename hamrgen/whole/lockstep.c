@@ -7,7 +7,7 @@
  * opaque context each (the plant's tick and record, plant/whole_robot_native.c; the core's
  * batched step and telemetry read). Per tick k (the rig lockstep's timing, sil/lockstep.c):
  *   1. the firmware reads the ADC sample of t_k;
- *   2. it answers with 8 DAC counts, or the experiment overrides them (open-loop drive);
+ *   2. it answers with N_CH DAC counts, or the experiment overrides them (open-loop drive);
  *   3. the plant integrates over [t_k, t_k+1) with the amplifier command
  *      clip(count * dac_lsb, v_min, v_max);
  *   4. the state at t_k+1 is recorded, and the ADCs sample V^m and V from that record:
@@ -24,13 +24,11 @@
 #include <string.h>
 #include <time.h>
 
-/* N_CH come from hamrgen/robot/shape.py: lockstep.py prepends their #defines to this source. */
-#ifndef N_CH
+/* N_CH comes from hamrgen/robot/shape.py, the record's columns REC_* from
+   WholeRobotPlant.RECORD_LAYOUT: lockstep.py prepends their #defines to this source. */
+#if !defined(N_CH) || !defined(REC_QPOS)
 #error "compile through hamrgen.whole.lockstep"
 #endif
-#define REC_Q 0     /* record columns (WholeRobotPlant.RECORD_LAYOUT) */
-#define REC_VM 16
-#define REC_V 24
 
 typedef int (*plant_tick_fn)(void *ctx, const double *u);
 typedef int (*plant_record_fn)(void *ctx, double *rec);
@@ -80,11 +78,12 @@ static uint16_t adc_count(double v, double lsb, int32_t max)
 }
 
 /*
- * Run n_ticks. noise (n_ticks, 2, 8) or NULL; vm, v: the current ADC sample (8), updated;
- * dac_held (8): the last DAC output, updated; dac_override (n_ticks, 8) or NULL, -1 = the
- * firmware's; stop_run (8): consecutive records past each hard stop, carried between runs.
+ * Run n_ticks. noise (n_ticks, 2, N_CH) or NULL; vm, v: the current ADC sample (N_CH),
+ * updated; dac_held (N_CH): the last DAC output, updated; dac_override (n_ticks, N_CH) or
+ * NULL, -1 = the firmware's; stop_run (N_CH): consecutive records past each hard stop,
+ * carried between runs.
  * rec (n_ticks + 1, record_size): row 0 is recorded here (the state at the first tick),
- * row k + 1 after tick k. Records (n_ticks, 8): what the firmware read, its output, the
+ * row k + 1 after tick k. Records (n_ticks, N_CH): what the firmware read, its output, the
  * applied DAC; rec_tel (n_ticks, tel_size). On a failure, *fail_tick is the tick and
  * *fail_channel the channel (hard stop). Returns a WL_* code.
  */
@@ -131,9 +130,9 @@ int wl_run(const wl_spec_t *s, int32_t n_ticks, const double *noise, uint16_t *v
         if (s->record(s->plant, next) != 0) { return WL_RECORD_FAILED; }
         if (tm) { tm[2] += now_s() - t0; }
         for (i = 0; i < N_CH; ++i) {
-            double tvm = next[REC_VM + i] + s->offset_vm_V[i];
-            double tv = next[REC_V + i] + s->offset_v_V[i];
-            double q = next[REC_Q + i];
+            double tvm = next[REC_VM_V + i] + s->offset_vm_V[i];
+            double tv = next[REC_V_V + i] + s->offset_v_V[i];
+            double q = next[REC_Q_M + i];
             if (noise) {
                 const double *nk = noise + (size_t)k * 2u * N_CH;
                 tvm = tvm + s->noise_vm_V[i] * nk[i];

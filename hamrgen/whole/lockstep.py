@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from hamrgen.plant.compiled import load_cached
-from hamrgen.plant.whole_robot import (RECORD_LAYOUT, RECORD_QPOS, TICK_EVAL_FAILED,
+from hamrgen.plant.whole_robot import (RECORD_DEFINES, RECORD_LAYOUT, RECORD_QPOS, TICK_EVAL_FAILED,
                                        UnstableError, WholeRobotPlant)
 from hamrgen.sil.host import HostCore
 from hamrgen.robot.shape import N_CHANNELS
@@ -53,7 +53,8 @@ class _Spec(ctypes.Structure):
 
 @lru_cache(maxsize=1)
 def _kernel() -> ctypes.CDLL:
-    src = f"#define N_CH {N_CHANNELS}\n" + Path(__file__).with_name("lockstep.c").read_text()
+    src = (f"#define N_CH {N_CHANNELS}\n" + RECORD_DEFINES
+           + Path(__file__).with_name("lockstep.c").read_text())
     lib = load_cached(src, "sil_whole_lockstep", "the whole-robot SIL loop", libs=("-lm",))
     lib.wl_run.restype = ctypes.c_int
     lib.wl_run.argtypes = [ctypes.c_void_p, ctypes.c_int32] + [ctypes.c_void_p] * 13

@@ -9,7 +9,7 @@
  * Input format: a sequence of records, each one opcode byte (op & 3) and its operands;
  * a record cut short by the end of the input ends the run. Multi-byte operands are
  * little endian. Every input starts from a freshly initialised core.
- *   0 step       uint16 vm[8], uint16 v[8]   any 16-bit counts, ADC range or not
+ *   0 step       uint16 vm[N_CH], v[N_CH]    any 16-bit counts, ADC range or not
  *   1 command    uint8 ref, uint8 enable     any bytes (ref >= N_REFS must be refused)
  *   2 missed     uint32 n                    any n, 0 and 2^32-1 included
  *   3 telemetry  (none)

@@ -5,18 +5,21 @@
  * fixed-point core's PIL replays (cortex_m/pil_main.c), through CasADi's C of the same
  * tick IR (hamrgen/codegen/casadi_tick.py) in float or double. Built for the host (gcc,
  * double: checked against the Python float core) and for Cortex-M3/M4 (arm-none-eabi-gcc,
- * newlib semihosting for the files), next to the generated tick.c / tick_init.c, with
+ * newlib semihosting for the files), next to the generated tick.c / tick_init.c and with
+ * the firmware folder on the include path (hamr_ctrl.h: HAMR_N_CHANNELS), with
  *   -DCPIL_N_STATE=<carried state, all legs> -DCPIL_N_REF=<reference inputs, all legs>
  *   -DCPIL_DAC_MAX=<DAC full scale> -DCPIL_U0=<DAC counts of u_0>
  *
  * Input "pil_in.bin" (or argv[1]): one record per stepped tick (Python has resolved the
  * streams' commands, missed ticks and resets with the float core's sequencer):
- *   uint8 flags, uint8 unused[3], uint16 vm[8], uint16 v[8], float64 ref[CPIL_N_REF]
+ *   uint8 flags, uint8 unused[3], uint16 vm[HAMR_N_CHANNELS], uint16 v[HAMR_N_CHANNELS],
+ *   float64 ref[CPIL_N_REF]
  *   (little endian); flags bit 0: first tick after a reset (the state from tick_init),
  *   bit 1: enabled (else the DAC gets u_0), bit 2: resync (ticks were missed before it).
  * Output "pil_out.bin" (or argv[2]): pil_main.c's format with no telemetry: 4 uint32
- * (magic 0x4C495048, record bytes 20, telemetry bytes 0, SysTick counts of an empty
- * measurement), then per tick uint16 dac[8] and uint32 SysTick counts (0 on the host).
+ * (magic 0x4C495048, record bytes CPIL_OUT_REC, telemetry bytes 0, SysTick counts of an
+ * empty measurement), then per tick uint16 dac[HAMR_N_CHANNELS] and uint32 SysTick
+ * counts (0 on the host).
  *
  * Measured span (SysTick, as pil_main.c): the ADC counts to casadi_real, the CasADi tick,
  * the copy of the carried state, and the DAC counts (clip to the DAC range, u_0 while
@@ -32,14 +35,20 @@
 #include <stdint.h>
 #include "tick.h"
 #include "tick_init.h"
+#include "hamr_ctrl.h"   /* HAMR_N_CHANNELS */
 
 #if !defined(CPIL_N_STATE) || !defined(CPIL_N_REF) || !defined(CPIL_DAC_MAX) || !defined(CPIL_U0)
 #error "build with -DCPIL_N_STATE=.. -DCPIL_N_REF=.. -DCPIL_DAC_MAX=.. -DCPIL_U0=.. (casadi_pil.py)"
 #endif
 
-#define CPIL_N_CH 8u   /* 4 legs x (swing, lift) */
-#define CPIL_REC (36u + (8u * (CPIL_N_REF)))
-#define CPIL_OUT_REC 20u
+/* an input record: flags, unused[3], the ADC counts of V^m and of V, the reference inputs */
+#define CPIL_VM 4u
+#define CPIL_V (CPIL_VM + (2u * HAMR_N_CHANNELS))
+#define CPIL_REF (CPIL_V + (2u * HAMR_N_CHANNELS))
+#define CPIL_REC (CPIL_REF + (8u * (CPIL_N_REF)))
+/* an output record: the DAC counts, the tick's SysTick counts */
+#define CPIL_OUT_TIME (2u * HAMR_N_CHANNELS)
+#define CPIL_OUT_REC (CPIL_OUT_TIME + 4u)
 #define CPIL_CHUNK 64u
 #define CPIL_MAGIC 0x4C495048u
 #define CPIL_FIRST 1u
@@ -93,16 +102,16 @@ static uint16_t cpil_dac(casadi_real x)
 /* One input record r -> output record o: 0, or -1 on a bad record (the message is printed). */
 static int cpil_record(const unsigned char *r, unsigned char *o, unsigned long ticks)
 {
-    static casadi_real vm[CPIL_N_CH];
-    static casadi_real v[CPIL_N_CH];
+    static casadi_real vm[HAMR_N_CHANNELS];
+    static casadi_real v[HAMR_N_CHANNELS];
     static casadi_real ref[CPIL_N_REF];
     static casadi_real flag_in[2];   /* resync, run: the tick function's flags argument */
-    static casadi_real dac_real[CPIL_N_CH];
+    static casadi_real dac_real[HAMR_N_CHANNELS];
     const casadi_real *arg[5];
     casadi_real *res[2];
-    uint16_t vm16[CPIL_N_CH];
-    uint16_t v16[CPIL_N_CH];
-    uint16_t dac[CPIL_N_CH];
+    uint16_t vm16[HAMR_N_CHANNELS];
+    uint16_t v16[HAMR_N_CHANNELS];
+    uint16_t dac[HAMR_N_CHANNELS];
     const unsigned flags = r[0];
     uint32_t t0;
     uint32_t t1;
@@ -112,19 +121,19 @@ static int cpil_record(const unsigned char *r, unsigned char *o, unsigned long t
         (void)fprintf(stderr, "cpil: bad flags %u in record %lu\n", flags, ticks);
         rc = -1;
     } else {
-        for (c = 0u; c < CPIL_N_CH; ++c) {
-            vm16[c] = cpil_get_u16(&r[4u + (2u * c)]);
-            v16[c] = cpil_get_u16(&r[20u + (2u * c)]);
+        for (c = 0u; c < HAMR_N_CHANNELS; ++c) {
+            vm16[c] = cpil_get_u16(&r[CPIL_VM + (2u * c)]);
+            v16[c] = cpil_get_u16(&r[CPIL_V + (2u * c)]);
         }
         for (c = 0u; c < (uint32_t)(CPIL_N_REF); ++c) {
             double d;
-            (void)memcpy(&d, &r[36u + (8u * c)], sizeof d);
+            (void)memcpy(&d, &r[CPIL_REF + (8u * c)], sizeof d);
             ref[c] = (casadi_real)d;
         }
         flag_in[0] = ((flags & CPIL_RESYNC) != 0u) ? (casadi_real)1 : (casadi_real)0;
         flag_in[1] = ((flags & CPIL_ENABLED) != 0u) ? (casadi_real)1 : (casadi_real)0;
         if ((flags & CPIL_FIRST) != 0u) {
-            for (c = 0u; c < CPIL_N_CH; ++c) {
+            for (c = 0u; c < HAMR_N_CHANNELS; ++c) {
                 vm[c] = (casadi_real)vm16[c];
                 v[c] = (casadi_real)v16[c];
             }
@@ -141,7 +150,7 @@ static int cpil_record(const unsigned char *r, unsigned char *o, unsigned long t
         res[0] = dac_real;
         res[1] = cpil_next;
         t0 = CPIL_NOW();
-        for (c = 0u; c < CPIL_N_CH; ++c) {
+        for (c = 0u; c < HAMR_N_CHANNELS; ++c) {
             vm[c] = (casadi_real)vm16[c];
             v[c] = (casadi_real)v16[c];
         }
@@ -149,15 +158,15 @@ static int cpil_record(const unsigned char *r, unsigned char *o, unsigned long t
         for (c = 0u; c < (uint32_t)(CPIL_N_STATE); ++c) {
             cpil_state[c] = cpil_next[c];
         }
-        for (c = 0u; c < CPIL_N_CH; ++c) {
+        for (c = 0u; c < HAMR_N_CHANNELS; ++c) {
             dac[c] = ((flags & CPIL_ENABLED) != 0u) ? cpil_dac(dac_real[c]) : (uint16_t)(CPIL_U0);
         }
         t1 = CPIL_NOW();
-        for (c = 0u; c < CPIL_N_CH; ++c) {
+        for (c = 0u; c < HAMR_N_CHANNELS; ++c) {
             o[2u * c] = (unsigned char)(dac[c] & 0xFFu);
             o[(2u * c) + 1u] = (unsigned char)(dac[c] >> 8);
         }
-        cpil_put_u32(&o[16], (t0 - t1) & 0x00FFFFFFu);
+        cpil_put_u32(&o[CPIL_OUT_TIME], (t0 - t1) & 0x00FFFFFFu);
     }
     return rc;
 }

@@ -48,7 +48,9 @@ from hamrgen.codegen.casadi_tick import casadi_first_state, casadi_tick, ref_siz
 from hamrgen.codegen.floatloop import FloatCore
 from hamrgen.errors import UserError
 from hamrgen.targets.cortex_m import pil
+from hamrgen.robot.shape import N_CHANNELS, N_LEGS
 from hamrgen.targets.cortex_m.pil import OP_COMMAND, OP_MISSED, Stream
+from hamrgen.targets.streams import REC_BYTES, REC_V, REC_VM
 
 HARNESS = Path(__file__).with_name("casadi_pil.c")
 PRECISIONS = ("float", "double")
@@ -83,11 +85,12 @@ class Inputs:
     def records(self) -> bytes:
         """casadi_pil.c's input records."""
         n, n_ref = self.ref.shape
-        rec = np.zeros((n, 36 + 8 * n_ref), np.uint8)
+        # the PIL's record (streams.py: REC_*) with the flags for the op, then the references
+        rec = np.zeros((n, REC_BYTES + 8 * n_ref), np.uint8)
         rec[:, 0] = self.flags
-        rec[:, 4:20] = np.ascontiguousarray(self.vm, "<u2").view(np.uint8).reshape(n, 16)
-        rec[:, 20:36] = np.ascontiguousarray(self.v, "<u2").view(np.uint8).reshape(n, 16)
-        rec[:, 36:] = np.ascontiguousarray(self.ref, "<f8").view(np.uint8).reshape(n, 8 * n_ref)
+        rec[:, REC_VM:REC_V] = np.ascontiguousarray(self.vm, "<u2").view(np.uint8).reshape(n, -1)
+        rec[:, REC_V:REC_BYTES] = np.ascontiguousarray(self.v, "<u2").view(np.uint8).reshape(n, -1)
+        rec[:, REC_BYTES:] = np.ascontiguousarray(self.ref, "<f8").view(np.uint8).reshape(n, 8 * n_ref)
         return rec.tobytes()
 
 
@@ -101,8 +104,8 @@ def reference_inputs(des, core, streams: list[Stream]) -> Inputs:
     steps = np.array([s.steps for s in streams])
     offset = np.concatenate([[0], np.cumsum(steps)])
     n, length, b_all = int(offset[-1]), int(steps.max()), len(streams)
-    vm = np.zeros((length, b_all, 8), np.uint16)
-    v = np.zeros((length, b_all, 8), np.uint16)
+    vm = np.zeros((length, b_all, N_CHANNELS), np.uint16)
+    v = np.zeros((length, b_all, N_CHANNELS), np.uint16)
     missed = np.zeros((length, b_all), np.uint64)
     command = np.zeros((length, b_all), bool)
     for b, s in enumerate(streams):
@@ -113,9 +116,9 @@ def reference_inputs(des, core, streams: list[Stream]) -> Inputs:
         command[:len(at), b] = s.ops[at] == OP_COMMAND
     fc = FloatCore(des, core, b_all)
     flags = np.zeros(n, np.uint8)
-    xr = np.zeros((n, 4, 4))
-    uf = np.zeros((n, 4, 2))
-    dac = np.zeros((n, 8), np.int32)
+    xr = np.zeros((n, N_LEGS, 4))
+    uf = np.zeros((n, N_LEGS, 2))
+    dac = np.zeros((n, N_CHANNELS), np.int32)
     for k in range(length):
         for b in np.flatnonzero(command[k]):
             if fc.command(streams[b].ref, bool(streams[b].enable), which=[b]) != 0:
@@ -161,15 +164,16 @@ def _defines(core) -> list[str]:
             f"-DCPIL_DAC_MAX={int(p.dac_max)}", f"-DCPIL_U0={int(core.u0_counts)}"]
 
 
-def build_host(core, src: Path) -> Path:
+def build_host(core, src: Path, fw: Path) -> Path:
     """The harness with the double code for the host (gcc -O2; the harness warning-clean
-    under the project's flags, CasADi's generated C compiled as it comes)."""
+    under the project's flags, CasADi's generated C compiled as it comes); ``fw``: the
+    firmware folder, whose hamr_ctrl.h gives the harness the channel count."""
     exe = src / "cpil_host"
     objs = []
     for name in ("tick", "tick_init"):
         objs.append(src / f"{name}_host.o")
         pil._run(["gcc", "-O2", "-c", "-o", str(objs[-1]), str(src / f"{name}.c")])
-    pil._run(["gcc", *pil.WARN, "-O2", *_defines(core), f"-I{src}", "-o", str(exe), str(HARNESS),
+    pil._run(["gcc", *pil.WARN, "-O2", *_defines(core), f"-I{src}", f"-I{fw}", "-o", str(exe), str(HARNESS),
               *map(str, objs), "-lm"])
     return exe
 
@@ -188,7 +192,7 @@ def build_image(core, src: Path, fw: Path, target: str) -> tuple[Path, dict]:
         objs.append(obj)
     elf = src / f"cpil_{target}.elf"
     pil._run(["arm-none-eabi-gcc", *pil.WARN, OPT, *flags, *_defines(core), f"-I{src}",
-              f"-I{fw}/cortex_m", "-o", str(elf), str(HARNESS), *map(str, objs),
+              f"-I{fw}", f"-I{fw}/cortex_m", "-o", str(elf), str(HARNESS), *map(str, objs),
               str(fw / "cortex_m/startup.c"), "-T", str(fw / "cortex_m/link.ld"),
               "--specs=rdimon.specs", "-lc", "-lrdimon", "-lm"])
     return elf, sizes
@@ -375,7 +379,7 @@ def run(des, core, fw: Path, streams: list[Stream], fixed: dict[str, np.ndarray]
         say(f"CasADi PIL: code-generating {'/'.join(precisions)} C, building the host harness and "
             f"{len(jobs)} Cortex-M images; the float core's sequencer on {len(streams)} streams")
         src = {p: generate(core, work / f"casadi_{p}", p) for p in set(precisions) | {"double"}}
-        host_exe = ex.submit(build_host, core, src["double"])
+        host_exe = ex.submit(build_host, core, src["double"], fw)
         built = {j: ex.submit(build_image, core, src[j[0]], fw, j[1]) for j in jobs}
         sizes = {t: ex.submit(fixed_sizes, fw, t, work) for t in targets if fixed and t in fixed}
         inputs = reference_inputs(des, core, streams)     # meanwhile, in this thread

@@ -19,11 +19,17 @@ from pathlib import Path
 
 import numpy as np
 
+from hamrgen.robot.shape import N_CHANNELS
+
 BOOT, TELEMETRY, ACK = 0x80, 0x81, 0x82
 COMMAND, STALL = 0x01, 0x02
 BOOT_MAGIC = 0x524D4148      # "HAMR": an initialised variable, proves the .data copy
 MAX_PAYLOAD = 250
 ACK_STATUS = {0: "done", 1: "rejected by the core", 2: "bad length", 3: "unknown type"}
+#: a telemetry payload (skel_main.c, SKEL_TEL_*): type, counter, 4 uint32, the DAC counts,
+#: the core's record
+TEL_DAC = 18
+TEL_CORE = TEL_DAC + 2 * N_CHANNELS
 
 
 def _crc_table() -> list[int]:
@@ -144,10 +150,10 @@ def parse(payload: bytes) -> Boot | Telemetry | Ack | None:
     if t == BOOT and len(payload) == 16:
         magic, tel, hz, u0 = struct.unpack_from("<IIIH", payload, 2)
         return Boot(seq, magic, tel, hz, u0)
-    if t == TELEMETRY and len(payload) >= 34:
+    if t == TELEMETRY and len(payload) >= TEL_CORE:
         period, ticks, missed, bad = struct.unpack_from("<IIII", payload, 2)
-        dac = struct.unpack_from("<8H", payload, 18)
-        return Telemetry(seq, period, ticks, missed, bad, dac, bytes(payload[34:]))
+        dac = struct.unpack_from(f"<{N_CHANNELS}H", payload, TEL_DAC)
+        return Telemetry(seq, period, ticks, missed, bad, dac, bytes(payload[TEL_CORE:]))
     if t == ACK and len(payload) == 16:
         of, status, ticks, period, frame_period = struct.unpack_from("<BBIII", payload, 2)
         return Ack(seq, of, status, ticks, period, frame_period)
@@ -183,10 +189,11 @@ class Decoder:
 
 
 def write_adc_table(path: Path, vm: np.ndarray, v: np.ndarray) -> Path:
-    """adc_table.c of recorded ADC counts (rows, 8) for the QEMU skeleton's HAL."""
+    """adc_table.c of recorded ADC counts (rows, N_CHANNELS) for the QEMU skeleton's HAL."""
     vm, v = np.asarray(vm, np.int64), np.asarray(v, np.int64)
-    if vm.shape != v.shape or vm.ndim != 2 or vm.shape[1] != 8 or len(vm) == 0:
-        raise ValueError(f"ADC tables must be (rows, 8) and equal in shape, got {vm.shape}, {v.shape}")
+    if vm.shape != v.shape or vm.ndim != 2 or vm.shape[1] != N_CHANNELS or len(vm) == 0:
+        raise ValueError(f"ADC tables must be (rows, {N_CHANNELS}) and equal in shape, got "
+                         f"{vm.shape}, {v.shape}")
     if vm.min() < 0 or v.min() < 0 or vm.max() > 0xFFFF or v.max() > 0xFFFF:
         raise ValueError("ADC counts must fit uint16")
     rows = lambda a: ",\n".join("    {" + ", ".join(f"{x}u" for x in r) + "}" for r in a)  # noqa: E731
@@ -194,11 +201,11 @@ def write_adc_table(path: Path, vm: np.ndarray, v: np.ndarray) -> Path:
     path = Path(path)
     path.write_text("/* adc_table.c - recorded ADC counts the QEMU skeleton replays (written by "
                     "hamrgen.targets.cortex_m.link.write_adc_table). */\n#include <stdint.h>\n#include \"hal_qemu.h\"\n\n"
-                    f"static const uint16_t adc_vm_rows[{n}][8] = {{\n{rows(vm)},\n}};\n"
-                    f"static const uint16_t adc_v_rows[{n}][8] = {{\n{rows(v)},\n}};\n"
+                    f"static const uint16_t adc_vm_rows[{n}][HAMR_N_CHANNELS] = {{\n{rows(vm)},\n}};\n"
+                    f"static const uint16_t adc_v_rows[{n}][HAMR_N_CHANNELS] = {{\n{rows(v)},\n}};\n"
                     f"const uint32_t hal_qemu_adc_rows = {n}u;\n"
-                    "const uint16_t (*const hal_qemu_adc_vm)[8] = adc_vm_rows;\n"
-                    "const uint16_t (*const hal_qemu_adc_v)[8] = adc_v_rows;\n")
+                    "const uint16_t (*const hal_qemu_adc_vm)[HAMR_N_CHANNELS] = adc_vm_rows;\n"
+                    "const uint16_t (*const hal_qemu_adc_v)[HAMR_N_CHANNELS] = adc_v_rows;\n")
     return path
 
 

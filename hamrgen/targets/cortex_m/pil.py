@@ -50,6 +50,10 @@ from hamrgen.targets.streams import (OP_COMMAND, OP_MISSED, OP_RESET, OP_STEP,  
                                      REC_BYTES, Stream, twin_output)
 
 MAGIC = 0x4C495048             # "HPIL"
+#: an output record (pil_main.c's PIL_OUT_*): the DAC counts (uint16), the tick's SysTick
+#: counts (uint32), the core's telemetry record
+OUT_TIME = 2 * N_CHANNELS
+OUT_TEL = OUT_TIME + 4
 #: one instruction = 2^10 ns of virtual time = 25.6 SysTick counts at 25 MHz: a tick's
 #: count of instructions is exact after rounding (reads are 1/25.6 instruction apart)
 ICOUNT_SHIFT = 10
@@ -232,7 +236,7 @@ def build_image(fw: Path, core, target: str, opt: str, out: Path) -> Path:
 
 @dataclass(frozen=True)
 class Output:
-    """Per stepped tick: DAC counts (N, 8), raw telemetry bytes (N, T), SysTick counts (N,)."""
+    """Per stepped tick: DAC counts (N, channels), raw telemetry bytes (N, T), SysTick counts (N,)."""
 
     dac: np.ndarray
     tel: np.ndarray
@@ -250,8 +254,8 @@ def read_output(path: Path) -> Output:
     if len(body) % rec:
         raise RuntimeError(f"{path}: truncated ({len(body)} bytes is not a multiple of {rec})")
     body = body.reshape(-1, rec)
-    return Output(body[:, :16].copy().view("<u2"), body[:, 20:20 + tel],
-                  body[:, 16:20].copy().view("<u4")[:, 0], int(head[3]))
+    return Output(body[:, :OUT_TIME].copy().view("<u2"), body[:, OUT_TEL:OUT_TEL + tel],
+                  body[:, OUT_TIME:OUT_TEL].copy().view("<u4")[:, 0], int(head[3]))
 
 
 def run_host(exe: Path, inp: Path, work: Path) -> Output:
