@@ -21,8 +21,10 @@ import mujoco
 import numpy as np
 
 from hamrgen.plant.params import N_STATES, STATE_INDEX
-from hamrgen.plant.whole_robot import WholeRobotPlant, u0_volts
+from hamrgen.plant.factory import make_plant
+from hamrgen.plant.whole_robot import u0_volts
 from hamrgen.robot.load import Robot
+from hamrgen.robot.shape import N_LEGS
 
 #: the paper's "body dynamics" band of stride frequencies
 BODY_DYNAMICS_BAND_HZ = (15.0, 35.0)
@@ -72,14 +74,14 @@ def _eps(n_chassis: int) -> np.ndarray:
     tx[[STATE_INDEX["q_swing_m"], STATE_INDEX["q_lift_m"]]] = 1e-8
     tx[[STATE_INDEX["qdot_swing_m_per_s"], STATE_INDEX["qdot_lift_m_per_s"]]] = 1e-5
     chassis = np.array([1e-7, 1e-7, 1e-7, 1e-5, 1e-5, 1e-5])[:n_chassis]
-    # then the friction's bristles (4 x 3, m) and the chassis' previous velocity (6)
-    return np.concatenate([chassis, chassis * 100.0, np.tile(tx, 4), np.full(12, 1e-8),
+    # then the friction's bristles (N_LEGS x 3, m) and the chassis' previous velocity (6)
+    return np.concatenate([chassis, chassis * 100.0, np.tile(tx, N_LEGS), np.full(3 * N_LEGS, 1e-8),
                            chassis * 100.0])
 
 
 def floating_base_modes(robot: Robot) -> BodyModes:
     """Heave, roll and pitch of ``robot`` standing at u_0 (a deterministic computation)."""
-    pl = WholeRobotPlant(robot, noise=False)
+    pl = make_plant(robot, "whole", noise=False)
     m = pl.model
     u = u0_volts(pl)
     z_touch = float(pl.data.qpos[2])
@@ -88,7 +90,7 @@ def floating_base_modes(robot: Robot) -> BodyModes:
     s0 = pl.get_state()
     nq, nv = m.nq, m.nv
     k0 = nq + nv
-    n_red = 12 + 4 * N_STATES + 12 + 6
+    n_red = 12 + N_LEGS * N_STATES + 3 * N_LEGS + 6
 
     def to_full(d: np.ndarray) -> np.ndarray:
         s = s0.copy()

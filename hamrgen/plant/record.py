@@ -7,27 +7,28 @@ from typing import Callable
 import numpy as np
 
 from hamrgen._version import __version__
-from hamrgen.plant.rig import RobotPlant
+from hamrgen.plant.factory import make_plant
 from hamrgen.robot.load import Robot
+from hamrgen.robot.shape import N_CHANNELS, N_LEGS
 from hamrgen.trajectory import Trajectory
 
 
 def record_drive(robot: Robot, drive_V: np.ndarray, contact: bool = False, seed: int = 0,
                  experiment: dict | None = None, noise: bool = True,
                  progress: Callable[[int, int], None] | None = None) -> Trajectory:
-    """Run the simulated robot under a prescribed drive (T, 8) volts and record it.
+    """Run the simulated robot under a prescribed drive (T, N_CHANNELS) volts and record it.
 
     Plays the role of a rig session: DAC commands in, ADC counts out, and the ground truth
     that a displacement sensor would give.
     """
-    plant = RobotPlant(robot, contact=contact, seed=seed, noise=noise)
+    plant = make_plant(robot, "rig", contact=contact, seed=seed, noise=noise)
     el = plant.electronics
     n = drive_V.shape[0]
     dac = el.volts_to_dac(drive_V)
-    rec = {k: np.empty((n, 8), np.int32) for k in ("adc_vm_counts", "adc_v_counts")}
-    truth = {"q_m": np.empty((n, 8)), "qdot_m_per_s": np.empty((n, 8)),
-             "leg_xz_m": np.empty((n, 4, 2)), "foot_m": np.empty((n, 4, 3)),
-             "contact_force_N": np.empty((n, 4, 3))}
+    rec = {k: np.empty((n, N_CHANNELS), np.int32) for k in ("adc_vm_counts", "adc_v_counts")}
+    truth = {"q_m": np.empty((n, N_CHANNELS)), "qdot_m_per_s": np.empty((n, N_CHANNELS)),
+             "leg_xz_m": np.empty((n, N_LEGS, 2)), "foot_m": np.empty((n, N_LEGS, 3)),
+             "contact_force_N": np.empty((n, N_LEGS, 3))}
     s = plant.reset()
     every = max(1, n // 20)
     for k in range(n):

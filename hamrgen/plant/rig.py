@@ -1,13 +1,10 @@
-"""Batched robot plant behind the firmware's interface: DAC counts in, ADC counts out.
+"""The rig's plant behind the firmware's interface: DAC counts in, ADC counts out.
 
-A :class:`RobotPlant` holds ``B`` independent robots (4 transmissions each, every one with
-its own true parameters) and steps all ``4 B`` transmissions in lockstep with one native
-call per tick. Timing of one tick ``k`` (what the firmware sees):
-
-1. at ``t_k`` the ADCs sample V^m and V of all 8 actuators (returned by the previous
-   ``step`` or by ``reset``);
-2. the firmware answers with 8 DAC counts, which the DAC holds over ``[t_k, t_k+1)``;
-3. ``step(dac)`` integrates the plant to ``t_k+1`` and returns the next ADC sample.
+A :class:`RobotPlant` holds ``B`` independent robots (N_LEGS transmissions each, every one
+with its own true parameters; the legs on single-leg surfaces, or in the air) and steps
+all of their transmissions in lockstep with one native call per tick, with the
+timing of :class:`hamrgen.plant.base.Plant`, the interface it shares with the whole robot
+(``make_plant(robot, "rig", ...)`` of :mod:`hamrgen.plant.factory` builds it).
 
 Ground truth (``truth()``) is for evaluation only: the firmware never sees it.
 """
@@ -15,10 +12,11 @@ Ground truth (``truth()``) is for evaluation only: the firmware never sees it.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple, Sequence
+from typing import Sequence
 
 import numpy as np
 
+from hamrgen.plant.base import AdcSample
 from hamrgen.plant.compiled import compiled_plant
 from hamrgen.plant.from_robot import transmission_params
 from hamrgen.plant.linearize import equilibrium
@@ -51,13 +49,6 @@ class NativeInterface:
     col_q: tuple[int, int]
     electronics: Electronics
     rng: np.random.Generator | None
-
-
-class AdcSample(NamedTuple):
-    """Raw ADC counts of one tick, each (B, 8) int32 in channel order."""
-
-    vm_counts: np.ndarray
-    v_counts: np.ndarray
 
 
 @dataclass(frozen=True)

@@ -52,6 +52,7 @@ import mujoco
 import numpy as np
 
 from hamrgen.errors import UserError
+from hamrgen.plant.base import AdcSample
 from hamrgen.plant.compiled import load_batched
 from hamrgen.plant.electronics import Electronics
 from hamrgen.plant.from_robot import transmission_params
@@ -59,7 +60,6 @@ from hamrgen.plant.linearize import equilibrium
 from hamrgen.plant.mjcf import (ArenaSpec, leg_armature_kg_m2, leg_side, render_mjcf,
                                 standing_height_m, whole_robot_substeps)
 from hamrgen.plant.params import N_STATES, PARAM_INDEX, STATE_INDEX
-from hamrgen.plant.rig import AdcSample
 from hamrgen.robot.shape import N_CHANNELS, N_LEGS
 from hamrgen.plant.transmission import (EXT_INDEX, N_EXT_STATES, OUTPUT_LAYOUT,
                                         leg_pose_function, outputs_function, tick_function)

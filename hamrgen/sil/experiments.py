@@ -25,7 +25,8 @@ from hamrgen.codegen.floatloop import FloatLoop
 from hamrgen.design.pipeline import Design
 from hamrgen.plant.drives import (MEASURE_CYCLES, SETTLE_CYCLES, SINE_AMPLITUDE_M, sine_drive_V,
                                   small_signal_drive_V)
-from hamrgen.plant.rig import RobotPlant
+from hamrgen.plant.factory import make_plant
+from hamrgen.robot.shape import N_CHANNELS, N_LEGS
 
 #: Controller validation with contact: the surface sits this fraction of each leg tip's
 #: vertical reference stroke above its lowest point (the feet are on the ground for the
@@ -80,18 +81,18 @@ def run_experiments(design: Design, freq_Hz: float, conditions: list[tuple[bool,
     n = int(np.ceil((settle_cycles + MEASURE_CYCLES) / freq_Hz / h)) + 1
     B = len(conditions)
     t = np.arange(n) * h
-    plant = RobotPlant([robot] * B, contact=[c for c, _ in conditions], seed=seed)
+    plant = make_plant([robot] * B, "rig", contact=[c for c, _ in conditions], seed=seed)
     loop = loop or FloatLoop.of(design, B)
     loop.reset()
-    x_ref = np.zeros((n, B, 4, 4))
-    u_f = np.zeros((n, B, 4, 2))
+    x_ref = np.zeros((n, B, N_LEGS, 4))
+    u_f = np.zeros((n, B, N_LEGS, 2))
     fb = np.zeros(B, bool)
-    ground = np.zeros((B, 4))
+    ground = np.zeros((B, N_LEGS))
     for b, (contact, gait) in enumerate(conditions):
         if gait is None:
-            amp = small_signal_drive_V(plant.params[4 * b:4 * b + 4], freq_Hz,
-                                       SINE_AMPLITUDE_M).reshape(8)
-            u_f[:, b] = sine_drive_V(design.u0_V, amp, freq_Hz, t).reshape(n, 4, 2)
+            amp = small_signal_drive_V(plant.params[N_LEGS * b:N_LEGS * (b + 1)], freq_Hz,
+                                       SINE_AMPLITUDE_M).reshape(N_CHANNELS)
+            u_f[:, b] = sine_drive_V(design.u0_V, amp, freq_Hz, t).reshape(n, N_LEGS, 2)
             continue
         key = f"{gait}-{freq_Hz:g}Hz"
         if key not in design.references:
@@ -99,24 +100,24 @@ def run_experiments(design: Design, freq_Hz: float, conditions: list[tuple[bool,
         ref, ffs = design.references[key], design.feedforward[key]
         x_ref[:, b] = ref.at(t)
         u_f[:, b] = np.stack([ffs[i].at_phase(freq_Hz * t + ref.phase_offsets[i])
-                              for i in range(4)], axis=1)
+                              for i in range(N_LEGS)], axis=1)
         fb[b] = feedback
         if contact:
             ground[b] = stance_ground_offset_m(ref)
     plant.set_contact([c for c, _ in conditions], ground)
     s = plant.reset()
-    q = np.empty((n, B, 8))
-    q_hat = np.empty((n, B, 8))
-    dac = np.empty((n, B, 8), np.int32)
+    q = np.empty((n, B, N_CHANNELS))
+    q_hat = np.empty((n, B, N_CHANNELS))
+    dac = np.empty((n, B, N_CHANNELS), np.int32)
     fb_arg = bool(fb[0]) if np.all(fb == fb[0]) else fb
     for k in range(n):
         q[k] = plant.truth().q_m
         d = loop.step(s.vm_counts, s.v_counts, x_ref[k], u_f[k], feedback=fb_arg)
-        q_hat[k] = loop.x_hat[:, :, [0, 2]].reshape(B, 8)
+        q_hat[k] = loop.x_hat[:, :, [0, 2]].reshape(B, N_CHANNELS)
         dac[k] = d
         s = plant.step(d)
     return [Run(t, q[:, b], q_hat[:, b], None if g is None else
-                x_ref[:, b][:, :, [0, 2]].reshape(n, 8), dac[:, b], freq_Hz)
+                x_ref[:, b][:, :, [0, 2]].reshape(n, N_CHANNELS), dac[:, b], freq_Hz)
             for b, (_, g) in enumerate(conditions)]
 
 

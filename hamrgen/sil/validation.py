@@ -27,11 +27,12 @@ from hamrgen.codegen.twin import CoreTwin
 from hamrgen.errors import CodegenError
 from hamrgen.plant.drives import (MEASURE_CYCLES, SETTLE_CYCLES, SINE_AMPLITUDE_M, sine_drive_V,
                                   small_signal_drive_V)
+from hamrgen.plant import factory
 from hamrgen.plant.rig import RobotPlant
 from hamrgen.sil.experiments import channel_pair, cycle_metric, stance_ground_offset_m
 from hamrgen.sil.host import HostCore, as_records, parse_telemetry
 from hamrgen.sil.lockstep import Lockstep
-from hamrgen.robot.shape import N_CHANNELS
+from hamrgen.robot.shape import N_CHANNELS, N_LEGS
 
 
 
@@ -104,8 +105,9 @@ def dac_range(core) -> tuple[int, int]:
 def make_plant(des, trials: list[Trial], seed: int) -> RobotPlant:
     """Plants of a batch: contact per trial; controller trials with contact get the
     stance surface of their reference (``stance_ground_offset_m``)."""
-    plant = RobotPlant([des.robot] * len(trials), contact=[t.contact for t in trials], seed=seed)
-    ground = np.zeros((len(trials), 4))
+    plant = factory.make_plant([des.robot] * len(trials), "rig", contact=[t.contact for t in trials],
+                               seed=seed)
+    ground = np.zeros((len(trials), N_LEGS))
     for b, t in enumerate(trials):
         if t.contact and t.gait:
             ground[b] = stance_ground_offset_m(des.references[f"{t.gait}-{t.freq_Hz:g}Hz"])
@@ -123,7 +125,8 @@ def open_loop_drive(plant: RobotPlant, trials: list[Trial], n: int, u0_V: float)
     for b, tr in enumerate(trials):
         if tr.gait is not None:
             continue
-        amp = small_signal_drive_V(params[4 * b:4 * b + 4], tr.freq_Hz, SINE_AMPLITUDE_M).reshape(N_CHANNELS)
+        amp = small_signal_drive_V(params[N_LEGS * b:N_LEGS * (b + 1)], tr.freq_Hz,
+                                   SINE_AMPLITUDE_M).reshape(N_CHANNELS)
         u = sine_drive_V(u0_V, amp, tr.freq_Hz, t)
         u = np.clip(u, e.v_min_V[b], e.v_max_V[b])
         out[:, b] = np.clip(np.floor(u / e.dac_lsb_V[b] + 0.5), 0, e.dac_max[b])

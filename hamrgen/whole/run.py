@@ -47,6 +47,7 @@ from hamrgen.design.pipeline import Design, add_reference
 from hamrgen.design.references import GaitSpec, Kinematics, PHASE_OFFSETS
 from hamrgen.errors import UserError
 from hamrgen.plant.drives import SINE_AMPLITUDE_M, sine_drive_V, small_signal_drive_V
+from hamrgen.plant.factory import make_plant
 from hamrgen.plant.whole_robot import UnstableError, WholeRobotPlant, ledger
 from hamrgen.robot.load import Robot
 from hamrgen.sil.host import HostCore, as_records, parse_telemetry
@@ -323,7 +324,7 @@ def run(des: Design, spec: RunSpec, robot: Robot | None = None, closed: dict | N
                  if fw_des is des and design_file is not None else None)
         core, lib = found or firmware(fw_des, cache, say, core)
     n = spec.ticks(robot.loop_hz)
-    plant = WholeRobotPlant(robot, seed=spec.seed)
+    plant = make_plant(robot, "whole", seed=spec.seed)
     energy0 = plant.energy()
     host = HostCore(lib, 1)
     command = None
