@@ -216,7 +216,7 @@ def test_built_package_ships_every_module_and_the_default_robot(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     (wheel,) = tmp_path.glob("hamrgen-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
-    for src in [*REPO.joinpath("hamrgen").rglob("*.py"), *REPO.joinpath("hamrgen").rglob("*.c")]:
+    for src in [s for p in ("*.py", "*.c", "*.h") for s in REPO.joinpath("hamrgen").rglob(p)]:
         assert str(src.relative_to(REPO)) in names, src
     assert "hamrgen/sil/lockstep.c" in names
     assert "hamrgen/robot/data/hamr.toml" in names

@@ -12,12 +12,14 @@
  *      clip(count * dac_lsb, v_min, v_max);
  *   4. the ADCs sample V^m and V: round_half_up((V + offset + noise_std * n) / adc_lsb),
  *      clipped to [0, adc_max], n the pre-drawn standard normal of this tick.
- * These are the same double operations, in the same order, as sil/electronics.py, so a
- * run here equals the step-by-step Python run bit for bit (tested).
+ * Steps 3 and 4 are exchange.h's, shared with the whole robot's loop: the same double
+ * operations, in the same order, as plant/electronics.py, so a run here equals the
+ * step-by-step Python run bit for bit (tested).
  */
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
+#include "exchange.h"   /* dac_volts, adc_count */
 
 /* N_CH and N_LEGS come from hamrgen/robot/shape.py: lockstep.py prepends their #defines to this source. */
 #if !defined(N_CH) || !defined(N_LEGS)
@@ -44,14 +46,6 @@ typedef struct {
     core_step_fn step;
     core_tel_fn telemetry;
 } sil_fns_t;
-
-static uint16_t adc_count(double v, double lsb, int32_t max)
-{
-    double c = floor(v / lsb + 0.5);
-    if (c < 0.0) { c = 0.0; }
-    if (c > (double)max) { c = (double)max; }
-    return (uint16_t)c;
-}
 
 /*
  * Run n_ticks. x, xtmp: plant state (N_LEGS B, n_states) and scratch; params (N_LEGS B,
@@ -99,28 +93,20 @@ int sil_run(const sil_spec_t *s, const sil_fns_t *f, int32_t n_ticks, double *x,
         for (i = 0; i < nch; ++i) {
             int32_t b = i / N_CH;
             int32_t o = dac_override ? dac_override[(size_t)k * (size_t)nch + (size_t)i] : -1;
-            double u;
             if (o < 0 && (int32_t)fw[i] > s->dac_max[b]) { return 2; }
             dac[i] = (o >= 0) ? (uint16_t)o : fw[i];
             dac_held[i] = dac[i];
-            u = (double)dac[i] * s->dac_lsb_V[b];
-            if (u < s->v_min_V[b]) { u = s->v_min_V[b]; }
-            if (u > s->v_max_V[b]) { u = s->v_max_V[b]; }
-            ubuf[i] = u;
+            ubuf[i] = dac_volts(dac[i], s->dac_lsb_V[b], s->v_min_V[b], s->v_max_V[b]);
         }
         if (f->tick(B * N_LEGS, x, ubuf, params, xtmp)) { return 1; }
         memcpy(x, xtmp, state_bytes);
         for (i = 0; i < nch; ++i) {
             int32_t b = i / N_CH, row = i / 2, a = i % 2;
-            double tvm = x[row * ns + s->col_vm[a]] + s->offset_vm_V[i];
-            double tv = x[row * ns + s->col_v[a]] + s->offset_v_V[i];
-            if (noise) {
-                const double *nk = noise + (size_t)k * 2u * (size_t)nch;
-                tvm = tvm + s->noise_vm_V[i] * nk[i];
-                tv = tv + s->noise_v_V[i] * nk[nch + i];
-            }
-            vm[i] = adc_count(tvm, s->adc_lsb_V[b], s->adc_max[b]);
-            v[i] = adc_count(tv, s->adc_lsb_V[b], s->adc_max[b]);
+            const double *nk = noise ? noise + (size_t)k * 2u * (size_t)nch : NULL;
+            vm[i] = adc_count(x[row * ns + s->col_vm[a]], s->offset_vm_V[i], s->noise_vm_V[i],
+                              nk ? nk + i : NULL, s->adc_lsb_V[b], s->adc_max[b]);
+            v[i] = adc_count(x[row * ns + s->col_v[a]], s->offset_v_V[i], s->noise_v_V[i],
+                             nk ? nk + nch + i : NULL, s->adc_lsb_V[b], s->adc_max[b]);
         }
     }
     return 0;

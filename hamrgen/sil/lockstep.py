@@ -4,7 +4,8 @@
 and ``advance_native()``, today :class:`hamrgen.plant.rig.RobotPlant`) and a compiled core
 (:class:`hamrgen.sil.host.HostCore`) in ``sil/lockstep.c``: one native call runs a
 whole segment of ticks. The loop is the firmware's interface, raw ADC counts in and DAC
-counts out; the conversions are those of ``sil/electronics.py``, so a native segment equals
+counts out; the conversions (``sil/exchange.h``, shared with the whole robot's loop through
+:func:`kernel_source`) are those of ``plant/electronics.py``, so a native segment equals
 stepping the plant from Python tick by tick (tested), only faster.
 
 A segment may carry faults, all on the interface: ADC channels stuck at a count (a rail is
@@ -44,10 +45,32 @@ class _Fns(ctypes.Structure):
                 ("telemetry", ctypes.c_void_p)]
 
 
+#: the per-tick DAC/ADC exchange both native loops share (this one and hamrgen/whole/lockstep.c)
+EXCHANGE_H = Path(__file__).with_name("exchange.h")
+
+
+def kernel_source(kernel: Path, defines: str) -> str:
+    """A native loop's C: ``defines`` (its shape's #defines), then ``kernel`` with its
+    ``#include "exchange.h"`` replaced by that file's text (so that the compiled kernel's
+    cache key covers it)."""
+    text = kernel.read_text()
+    include = '#include "exchange.h"'
+    if text.count(include) != 1:
+        raise ValueError(f"{kernel} must include exchange.h once")
+    return defines + text.replace(include, EXCHANGE_H.read_text(), 1)
+
+
+def adc_noise(rng: np.random.Generator | None, n_ticks: int, batch: int) -> np.ndarray | None:
+    """The standard normals of ``n_ticks`` ADC samples (n_ticks, 2 (V^m, V), batch,
+    N_CHANNELS): the same draws, in the same order, as ``n_ticks`` calls of the plant's
+    ``step`` (None without noise)."""
+    return None if rng is None else rng.standard_normal((n_ticks, 2, batch, N_CHANNELS))
+
+
 @lru_cache(maxsize=1)
 def _kernel() -> ctypes.CDLL:
-    src = (f"#define N_CH {N_CHANNELS}\n#define N_LEGS {N_LEGS}\n"
-           + Path(__file__).with_name("lockstep.c").read_text())
+    src = kernel_source(Path(__file__).with_name("lockstep.c"),
+                        f"#define N_CH {N_CHANNELS}\n#define N_LEGS {N_LEGS}\n")
     lib = load_cached(src, "sil_lockstep", "the SIL loop", libs=("-lm",))
     lib.sil_run.restype = ctypes.c_int
     return lib
@@ -110,10 +133,8 @@ class Lockstep:
                      _ptr(keep["ovm"], ctypes.c_double), _ptr(keep["ov"], ctypes.c_double),
                      _ptr(keep["nvm"], ctypes.c_double), _ptr(keep["nv"], ctypes.c_double))
         fns = _Fns(ni.tick_address, core.step_address, core.telemetry_address)
-        noise = None
-        if ni.rng is not None:
-            # the same draws, in the same order, as n_ticks calls of RobotPlant.step
-            noise = ni.rng.standard_normal((n_ticks, 2, B, N_CHANNELS))
+        noise = adc_noise(ni.rng, n_ticks, B)
+        if noise is not None:
             g = np.asarray(noise_gain, float)
             if g.ndim or g != 1.0:
                 noise *= np.broadcast_to(g, (B, N_CHANNELS))

@@ -15,7 +15,8 @@
  *      the pre-drawn standard normal of this tick;
  *   5. a channel past its hard stop (|q| > stop) for more than stop_ticks consecutive
  *      records fails the run.
- * These are the same double operations, in the same order, as WholeRobotPlant.step and
+ * Steps 3 and 4's conversions are exchange.h's (hamrgen/sil/), shared with the rig's loop:
+ * the same double operations, in the same order, as WholeRobotPlant.step and
  * plant/electronics.py, so a run here equals the step-by-step Python run bit for bit (tested).
  */
 #define _POSIX_C_SOURCE 199309L  /* clock_gettime */
@@ -23,6 +24,7 @@
 #include <stdint.h>
 #include <string.h>
 #include <time.h>
+#include "exchange.h"   /* dac_volts, adc_count */
 
 /* N_CH comes from hamrgen/robot/shape.py, the record's columns REC_* from
    WholeRobotPlant.RECORD_LAYOUT: lockstep.py prepends their #defines to this source. */
@@ -69,14 +71,6 @@ static double now_s(void)
 #define WL_HARD_STOP 4
 #define WL_PLANT 10
 
-static uint16_t adc_count(double v, double lsb, int32_t max)
-{
-    double c = floor(v / lsb + 0.5);
-    if (c < 0.0) { c = 0.0; }
-    if (c > (double)max) { c = (double)max; }
-    return (uint16_t)c;
-}
-
 /*
  * Run n_ticks. noise (n_ticks, 2, N_CH) or NULL; vm, v: the current ADC sample (N_CH),
  * updated; dac_held (N_CH): the last DAC output, updated; dac_override (n_ticks, N_CH) or
@@ -114,14 +108,10 @@ int wl_run(const wl_spec_t *s, int32_t n_ticks, const double *noise, uint16_t *v
         if (tm) { t1 = now_s(); tm[0] += t1 - t0; }
         for (i = 0; i < N_CH; ++i) {
             int32_t ov = dac_override ? dac_override[o + (size_t)i] : -1;
-            double ui;
             if (ov < 0 && (int32_t)fw[i] > s->dac_max) { *fail_channel = i; return WL_DAC_RANGE; }
             dac[i] = (ov >= 0) ? (uint16_t)ov : fw[i];
             dac_held[i] = dac[i];
-            ui = (double)dac[i] * s->dac_lsb_V;
-            if (ui < s->v_min_V) { ui = s->v_min_V; }
-            if (ui > s->v_max_V) { ui = s->v_max_V; }
-            u[i] = ui;
+            u[i] = dac_volts(dac[i], s->dac_lsb_V, s->v_min_V, s->v_max_V);
         }
         if (tm) { t0 = now_s(); }
         rc = s->tick(s->plant, u);
@@ -130,17 +120,12 @@ int wl_run(const wl_spec_t *s, int32_t n_ticks, const double *noise, uint16_t *v
         if (s->record(s->plant, next) != 0) { return WL_RECORD_FAILED; }
         if (tm) { tm[2] += now_s() - t0; }
         for (i = 0; i < N_CH; ++i) {
-            double tvm = next[REC_VM_V + i] + s->offset_vm_V[i];
-            double tv = next[REC_V_V + i] + s->offset_v_V[i];
-            double q = next[REC_Q_M + i];
-            if (noise) {
-                const double *nk = noise + (size_t)k * 2u * N_CH;
-                tvm = tvm + s->noise_vm_V[i] * nk[i];
-                tv = tv + s->noise_v_V[i] * nk[N_CH + i];
-            }
-            vm[i] = adc_count(tvm, s->adc_lsb_V, s->adc_max);
-            v[i] = adc_count(tv, s->adc_lsb_V, s->adc_max);
-            stop_run[i] = (fabs(q) > s->stop_m[i]) ? stop_run[i] + 1 : 0;
+            const double *nk = noise ? noise + (size_t)k * 2u * N_CH : NULL;
+            vm[i] = adc_count(next[REC_VM_V + i], s->offset_vm_V[i], s->noise_vm_V[i],
+                              nk ? nk + i : NULL, s->adc_lsb_V, s->adc_max);
+            v[i] = adc_count(next[REC_V_V + i], s->offset_v_V[i], s->noise_v_V[i],
+                             nk ? nk + N_CH + i : NULL, s->adc_lsb_V, s->adc_max);
+            stop_run[i] = (fabs(next[REC_Q_M + i]) > s->stop_m[i]) ? stop_run[i] + 1 : 0;
         }
         for (i = 0; i < N_CH; ++i) {
             if (stop_run[i] > s->stop_ticks) { *fail_channel = i; return WL_HARD_STOP; }

@@ -30,6 +30,7 @@ from hamrgen.plant.compiled import load_cached
 from hamrgen.plant.whole_robot import (RECORD_DEFINES, RECORD_LAYOUT, RECORD_QPOS, TICK_EVAL_FAILED,
                                        UnstableError, WholeRobotPlant)
 from hamrgen.sil.host import HostCore
+from hamrgen.sil.lockstep import adc_noise, kernel_source
 from hamrgen.robot.shape import N_CHANNELS
 
 #: a transmission past its hard stop (|q| > stop) for longer than this fails the run
@@ -53,8 +54,8 @@ class _Spec(ctypes.Structure):
 
 @lru_cache(maxsize=1)
 def _kernel() -> ctypes.CDLL:
-    src = (f"#define N_CH {N_CHANNELS}\n" + RECORD_DEFINES
-           + Path(__file__).with_name("lockstep.c").read_text())
+    src = kernel_source(Path(__file__).with_name("lockstep.c"),
+                        f"#define N_CH {N_CHANNELS}\n" + RECORD_DEFINES)
     lib = load_cached(src, "sil_whole_lockstep", "the whole-robot SIL loop", libs=("-lm",))
     lib.wl_run.restype = ctypes.c_int
     lib.wl_run.argtypes = [ctypes.c_void_p, ctypes.c_int32] + [ctypes.c_void_p] * 13
@@ -233,10 +234,7 @@ class WholeLockstep:
                      ch(e.offset_vm_V), ch(e.offset_v_V), ch(e.noise_vm_V), ch(e.noise_v_V),
                      ch(self._stop_m), self._stop_ticks,
                      self._timers.ctypes.data if self.profile else None)
-        noise = None
-        if ni.rng is not None:
-            # the same draws, in the same order, as n_ticks calls of WholeRobotPlant.step
-            noise = np.ascontiguousarray(ni.rng.standard_normal((n_ticks, 2, 1, N_CHANNELS)))
+        noise = adc_noise(ni.rng, n_ticks, 1)
         last = plant.last_sample
         vm = np.ascontiguousarray(last.vm_counts[0], np.uint16)
         v = np.ascontiguousarray(last.v_counts[0], np.uint16)
