@@ -25,13 +25,13 @@ import numpy as np
 
 from hamrgen.atomic import write_atomic
 from hamrgen.errors import TrajectoryError
-from hamrgen.robot.shape import N_CHANNELS
+from hamrgen.robot.shape import N_CHANNELS, N_LEGS
 
 FORMAT = "hamrgen.trajectory/1"
 REQUIRED_INT = ("dac_counts", "adc_vm_counts", "adc_v_counts")
 TRUTH_SHAPES: dict[str, tuple[int, ...]] = {
     "q_m": (N_CHANNELS,), "qdot_m_per_s": (N_CHANNELS,),
-    "leg_xz_m": (4, 2), "foot_m": (4, 3), "contact_force_N": (4, 3),
+    "leg_xz_m": (N_LEGS, 2), "foot_m": (N_LEGS, 3), "contact_force_N": (N_LEGS, 3),
 }
 
 

@@ -193,7 +193,7 @@ def reference_tables(des: Design, key: str, points: int) -> tuple[np.ndarray, np
     ph = np.mod(np.ceil(np.arange(points) * n / points - 1e-9) / n, 1.0)
     grid = np.arange(DESIGN_POINTS + 1) / DESIGN_POINTS
     xr = np.stack([np.stack([np.interp(ph, grid, np.r_[ref.x_ref[leg, :, j], ref.x_ref[leg, 0, j]])
-                             for j in range(4)], axis=1) for leg in range(4)])
+                             for j in range(4)], axis=1) for leg in range(N_LEGS)])
     uf = np.stack([f.at_phase(ph) for f in ffs])
     return xr, uf
 
@@ -220,8 +220,8 @@ def build_core(des: Design, gaits: tuple[str, ...] | None = None,
     for k in keys:
         ref = des.references[k]
         xr_m, uf_V = reference_tables(des, k, points)
-        xr = np.empty((4, points, 4), np.int64)
-        uf = np.empty((4, points, 2), np.int64)
+        xr = np.empty((N_LEGS, points, 4), np.int64)
+        uf = np.empty((N_LEGS, points, 2), np.int64)
         for leg, prog in enumerate(progs):
             for i in range(4):
                 xr[leg, :, i] = np.floor(xr_m[leg, :, i] / prog.signals[f"xr{i}"].scale + 0.5)

@@ -35,6 +35,7 @@ from hamrgen.errors import DesignError
 from hamrgen.plant.from_robot import transmission_params
 from hamrgen.plant.transmission import expressions
 from hamrgen.robot.load import Robot
+from hamrgen.robot.shape import N_LEGS
 
 GAITS = ("trot", "pronk", "sine")
 #: Table 1 amplitudes (m)
@@ -170,10 +171,10 @@ class Reference:
                          for j in range(4)], axis=1)
 
     def at(self, t_s: np.ndarray) -> np.ndarray:
-        """Reference state at times ``t_s`` (n,), shape (n, 4, 4), by linear interpolation."""
+        """Reference state at times ``t_s`` (n,), shape (n, N_LEGS, 4), by linear interpolation."""
         n = TABLE_POINTS
-        out = np.empty((len(t_s), 4, 4))
-        for leg in range(4):
+        out = np.empty((len(t_s), N_LEGS, 4))
+        for leg in range(N_LEGS):
             ph = np.mod(self.spec.freq_Hz * np.asarray(t_s) + self.phase_offsets[leg], 1.0) * n
             i0 = np.floor(ph).astype(int) % n
             w = (ph - np.floor(ph))[:, None]

@@ -7,6 +7,7 @@ import numpy as np
 from hamrgen.plant.record import record_drive
 from hamrgen.robot.board import Board
 from hamrgen.robot.load import Robot
+from hamrgen.robot.shape import N_CHANNELS
 
 
 def multisine(n: int, fs_Hz: float, f_lo_Hz: float, f_hi_Hz: float, n_channels: int,
@@ -35,14 +36,14 @@ def multisine(n: int, fs_Hz: float, f_lo_Hz: float, f_hi_Hz: float, n_channels: 
 
 def identification_drive(robot: Robot, seconds: float, seed: int, peak_m: float = 150e-6,
                          f_lo_Hz: float = 5.0, f_hi_Hz: float = 200.0) -> np.ndarray:
-    """Multisine drive (T, 8) volts scaled per actuator so deflections peak near ``peak_m``.
+    """Multisine drive (T, N_CHANNELS) volts scaled per actuator so deflections peak near ``peak_m``.
 
     The scale is found by a pilot run at 10 V amplitude (what an operator does with a
     displacement sensor), then clipped to the drive range around u_0.
     """
     fs = robot.loop_hz
     n = int(round(seconds * fs))
-    shape = multisine(n, fs, f_lo_Hz, f_hi_Hz, 8, seed)
+    shape = multisine(n, fs, f_lo_Hz, f_hi_Hz, N_CHANNELS, seed)
     board = Board.of(robot)
     u0, head = board.u0_V, board.headroom_V
     pilot = record_drive(robot, u0 + 10.0 * shape, seed=seed)

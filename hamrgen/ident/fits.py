@@ -15,6 +15,7 @@ from hamrgen.plant.from_robot import robot_params
 from hamrgen.plant.linearize import voltage_input_model
 from hamrgen.plant.record import record_drive
 from hamrgen.robot.load import Robot
+from hamrgen.robot.shape import N_CHANNELS
 
 STATE_NAMES = ("q_s", "qdot_s", "q_l", "qdot_l")
 
@@ -64,7 +65,7 @@ def sine_fits(ident: Identification, robot: Robot, freq_Hz: float, amplitude_m: 
     the models run on the record's calibrated actuator voltages from the true initial
     state; the first SETTLE_CYCLES are left out. Returns {name: {leg: fits (4,)}}.
     """
-    amp = small_signal_drive_V(robot_params(robot), freq_Hz, amplitude_m).reshape(8)
+    amp = small_signal_drive_V(robot_params(robot), freq_Hz, amplitude_m).reshape(N_CHANNELS)
     n = int(round((SETTLE_CYCLES + 10) / freq_Hz * robot.loop_hz))
     t = np.arange(n) / robot.loop_hz
     drive = sine_drive_V(ident.board.u0_V, amp, freq_Hz, t)

@@ -15,6 +15,7 @@ from hamrgen.ident.model import MIN_TICKS
 from hamrgen.plant.record import record_drive
 from hamrgen.robot.board import Board
 from hamrgen.robot.load import Robot
+from hamrgen.robot.shape import N_CHANNELS
 from hamrgen.trajectory import Trajectory
 
 
@@ -29,7 +30,7 @@ def simulated_records(robot: Robot, ident_seconds: float, seed: int) -> Records:
     """Rig sessions on the simulated robot: rest, identification and validation multisines."""
     u0 = Board.of(robot).u0_V
     n_rest = int(round(0.5 * robot.loop_hz))
-    rest = record_drive(robot, np.full((n_rest, 8), u0), seed=seed + 100,
+    rest = record_drive(robot, np.full((n_rest, N_CHANNELS), u0), seed=seed + 100,
                         experiment={"kind": "rest"})
     ident = record_drive(robot, identification_drive(robot, ident_seconds, seed),
                          seed=seed, experiment={"kind": "multisine-identification"})

@@ -9,6 +9,7 @@ import numpy as np
 from hamrgen.plant.linearize import frequency_response
 from hamrgen.plant.params import PARAM_INDEX, STATE_INDEX
 from hamrgen.plant.rig import TransmissionPlant
+from hamrgen.robot.shape import N_LEGS
 
 #: The paper's experimental protocol: stride frequencies, the sine amplitude of the
 #: estimator experiments, and the cycles left to settle and then measured.
@@ -30,7 +31,7 @@ def sine_drive_V(u0_V: float, amp_V: np.ndarray, freq_Hz: float, t_s: np.ndarray
     """The operator's sine drive ``u_0 + a sin(2 pi f t + phase)`` (T, 8): every actuator at
     ``freq_Hz``, the lift actuators leading the swing actuators by ``lift_phase_deg`` so
     that each leg tip traces a loop. ``amp_V`` (8,) or broadcastable to (T, 8)."""
-    phase = np.tile([0.0, np.deg2rad(lift_phase_deg)], 4)
+    phase = np.tile([0.0, np.deg2rad(lift_phase_deg)], N_LEGS)
     return u0_V + amp_V * np.sin(2 * np.pi * freq_Hz * np.asarray(t_s)[:, None] + phase)
 
 

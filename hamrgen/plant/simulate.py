@@ -11,6 +11,7 @@ from hamrgen.plant.drives import sine_drive_V, small_signal_drive_V
 from hamrgen.plant.from_robot import robot_params
 from hamrgen.robot.board import Board
 from hamrgen.robot.load import Robot
+from hamrgen.robot.shape import N_CHANNELS
 from hamrgen.plant.record import record_drive
 from hamrgen.trajectory import Trajectory
 
@@ -36,7 +37,7 @@ def open_loop_sine(robot: Robot, freq_Hz: float, amplitude_m: float = 100e-6,
     if not 0 < seconds <= 3600:
         raise UserError(f"seconds = {seconds:g}: must be in (0, 3600]")
     # the operator sets the drive up from the in-air small-signal gain
-    amp = small_signal_drive_V(robot_params(robot), freq_Hz, amplitude_m).reshape(1, 8)
+    amp = small_signal_drive_V(robot_params(robot), freq_Hz, amplitude_m).reshape(1, N_CHANNELS)
     board = Board.of(robot)
     u0, headroom = board.u0_V, board.headroom_V
     if amp.max() > headroom:

@@ -32,6 +32,7 @@ from PIL import Image, ImageDraw  # noqa: E402
 from hamrgen.atomic import write_atomic  # noqa: E402
 from hamrgen.errors import TrajectoryError, UserError  # noqa: E402
 from hamrgen.robot.schema import LEG_NAMES  # noqa: E402
+from hamrgen.robot.shape import N_CHANNELS  # noqa: E402
 from hamrgen.whole.locomotion import yaw_rad  # noqa: E402
 
 #: Default slow-motion factor of the video: a 30 Hz stride (33 ms) lasts 0.33 s on screen,
@@ -134,7 +135,7 @@ def run_figure(traj: Mapping[str, Any], metrics: Mapping[str, Any] | None, path:
     pos = _need(traj, "body_pos_m", (3,), n)
     quat = _need(traj, "body_quat", (4,), n)
     vel = _need(traj, "body_vel_m_per_s", (3,), n)
-    q = _need(traj, "q_m", (8,), n)
+    q = _need(traj, "q_m", (N_CHANNELS,), n)
     gait = str(_scalar(traj, "gait", "run"))
     freq = _scalar(traj, "freq_Hz")
     freq_Hz = float(freq) if freq is not None else float("nan")
@@ -198,12 +199,12 @@ def run_figure(traj: Mapping[str, Any], metrics: Mapping[str, Any] | None, path:
         truth = q[sel, ch] * 1e6
         ax_q.plot(tq, truth, color=color, lw=1.4, label=f"{what} truth")
         if "q_hat_m" in traj:
-            est = _need(traj, "q_hat_m", (8,), n)[sel, ch] * 1e6
+            est = _need(traj, "q_hat_m", (N_CHANNELS,), n)[sel, ch] * 1e6
             rms = float(np.sqrt(np.mean((est - truth) ** 2)))
             ax_q.plot(tq, est, color=color, lw=1.0, ls="--",
                       label=f"{what} estimate (rms err {rms:.2f} um)")
         if "q_ref_m" in traj:
-            ax_q.plot(tq, _need(traj, "q_ref_m", (8,), n)[sel, ch] * 1e6, color=color,
+            ax_q.plot(tq, _need(traj, "q_ref_m", (N_CHANNELS,), n)[sel, ch] * 1e6, color=color,
                       lw=0.9, ls=":", label=f"{what} reference")
     ax_q.set(xlabel="t [ms]", ylabel="actuator deflection q [um]",
              title=f"{FIGURE_LEG} actuators: estimate vs truth"

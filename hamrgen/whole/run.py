@@ -54,7 +54,7 @@ from hamrgen.sil.host import HostCore, as_records, parse_telemetry
 from hamrgen.whole.locomotion import kinematic_step_length_m, locomotion, window_cycle_metric
 from hamrgen.sil.validation import Scales, dac_range
 from hamrgen.whole.lockstep import HARD_STOP_S, WholeLockstep
-from hamrgen.robot.shape import N_CHANNELS
+from hamrgen.robot.shape import N_CHANNELS, N_LEGS
 
 MODES = ("closed-loop", "open-loop coupled", "open-loop decoupled", "estimator")
 #: strides measured (the paper's N-cycle means use 15)
@@ -278,8 +278,9 @@ def twin_check(core: Core, streams: list[tuple]) -> list[tuple[int, str | None]]
 
 
 def _leg_tip_estimate(des: Design, q_hat_m: np.ndarray) -> np.ndarray:
-    """(T, 8) estimated deflections -> (T, 4, 2) leg tip through the design's kinematics."""
-    out = np.empty((len(q_hat_m), 4, 2))
+    """(T, N_CHANNELS) estimated deflections -> (T, N_LEGS, 2) leg tip through the design's
+    kinematics."""
+    out = np.empty((len(q_hat_m), N_LEGS, 2))
     for i, leg in enumerate(des.robot.legs):
         out[:, i] = Kinematics(des.robot, leg).forward_many(q_hat_m[:, 2 * i:2 * i + 2])
     return out
@@ -430,8 +431,8 @@ def _metrics(des, robot, spec: RunSpec, gspec, traj, plant, window, strides) -> 
                       traj["i_m_A"], traj["vm_V"], spec.gait, f, step, mass,
                       float(body["chassis_size_m"][0]), window)
     legs = robot.legs
-    tip = traj["leg_xz_m"].reshape(len(t_s), 8)
-    tip_hat = traj["leg_xz_hat_m"].reshape(len(t_s), 8)
+    tip = traj["leg_xz_m"].reshape(len(t_s), 2 * N_LEGS)
+    tip_hat = traj["leg_xz_hat_m"].reshape(len(t_s), 2 * N_LEGS)
     e_tip = window_cycle_metric(tip_hat, tip, tip, t_s, f, first_s, cycles)
     e_q = window_cycle_metric(traj["q_hat_m"], traj["q_m"], traj["q_m"], t_s, f, first_s, cycles)
     per = lambda v, names: {f"{leg}.{c}": round(float(v[2 * i + j]), 2)  # noqa: E731
