@@ -22,8 +22,9 @@ extern "C" {
 void hal_init(void);
 /** @brief Raw ADC counts of V^m (amplifier side of the shunt) and V (actuator side),
  *  sampled together at the start of the tick.
- *  @param[out] vm HAMR_N_CHANNELS counts  @param[out] v HAMR_N_CHANNELS counts. Any uint16_t is safe (the core
- *  saturates counts above its ADC full scale and counts them). Context: tick. */
+ *  @param[out] vm HAMR_N_CHANNELS counts  @param[out] v HAMR_N_CHANNELS counts. Any
+ *  uint16_t is safe (the core saturates counts above its ADC full scale and counts them).
+ *  Context: tick. */
 void hal_adc_read(uint16_t vm[HAMR_N_CHANNELS], uint16_t v[HAMR_N_CHANNELS]);
 /** @brief DAC counts for the HAMR_N_CHANNELS drive channels, held until the next write.
  *  @param[in] dac HAMR_N_CHANNELS counts. Context: tick. */

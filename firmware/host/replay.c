@@ -35,8 +35,10 @@ int main(void)
                 rc = 1;
             } else {
                 for (c = 0u; c < HAMR_N_CHANNELS; ++c) {
-                    vm[c] = (uint16_t)((uint32_t)rec[REPLAY_VM + (2u * c)] | ((uint32_t)rec[REPLAY_VM + (2u * c) + 1u] << 8));
-                    v[c] = (uint16_t)((uint32_t)rec[REPLAY_V + (2u * c)] | ((uint32_t)rec[REPLAY_V + (2u * c) + 1u] << 8));
+                    const unsigned char *pm = &rec[REPLAY_VM + (2u * c)];
+                    const unsigned char *pv = &rec[REPLAY_V + (2u * c)];
+                    vm[c] = (uint16_t)((uint32_t)pm[0] | ((uint32_t)pm[1] << 8));
+                    v[c] = (uint16_t)((uint32_t)pv[0] | ((uint32_t)pv[1] << 8));
                 }
                 hamr_ctrl_step(&ctrl, vm, v, dac);
                 if (fwrite(dac, sizeof dac, 1u, stdout) != 1u) { rc = 1; }

@@ -61,7 +61,8 @@ def make_plant(robot: Robot | Sequence[Robot], kind: str = "rig", *, batch: int 
             raise ValueError("the whole-robot plant always stands on its floor: contact off "
                              "exists only on the rig (kind='rig')")
         return WholeRobotPlant(robot, seed=seed, noise=noise, **options)
-    raise ValueError(f"unknown plant kind {kind!r}: make_plant builds {' or '.join(map(repr, PLANT_KINDS))}")
+    kinds = " or ".join(map(repr, PLANT_KINDS))
+    raise ValueError(f"unknown plant kind {kind!r}: make_plant builds {kinds}")
 
 
 __all__ = ["PLANT_KINDS", "make_plant"]

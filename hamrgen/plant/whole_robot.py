@@ -184,8 +184,8 @@ RECORD_LAYOUT: dict[str, tuple[int, tuple[int, ...]]] = {
 RECORD_QPOS = _FIELD_COLUMNS[-1]   # first column of qpos
 #: the record's columns as C macros (REC_Q_M, ..., REC_QPOS) for the native code that writes
 #: (whole_robot_native.c) or reads it (hamrgen/whole/lockstep.c): prepended to their source
-RECORD_DEFINES = "".join(f"#define REC_{name.upper()} {c}\n" for name, (c, _) in RECORD_LAYOUT.items()
-                         ) + f"#define REC_QPOS {RECORD_QPOS}\n"
+_COLUMNS = {**{name: c for name, (c, _) in RECORD_LAYOUT.items()}, "qpos": RECORD_QPOS}
+RECORD_DEFINES = "".join(f"#define REC_{name.upper()} {c}\n" for name, c in _COLUMNS.items())
 _R = {name: slice(c, c + math.prod(shape)) for name, (c, shape) in RECORD_LAYOUT.items()}
 
 #: failure codes of ``hamr_whole_tick``
@@ -714,8 +714,8 @@ class WholeRobotPlant:
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
         mujoco.mj_comVel(m, d)
-        pose = slice(_R["body_pos_m"].start, _R["body_quat"].stop)              # the free joint's qpos
-        twist = slice(_R["body_vel_m_per_s"].start, _R["body_omega_rad_per_s"].stop)  # and qvel
+        pose = slice(_R["body_pos_m"].start, _R["body_quat"].stop)    # the free joint's qpos
+        twist = slice(_R["body_vel_m_per_s"].start, _R["body_omega_rad_per_s"].stop)   # its qvel
         if self.floating:
             r[pose] = d.qpos[0:7]
             r[twist] = d.qvel[0:6]

@@ -105,8 +105,8 @@ def dac_range(core) -> tuple[int, int]:
 def make_plant(des, trials: list[Trial], seed: int) -> RobotPlant:
     """Plants of a batch: contact per trial; controller trials with contact get the
     stance surface of their reference (``stance_ground_offset_m``)."""
-    plant = factory.make_plant([des.robot] * len(trials), "rig", contact=[t.contact for t in trials],
-                               seed=seed)
+    contact = [t.contact for t in trials]
+    plant = factory.make_plant([des.robot] * len(trials), "rig", contact=contact, seed=seed)
     ground = np.zeros((len(trials), N_LEGS))
     for b, t in enumerate(trials):
         if t.contact and t.gait:

@@ -173,8 +173,8 @@ def build_host(core, src: Path, fw: Path) -> Path:
     for name in ("tick", "tick_init"):
         objs.append(src / f"{name}_host.o")
         pil._run(["gcc", "-O2", "-c", "-o", str(objs[-1]), str(src / f"{name}.c")])
-    pil._run(["gcc", *pil.WARN, "-O2", *_defines(core), f"-I{src}", f"-I{fw}", "-o", str(exe), str(HARNESS),
-              *map(str, objs), "-lm"])
+    pil._run(["gcc", *pil.WARN, "-O2", *_defines(core), f"-I{src}", f"-I{fw}", "-o", str(exe),
+              str(HARNESS), *map(str, objs), "-lm"])
     return exe
 
 
