@@ -6,18 +6,20 @@
  * plant tick, a batched core step, a telemetry read), the plant's state layout as column
  * indices. Per tick k, for every robot (the timing of sil/plant.py):
  *   1. the firmware reads the ADC sample of t_k (stuck channels replaced by their value);
- *   2. it answers with 8 DAC counts (unless the tick is dropped: the DAC holds), or the
+ *   2. it answers with N_CH DAC counts (unless the tick is dropped: the DAC holds), or the
  *      experiment overrides them (open-loop drive);
  *   3. the plant integrates over [t_k, t_k+1) with the amplifier command
  *      clip(count * dac_lsb, v_min, v_max);
  *   4. the ADCs sample V^m and V: round_half_up((V + offset + noise_std * n) / adc_lsb),
  *      clipped to [0, adc_max], n the pre-drawn standard normal of this tick.
- * These are the same double operations, in the same order, as sil/electronics.py, so a
- * run here equals the step-by-step Python run bit for bit (tested).
+ * Steps 3 and 4 are exchange.h's, shared with the whole robot's loop: the same double
+ * operations, in the same order, as plant/electronics.py, so a run here equals the
+ * step-by-step Python run bit for bit (tested).
  */
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
+#include "exchange.h"   /* dac_volts, adc_count */
 
 /* N_CH and N_LEGS come from hamrgen/robot/shape.py: lockstep.py prepends their #defines to this source. */
 #if !defined(N_CH) || !defined(N_LEGS)
@@ -36,7 +38,7 @@ typedef struct {
     uint32_t core_size, tel_size;  /* bytes per core instance / telemetry record */
     const double *dac_lsb_V, *v_min_V, *v_max_V, *adc_lsb_V;   /* (B) */
     const int32_t *dac_max, *adc_max;                          /* (B) */
-    const double *offset_vm_V, *offset_v_V, *noise_vm_V, *noise_v_V;  /* (B, 8) */
+    const double *offset_vm_V, *offset_v_V, *noise_vm_V, *noise_v_V;  /* (B, N_CH) */
 } sil_spec_t;
 
 typedef struct {
@@ -45,21 +47,14 @@ typedef struct {
     core_tel_fn telemetry;
 } sil_fns_t;
 
-static uint16_t adc_count(double v, double lsb, int32_t max)
-{
-    double c = floor(v / lsb + 0.5);
-    if (c < 0.0) { c = 0.0; }
-    if (c > (double)max) { c = (double)max; }
-    return (uint16_t)c;
-}
-
 /*
- * Run n_ticks. x, xtmp: plant state (4B, n_states) and scratch; params (4B, n_params);
- * noise (n_ticks, 2, B, 8) or NULL; vm, v: the current ADC sample (B, 8), updated;
- * dac_held (B, 8): the DAC output, updated; dac_override (n_ticks, B, 8) or NULL, -1 =
- * the firmware's; stuck_vm, stuck_v (B, 8) or NULL, -1 = live; drop: 1 = the firmware is
- * not stepped (dropped ticks). Records (n_ticks, B, 8): what the firmware read, its output,
- * the applied DAC, the true deflections; rec_tel (n_ticks, B, tel_size). ubuf (4B, 2).
+ * Run n_ticks. x, xtmp: plant state (N_LEGS B, n_states) and scratch; params (N_LEGS B,
+ * n_params); noise (n_ticks, 2, B, N_CH) or NULL; vm, v: the current ADC sample (B, N_CH),
+ * updated; dac_held (B, N_CH): the DAC output, updated; dac_override (n_ticks, B, N_CH) or
+ * NULL, -1 = the firmware's; stuck_vm, stuck_v (B, N_CH) or NULL, -1 = live; drop: 1 = the
+ * firmware is not stepped (dropped ticks). Records (n_ticks, B, N_CH): what the firmware
+ * read, its output, the applied DAC, the true deflections; rec_tel (n_ticks, B, tel_size).
+ * ubuf (N_LEGS B, 2).
  * Returns 0, 1 if the plant failed, 2 if the firmware wrote a count above the DAC range,
  * 3 if a telemetry snapshot failed.
  */
@@ -98,28 +93,20 @@ int sil_run(const sil_spec_t *s, const sil_fns_t *f, int32_t n_ticks, double *x,
         for (i = 0; i < nch; ++i) {
             int32_t b = i / N_CH;
             int32_t o = dac_override ? dac_override[(size_t)k * (size_t)nch + (size_t)i] : -1;
-            double u;
             if (o < 0 && (int32_t)fw[i] > s->dac_max[b]) { return 2; }
             dac[i] = (o >= 0) ? (uint16_t)o : fw[i];
             dac_held[i] = dac[i];
-            u = (double)dac[i] * s->dac_lsb_V[b];
-            if (u < s->v_min_V[b]) { u = s->v_min_V[b]; }
-            if (u > s->v_max_V[b]) { u = s->v_max_V[b]; }
-            ubuf[i] = u;
+            ubuf[i] = dac_volts(dac[i], s->dac_lsb_V[b], s->v_min_V[b], s->v_max_V[b]);
         }
         if (f->tick(B * N_LEGS, x, ubuf, params, xtmp)) { return 1; }
         memcpy(x, xtmp, state_bytes);
         for (i = 0; i < nch; ++i) {
             int32_t b = i / N_CH, row = i / 2, a = i % 2;
-            double tvm = x[row * ns + s->col_vm[a]] + s->offset_vm_V[i];
-            double tv = x[row * ns + s->col_v[a]] + s->offset_v_V[i];
-            if (noise) {
-                const double *nk = noise + (size_t)k * 2u * (size_t)nch;
-                tvm = tvm + s->noise_vm_V[i] * nk[i];
-                tv = tv + s->noise_v_V[i] * nk[nch + i];
-            }
-            vm[i] = adc_count(tvm, s->adc_lsb_V[b], s->adc_max[b]);
-            v[i] = adc_count(tv, s->adc_lsb_V[b], s->adc_max[b]);
+            const double *nk = noise ? noise + (size_t)k * 2u * (size_t)nch : NULL;
+            vm[i] = adc_count(x[row * ns + s->col_vm[a]], s->offset_vm_V[i], s->noise_vm_V[i],
+                              nk ? nk + i : NULL, s->adc_lsb_V[b], s->adc_max[b]);
+            v[i] = adc_count(x[row * ns + s->col_v[a]], s->offset_v_V[i], s->noise_v_V[i],
+                             nk ? nk + nch + i : NULL, s->adc_lsb_V[b], s->adc_max[b]);
         }
     }
     return 0;
