@@ -358,10 +358,10 @@ def test_whole_validation_judges_the_worst_of_its_seeds(des):
     # report.md: the long run's table, and its last window beside the verdict
     from hamrgen.report.whole import whole_lines, whole_verdict_lines
     md = "\n".join(whole_lines(v.document()))
-    assert "Long run (reported, not part of the verdict)" in md and "| from | 0.2 s | 0.49 s |" in md
+    assert "Long run (part of the verdict: over the last window actuator E_est <= 8 %" in md and "| from | 0.2 s | 0.49 s |" in md
     assert "E_cont mean swing / lift" in md and "### Ground range" in md
     (verdict,) = whole_verdict_lines(v.document())
-    assert "long run's leg-tip E_est from 0.49 s" in verdict
+    assert "the long run's E_est from 0.49 s: actuator" in verdict and "leg tip" in verdict
 
 
 def test_a_run_is_a_pure_function_a_worker_process_can_call(des):

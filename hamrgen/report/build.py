@@ -377,7 +377,7 @@ def _bytes(value: int | None, why: str) -> str:
 
 def anchor_document(des) -> dict | None:
     """The anchoring's derived thresholds (docs/design.md, "Anchoring"), per leg."""
-    if not des.anchoring:
+    if not getattr(des, "anchoring", False):   # a design without it (or a stand-in)
         return None
     u0 = des.u0_V
     return {"fraction": des.options.anchor_fraction, "sigmas": des.options.anchor_sigmas,
