@@ -72,9 +72,12 @@ def _progress(quiet: bool, label: str):
 
 
 def cmd_robot_show(args: argparse.Namespace) -> int:
+    from hamrgen.plant.standing import check_standing
     from hamrgen.report.robot import render
     from hamrgen.robot.load import load
-    sys.stdout.write(render(load(args.robot)))
+    robot = load(args.robot)
+    check_standing(robot)   # a body that cannot stand is refused in one line
+    sys.stdout.write(render(robot))
     return 0
 
 

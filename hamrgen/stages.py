@@ -46,6 +46,7 @@ from hamrgen.codegen.render import core_sources, sources_hash
 from hamrgen.design.pipeline import Design, DesignOptions, ReferenceSet
 from hamrgen.errors import UserError
 from hamrgen.ident.identification import IdentOptions
+from hamrgen.plant.standing import check_standing
 from hamrgen.report.build import write_report
 from hamrgen.robot.ground import ground_range
 from hamrgen.robot.load import Robot, load
@@ -283,6 +284,7 @@ def run(robot: Robot | str | None, out: Path | None, options: DesignOptions = De
     every stage succeeded."""
     t_start = time.perf_counter()
     robot = robot if isinstance(robot, Robot) else load(robot)
+    check_standing(robot)   # before anything is written: a body that cannot stand is refused
     out = Path(out) if out is not None else Path("build") / robot.name
     check_out_dir(out)
     replicas = replicas or REPLICAS

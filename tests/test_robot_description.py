@@ -121,3 +121,38 @@ def test_docs_describe_every_key():
     for key, _ in iter_fields():
         leaf = key.split(".")[-1]
         assert f"`{leaf}`" in doc, leaf
+
+
+# ---- a body that cannot stand (issue 23): refused by `robot show` and `build` ----
+
+CANNOT_STAND = {
+    # the chassis 30 mm tall: its underside below the feet, legs at rest
+    "feet do not reach the floor": (lambda t: set_key(t, "body", "chassis_size_m",
+                                                      "[45.0e-3, 20.0e-3, 30.0e-3]"),
+                                    "the feet do not reach the floor at u_0"),
+    # six times the chassis: each lift asks for ~1.7 x the drive's headroom
+    "lifts cannot hold it": (lambda t: set_key(t, "body", "chassis_mass_kg", "7.2e-3"),
+                             "the lifts cannot hold the body"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CANNOT_STAND))
+def test_a_body_that_cannot_stand_is_refused_in_one_line(case, hamr_text, write_robot, tmp_path):
+    edit, words = CANNOT_STAND[case]
+    path = write_robot(edit(hamr_text))
+    proc = run_main("robot", "show", "--robot", str(path))
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr and proc.stdout == ""
+    lines = [ln for ln in proc.stderr.splitlines() if str(path) in ln]
+    assert len(lines) == 1 and words in lines[0], proc.stderr
+    out = tmp_path / "build"
+    proc = run_main("build", "--robot", str(path), "--out", str(out), "--quiet")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert [ln for ln in proc.stderr.splitlines() if words in ln]
+    assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == [path.name]
+
+
+def test_the_default_body_stands_with_margin():
+    from hamrgen.plant.standing import check_standing, standing_margins
+    r = load()
+    check_standing(r)
+    assert all(0.2 < v < 0.4 for v in standing_margins(r).values())

@@ -10,6 +10,7 @@ from hamrgen.plant.body_modes import BODY_DYNAMICS_BAND_HZ, floating_base_modes
 from hamrgen.plant.from_robot import transmission_params
 from hamrgen.plant.linearize import resonances
 from hamrgen.plant.mjcf import render_mjcf, total_mass_kg
+from hamrgen.plant.standing import standing_margins
 
 
 def _value(v: Any) -> str:
@@ -82,6 +83,7 @@ def whole_robot_summary(robot: Robot) -> dict[str, Any]:
         "floating_base_modes": [{"mode": m.name, "freq_Hz": m.freq_Hz, "damping": m.damping,
                                  "in_body_dynamics_band": m.in_body_band} for m in bm.modes],
         "summary": bm.summary(),
+        "standing_drive_fraction": {k: float(v) for k, v in standing_margins(robot).items()},
     }
 
 
@@ -92,7 +94,11 @@ def body_comments(robot: Robot) -> dict[str, list[str]]:
         f"derived: total mass {w['total_mass_kg'] * 1e3:.3f} g; standing on u_0 the chassis "
         f"sinks {w['standing_sag_m'] * 1e3:.3f} mm to {w['standing_height_m'] * 1e3:.3f} mm",
         "derived: floating-base modes, coupled whole-robot model linearised about standing "
-        f"at u_0: {w['summary']}"]}
+        f"at u_0: {w['summary']}",
+        "derived: standing on four feet, the lifts hold the legs at rest height with "
+        f"{min(w['standing_drive_fraction'].values()) * 100:.0f}-"
+        f"{max(w['standing_drive_fraction'].values()) * 100:.0f} % of the drive's headroom "
+        "about u_0 (hamrgen.plant.standing)"]}
 
 
 def render_mjcf_text(robot: Robot) -> str:
