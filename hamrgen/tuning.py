@@ -187,7 +187,8 @@ def tune(ident: Identification, options: DesignOptions, reference_set: Reference
         chosen = search("k_p", [with_k_p(nominal.k_p * f) for f in K_P_FACTORS])
         sources["k_p"] = "search"
         current = next(r for e, r in evaluated if e == chosen)
-        if current["objective"] > 1.0:
+        # only a failing E_cont can gain from a stiffer loop: E_est is judged with L = 0
+        if current["objective"] > 1.0 and current["worst"].startswith("E_cont"):
             stiffer = [with_k_p(nominal.k_p * f) for f in K_P_STIFFER]
             search("k_p (stiffer, fault-checked)", stiffer)
             ranked = sorted(stiffer, key=lambda c: next(r["objective"] for e, r in evaluated if e == c))

@@ -334,3 +334,30 @@ def test_a_failed_verdict_names_the_limit_it_met():
     assert any(x.startswith("E_cont.air.trot.20.swing: no physical limit met") and "60 %" in x
                for x in got)
     assert limits_met({"over_bounds": []}, [sensing, drive]) == []
+
+
+# ---- verdict defects found on issue 23 ----
+
+def test_a_drive_share_just_below_one_is_not_printed_as_one():
+    from hamrgen.report.build import _limit_line
+    line = _limit_line({"name": "drive used by the feed-forward (pronk-50Hz, RL.lift)",
+                        "value": 0.99999, "unit": "of the range about u_0"})
+    assert ": 0.99999 of the range" in line
+    assert ": 1 of the range" in _limit_line({"name": "drive", "value": 1.0,
+                                              "unit": "of the range"})
+
+
+def test_a_failing_swing_metric_is_judged_on_the_swing_drive_not_the_lift():
+    """The reference's most-driven channel is a lift at the rail; the failing metric is a
+    swing's, whose drive is at half the range: no physical limit, a design shortfall."""
+    from hamrgen.report.build import limits_met
+    lim = [{"name": "drive used by the feed-forward (trot-30Hz, RL.lift)", "value": 1.0,
+            "headroom_V": 112.5, "per_reference": {"trot-30Hz": {
+                "use": 1.0, "channel": "RL.lift",
+                "by_actuator": {"swing": {"use": 0.5, "channel": "FL.swing"},
+                                "lift": {"use": 1.0, "channel": "RL.lift"}}}}}]
+    swing, lift = limits_met({"over_bounds": [
+        "E_cont.contact.trot.30.swing = 17.00 % > 16 % (by 1.00 points)",
+        "E_cont.contact.trot.30.lift = 17.00 % > 16 % (by 1.00 points)"]}, lim)
+    assert "no physical limit met" in swing and "50 %" in swing
+    assert "limited by the drive" in lift and "RL.lift" in lift

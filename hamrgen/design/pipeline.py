@@ -351,8 +351,13 @@ def drive_limit(des: Design) -> dict | None:
         return None
     per_ref: dict[str, dict] = {}
     for use, key, channel in rows:
-        if use > per_ref.get(key, {}).get("use", -1.0):
-            per_ref[key] = {"use": use, "channel": channel}
+        entry = per_ref.setdefault(key, {"use": -1.0, "channel": None, "by_actuator": {}})
+        if use > entry["use"]:
+            entry["use"], entry["channel"] = use, channel
+        # per actuator kind too: a failing swing metric is judged on the swing's drive
+        act = channel.split(".")[1]
+        if use > entry["by_actuator"].get(act, {}).get("use", -1.0):
+            entry["by_actuator"][act] = {"use": use, "channel": channel}
     use, key, channel = max(rows)
     return {"name": f"drive used by the feed-forward ({key}, {channel})", "value": use,
             "unit": "of the range about u_0", "headroom_V": head, "per_reference": per_ref,

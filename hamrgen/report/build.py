@@ -88,7 +88,12 @@ def _limit_line(entry) -> str:
         return str(entry)
 
     def num(v):
-        return f"{v:.4g}" if isinstance(v, float) else str(v)
+        if not isinstance(v, float):
+            return str(v)
+        text = f"{v:.4g}"
+        if 0 < abs(v) < 1 and float(text) == 1:   # 0.99999 is not "1": as many digits as it takes
+            text = next(t for t in (f"{v:.{d}f}" for d in range(5, 16)) if float(t) != 1)
+        return text
 
     text = str(entry.get("name") or entry.get("text") or "limit")
     if entry.get("value") is not None:
@@ -163,6 +168,8 @@ def limits_met(checks: dict, limits: list) -> list[str]:
             continue
         metric, key = line.split(" =")[0], f"{m.group(2)}-{m.group(3)}Hz"
         ref = per_ref.get(key)
+        if ref is not None:   # the failing actuator kind's own drive (older reports: the worst)
+            ref = (ref.get("by_actuator") or {}).get(m.group(4), ref)
         if ref is None and not per_ref and drive.get("value", 0) >= DRIVE_SATURATED:
             ref = {"use": drive["value"], "channel": None}   # a report without per-reference figures
         if ref is not None and ref["use"] >= DRIVE_SATURATED:

@@ -122,4 +122,14 @@ def family() -> list[Variant]:
                                                   Edit(ACT, "adc_noise_v_V", scale=3.0))))
     out.append(Variant("loop5k", "loop rate 5 kHz (plant substeps halved: same integration step)",
                        (Edit("loop", "rate_Hz", value=5000.0), Edit("loop", "plant_substeps", value=2))))
+    # robots that differ only in their body or their ground (issue 23: the rig-only design
+    # does not see them; the whole-robot stage and the long runs do)
+    out += [
+        Variant("chassis15", "chassis mass x1.5", (Edit(r"body", "chassis_mass_kg", scale=1.5),)),
+        Variant("slope5", "floor inclined 5 deg", (Edit("arena", "slope_deg", value=5.0),)),
+        Variant("floor4x", "floor stiffness x4 (normal and tangential)",
+                (Edit("arena", "normal_stiffness_N_per_m", scale=4.0),
+                 Edit("arena", "tangential_stiffness_N_per_m", scale=4.0))),
+        Variant("mu03", "floor friction 0.3", (Edit("arena", "friction_coefficient", value=0.3),)),
+    ]
     return out
