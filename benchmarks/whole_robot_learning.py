@@ -20,8 +20,22 @@ against hamrgen.plant.whole_robot.WholeRobotPlant, tick by tick (about 1 ms per 
 this machine: 30 s of robot time takes ~75 s). The baseline ("before") is the compiled
 firmware in the native lockstep (hamrgen.whole.run.run).
 
+Parameters (derived_parameters, not tuned on the robot): Q keeps the harmonics below
+F_CUT_HZ = 100 Hz (the air-phase lead keeps every added-stiffness contact model, r <= 3,
+zeta <= 0.5, in the convergent half plane up to 110 Hz); gamma_a = g / |T_aa(0)| with
+g = 1 / (5 tau_body f) (the learning 5x slower than the body's slowest mode, roll
+20.3 Hz zeta 0.04, tau 0.196 s: g = 0.10 at 10 Hz ... 0.020 at 50 Hz); q = 1 - g/19
+(5 % of the periodic error left); anti-windup: railed ticks teach nothing.
+``--analysis`` prints the convergence numbers (per harmonic, and lifted over one stride with
+contact on the stance ticks). Measured (30 s, seed 0, --anti-windup --warm 8: the table a
+seed-100 run learned in 8 s is the starting RAM content): trot 10-30 and pronk 10-30 meet
+16 % in both windows; trot 40/50 do not (the feed-forward makes their gait irregular: the
+error left is non-periodic, also with the table frozen).
+
 Run: PYTHONPATH=. python benchmarks/whole_robot_learning.py --design build/hamr/design.json
-         [--refs trot-30,pronk-10] [--seconds 30] [--seed 0] [--analysis] [--baseline]
+         [--refs trot-30,pronk-10] [--seconds 30] [--seed 0] [--anti-windup] [--warm 8]
+         [--integral] [--baseline] [--analysis]
+(about 1.6 s of wall time per second of robot time on one free core)
 """
 
 from __future__ import annotations
