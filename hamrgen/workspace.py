@@ -18,7 +18,7 @@ from typing import Callable
 from hamrgen.codegen.firmware import Firmware, generate, open_folder
 from hamrgen.codegen.render import Core, build_core, core_sources, sources_hash, write
 from hamrgen.design import artifact
-from hamrgen.design.pipeline import Design, DesignOptions, ReferenceSet, drive_limit
+from hamrgen.design.pipeline import Design, DesignOptions, ReferenceSet, drive_limit, estimation_floor
 from hamrgen.errors import UserError
 from hamrgen.ident.fits import identification_report, sensing_limit
 from hamrgen.ident.identification import IdentOptions, identify
@@ -50,8 +50,11 @@ def save_design(des: Design, path: str | Path, report: dict | None = None) -> No
 
 def limits(des: Design) -> list[dict]:
     """The physical limits a design works against (report.md, Verdict): the sensing's
-    signal to noise at the slowest stride, and the drive range the feed-forward uses."""
-    out = [sensing_limit(des.identification, des.reference_set.freqs_Hz or (10.0,))]
+    signal to noise at the slowest stride, the optimal filter's own steady-state error at
+    that noise (its DARE: what the sensing allows), and the drive range the feed-forward
+    uses."""
+    out = [sensing_limit(des.identification, des.reference_set.freqs_Hz or (10.0,)),
+           estimation_floor(des)]
     drive = drive_limit(des)
     return out + ([drive] if drive else [])
 

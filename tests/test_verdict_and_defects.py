@@ -361,3 +361,26 @@ def test_a_failing_swing_metric_is_judged_on_the_swing_drive_not_the_lift():
         "E_cont.contact.trot.30.lift = 17.00 % > 16 % (by 1.00 points)"]}, lim)
     assert "no physical limit met" in swing and "50 %" in swing
     assert "limited by the drive" in lift and "RL.lift" in lift
+
+
+def test_a_sensing_limit_on_E_est_is_claimed_only_where_the_optimal_filter_exceeds_the_bound():
+    """The optimal filter's own steady-state error at the identified noise (its DARE) is
+    what the sensing allows: an E_est over a bound that floor is below is the design's."""
+    from hamrgen.report.build import limits_met
+    sensing = {"name": "sensing signal / noise per tick (10 Hz, RL.swing)", "value": 2.0,
+               "text": "signal / noise 2.0"}
+    failed = {"over_bounds": ["E_est.air.10.swing = 13.20 % > 10 % (by 3.20 points)"]}
+    for floor_pct, words in ((0.4, "a shortfall of the design"), (12.0, "limited by the sensing")):
+        floor = {"name": "estimation floor (RL.swing)", "value": floor_pct,
+                 "text": f"the optimal filter's ... is {floor_pct} %"}
+        (line,) = limits_met(failed, [sensing, floor])
+        assert words in line, line
+    (line,) = limits_met(failed, [sensing])   # an older report without the floor
+    assert "limited by the sensing" in line
+
+
+def test_the_default_designs_estimation_floor_is_far_below_the_bound():
+    from hamrgen.design.pipeline import estimation_floor
+    from hamrgen.checks.fuzz import load_design
+    floor = estimation_floor(load_design())
+    assert 0.05 < floor["value"] < 2.0 and "DARE" in floor["text"]

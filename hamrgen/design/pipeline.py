@@ -339,6 +339,27 @@ def add_reference(des: Design, spec: GaitSpec) -> None:
     des.feedforward[spec.key] = ffs
 
 
+def estimation_floor(des: Design) -> dict:
+    """What the sensing allows the estimate, worst channel: the steady-state (a-posteriori)
+    position error of the optimal filter at the identified noise (the recovery filter: the
+    DARE with the identified W^p itself), as a share of the estimator experiment's sine
+    (peak to peak 2 A, ``TABLE1_AMPLITUDE_M['sine']``), percent. A sensing limit on E_est is
+    claimed only where this exceeds the bound (report.md, Physical limits)."""
+    amp = TABLE1_AMPLITUDE_M["sine"]
+    rows = []
+    for e in des.recovery_estimators:
+        S = e.H @ e.P @ e.H.T + e.N
+        post = e.P - e.P @ e.H.T @ np.linalg.solve(S, e.H @ e.P)
+        for act, i in (("swing", 0), ("lift", 2)):
+            rows.append((100 * float(np.sqrt(max(post[i, i], 0.0))) / (2 * amp), f"{e.leg}.{act}"))
+    value, channel = max(rows)
+    return {"name": f"estimation floor ({channel})", "value": value, "unit": "%",
+            "channel": channel,
+            "text": (f"the optimal filter's steady-state position error at the identified noise "
+                     f"(its DARE) is {value:.2f} % of a {2 * amp * 1e6:.0f} um sine's peak to "
+                     "peak")}
+
+
 def drive_limit(des: Design) -> dict | None:
     """How much of the drive range about u_0 the feed-forward uses, worst reference and
     actuator (near 1 the references ask for what the actuators can barely give), and per

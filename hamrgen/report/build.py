@@ -156,11 +156,23 @@ def limits_met(checks: dict, limits: list) -> list[str]:
     else is named as a shortfall of the design, not of the physics."""
     by = {e.get("name", "").split(" (")[0]: e for e in limits if isinstance(e, dict)}
     sensing = next((e for k, e in by.items() if k.startswith("sensing")), None)
+    floor = next((e for k, e in by.items() if k.startswith("estimation floor")), None)
     drive = next((e for k, e in by.items() if k.startswith("drive")), None) or {}
     per_ref = drive.get("per_reference") or {}
     out = []
     failed = checks.get("over_bounds", [])
-    if any(x.startswith("E_est") for x in failed) and sensing:
+    est_failed = [x for x in failed if x.startswith("E_est")]
+    if est_failed and floor is not None:
+        # a sensing limit only where the optimal filter's own error at this noise exceeds
+        # the bound; else the estimator falls short of what the sensing allows
+        bounds = [float(m.group(1)) for x in est_failed if (m := re.search(r"> ([\d.]+) %", x))]
+        if bounds and floor["value"] > min(bounds):
+            out.append(f"E_est out of bounds: limited by the sensing, {floor.get('text', '')} "
+                       f"(bound {min(bounds):g} %)")
+        else:
+            out.append(f"E_est out of bounds: no physical limit met: {floor.get('text', '')}, "
+                       "below the bound: a shortfall of the design")
+    elif est_failed and sensing:
         out.append(f"E_est out of bounds: limited by the sensing, {sensing.get('text', '')}")
     for line in failed:
         m = re.match(r"E_cont\.(\w+)\.(\w+)\.([\d.]+)\.(\w+)", line)
