@@ -384,3 +384,26 @@ def test_the_default_designs_estimation_floor_is_far_below_the_bound():
     from hamrgen.checks.fuzz import load_design
     floor = estimation_floor(load_design())
     assert 0.05 < floor["value"] < 2.0 and "DARE" in floor["text"]
+
+
+def test_fixed_minus_float_is_judged_on_the_same_input_and_against_its_own_spread():
+    """Issue 23's robot (11-bit ADC, 300 V bias) failed the budget with -1.32 points on one
+    closed-loop metric while the two estimates agreed to 0.001 % on the same input: the
+    closed-loop difference is now judged against the larger of the budget and 3 standard
+    errors over the realisations, the arithmetic on the same input against the budget."""
+    from hamrgen.report.build import checks
+
+    def sil(closed: float, same: float, spread: float) -> dict:
+        tree = lambda v: {"E_est": {"air": {"10": {"swing": 0.0, "lift": 0.0}}},  # noqa: E731
+                          "E_cont": {"contact": {"trot": {"10": {"swing": 0.0, "lift": v}}}}}
+        fixed = {"E_est": {"air": {"10": {"swing": 1.0, "lift": 1.0}}},
+                 "E_cont": {"contact": {"trot": {"10": {"swing": 1.0, "lift": 1.0}}}}}
+        return {"fixed": fixed, "fixed_minus_float": tree(closed),
+                "fixed_minus_float_same_input": tree(same),
+                "fixed_minus_float_spread_pp": tree(spread), "bit_exact": True,
+                "dac_in_range": True}
+    assert checks(sil(-1.32, 0.001, 2.0))["fixed_minus_float_within_budget"]
+    c = checks(sil(-1.32, 0.001, 0.5))
+    assert not c["fixed_minus_float_within_budget"] and "E_cont.contact.trot.10.lift" in c["over_budget"][0]
+    c = checks(sil(0.2, 1.5, 2.0))
+    assert not c["fixed_minus_float_within_budget"] and "same input" in c["over_budget"][0]

@@ -56,15 +56,41 @@ def checks(sil: dict, whole: dict | None = None) -> dict:
             if val > bound:
                 over.append(f"{metric}.{'.'.join(path)} = {val:.2f} % > {bound:g} % "
                             f"(by {val - bound:.2f} points)")
-    diffs = [(f"{m}.{'.'.join(path)}", v) for m in ("E_est", "E_cont")
+    diffs = [((m, *path), v) for m in ("E_est", "E_cont")
              for path, v in _leaves(sil["fixed_minus_float"][m])]
     worst = max(abs(v) for _, v in diffs)
-    over_budget = [f"fixed - float {name} = {v:+.2f} points, beyond the +-{FIXED_FLOAT_BUDGET_PP:g} "
-                   f"point budget (by {abs(v) - FIXED_FLOAT_BUDGET_PP:.2f} points)"
-                   for name, v in diffs if abs(v) > FIXED_FLOAT_BUDGET_PP]
+    # The arithmetic is judged on the same input (the float loop on the fixed runs' own ADC
+    # counts) against the budget; the closed-loop difference (two runs of the plant) against
+    # the budget or its own spread over the realisations, whichever is larger: two closed
+    # loops whose estimates agree to 0.001 % on the same input can still part by more than
+    # a point in one metric (issue 23). An older sil.json without them: the budget alone.
+    same = sil.get("fixed_minus_float_same_input")
+    spread = sil.get("fixed_minus_float_spread_pp") or {}
+    over_budget = []
+    for path, v in diffs:
+        name = ".".join(path)
+        allowed = FIXED_FLOAT_BUDGET_PP
+        node = spread
+        for p in path:
+            node = node.get(p, {}) if isinstance(node, dict) else {}
+        if same is not None and isinstance(node, float):
+            allowed = max(allowed, node)
+        if abs(v) > allowed:
+            over_budget.append(f"fixed - float {name} = {v:+.2f} points, beyond the +-{allowed:.2f} "
+                               f"point budget (by {abs(v) - allowed:.2f} points)")
+    worst_same = None
+    if same is not None:
+        same_diffs = [(f"{m}.{'.'.join(path)}", v) for m in ("E_est", "E_cont")
+                      for path, v in _leaves(same[m])]
+        worst_same = max(abs(v) for _, v in same_diffs)
+        over_budget += [f"fixed - float on the same input {name} = {v:+.2f} points, beyond the "
+                        f"+-{FIXED_FLOAT_BUDGET_PP:g} point budget (by "
+                        f"{abs(v) - FIXED_FLOAT_BUDGET_PP:.2f} points)"
+                        for name, v in same_diffs if abs(v) > FIXED_FLOAT_BUDGET_PP]
     return {"within_bounds": not over, "over_bounds": over,
             "max_abs_fixed_minus_float_pp": worst,
-            "fixed_minus_float_within_budget": worst <= FIXED_FLOAT_BUDGET_PP,
+            "max_abs_fixed_minus_float_same_input_pp": worst_same,
+            "fixed_minus_float_within_budget": not over_budget,
             "over_budget": over_budget,
             "bit_exact": bool(sil["bit_exact"]),
             "dac_in_range": bool(sil["dac_in_range"]) and bool((whole or {}).get("dac_in_range", True))}
@@ -127,8 +153,12 @@ def verdict_lines(doc: dict) -> list[str]:
              + ("" if c["within_bounds"] else f", {len(c['over_bounds'])} outside:")]
     lines += [f"  * {x}" for x in c["over_bounds"]]
     budget_ok = c["fixed_minus_float_within_budget"]
+    same = c.get("max_abs_fixed_minus_float_same_input_pp")
     lines.append(f"* largest |fixed - float| metric difference: {c['max_abs_fixed_minus_float_pp']:.2f} "
-                 f"percentage points (budget {FIXED_FLOAT_BUDGET_PP:g})"
+                 f"percentage points between the closed loops (budget {FIXED_FLOAT_BUDGET_PP:g}, "
+                 "or 3 standard errors of the paired difference over the realisations where "
+                 "larger)" + (f", {same:.2f} on the same input (budget {FIXED_FLOAT_BUDGET_PP:g})"
+                              if same is not None else "")
                  + ("" if budget_ok else ", over budget:"))
     if not budget_ok:
         lines += [f"  * {x}" for x in failed[len(c["over_bounds"]):]]

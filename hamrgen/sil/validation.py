@@ -206,11 +206,15 @@ def run_batch(des, core, lib_path, trials: list[Trial], seed: int = 11) -> list[
 
 def trial_metrics(r: TrialResult) -> dict:
     """Per-channel (8,) E_est (estimator trials) or E_cont and E_track (controller trials),
-    fixed and float, percent."""
+    fixed and float, percent; and ``shadow``: the float loop's estimate on the fixed run's
+    very ADC counts, against that run's truth and reference (the arithmetic alone)."""
     f = r.trial.freq_Hz
     out: dict = {}
-    for kind in ("fixed", "float"):
-        q, qh, qr = r.q[kind], r.q_hat[kind], r.q_ref[kind]
+    for kind in ("fixed", "float", "shadow"):
+        src = "fixed" if kind == "shadow" else kind
+        q, qh, qr = r.q[src], r.q_hat[src], r.q_ref[src]
+        if kind == "shadow":
+            qh = qh - r.dq_shadow_m
         if r.trial.gait is None:
             out[kind] = {"E_est": cycle_metric(qh, q, q, r.t_s, f)}
         else:
@@ -240,6 +244,10 @@ class Validation:
     max_dq_percent_p2p: float = 0.0
     gated_ticks: int = 0
     traces: dict = field(default_factory=dict)
+    #: the float loop's metrics on the fixed runs' own ADC counts (the arithmetic alone)
+    shadow: dict = field(default_factory=dict)
+    #: 3 standard errors of the paired fixed - float closed-loop difference, points
+    spread: dict = field(default_factory=dict)
 
     @property
     def bit_exact(self) -> bool:
@@ -249,6 +257,8 @@ class Validation:
         """The results as JSON-able trees (``sil.json``; ``report.json`` takes from it)."""
         return {"fixed": self.fixed, "float": self.float,
                 "fixed_minus_float": difference(self.fixed, self.float),
+                "fixed_minus_float_same_input": difference(self.fixed, self.shadow),
+                "fixed_minus_float_spread_pp": self.spread,
                 "ticks_simulated": self.ticks, "mismatched_ticks": self.mismatched_ticks,
                 "bit_exact": self.bit_exact, "dac_in_range": self.dac_in_range,
                 "max_dq_percent_p2p": self.max_dq_percent_p2p, "gated_ticks": self.gated_ticks}
@@ -278,6 +288,8 @@ def validate(des, core, lib_path, freqs_Hz=None, gaits=None, seed: int = 11,
     gaits = tuple(gaits or des.reference_set.gaits)
     fixed: dict = {}
     flt: dict = {}
+    shadow: dict = {}
+    spread: dict = {}
     traces: dict = {}
     ticks = mismatched = gated = 0
     in_range, max_dq = True, 0.0
@@ -292,12 +304,18 @@ def validate(des, core, lib_path, freqs_Hz=None, gaits=None, seed: int = 11,
             group = results[i * replicas:(i + 1) * replicas]
             ms = [trial_metrics(r) for r in group]
             env = "contact" if cond.contact else "air"
-            for kind in ("fixed", "float"):
-                tree = fixed if kind == "fixed" else flt
+            for kind, tree in (("fixed", fixed), ("float", flt), ("shadow", shadow)):
                 for name in ms[0][kind]:
                     mean = np.mean([m[kind][name] for m in ms], axis=0)
                     path = (name, env) + ((cond.gait,) if cond.gait else ()) + (f"{f:g}",)
                     _put(tree, path, channel_pair(mean))
+            for name in ms[0]["fixed"]:
+                # the closed-loop difference's own spread: fixed and float run on paired
+                # realisations (same seeds), so 3 standard errors of their paired difference
+                d = np.array([m["fixed"][name] - m["float"][name] for m in ms])
+                se = d.std(axis=0, ddof=1) / np.sqrt(len(ms)) if len(ms) > 1 else np.zeros(d.shape[1])
+                path = (name, env) + ((cond.gait,) if cond.gait else ()) + (f"{f:g}",)
+                _put(spread, path, channel_pair(3 * se))
             for r in group:
                 ticks += len(r.t_s)
                 mismatched += r.mismatches
@@ -306,7 +324,8 @@ def validate(des, core, lib_path, freqs_Hz=None, gaits=None, seed: int = 11,
                 max_dq = max(max_dq, max_dq_percent(r))
             if f == freqs[len(freqs) // 2] and cond.contact:
                 traces[cond.gait or "estimator"] = group[0]
-    return Validation(fixed, flt, ticks, mismatched, in_range, max_dq, gated, traces)
+    return Validation(fixed, flt, ticks, mismatched, in_range, max_dq, gated, traces, shadow,
+                      spread)
 
 
 def difference(fixed: dict, flt: dict) -> dict:
