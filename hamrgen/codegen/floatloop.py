@@ -217,6 +217,7 @@ class FloatCore:
         self.seq.init()
         self.x_ref = np.zeros((self.n, N_LEGS, 4))
         self.u_f_V = np.zeros((self.n, N_LEGS, 2))
+        self.anchor_V = np.zeros((self.n, N_LEGS))
 
     def command(self, ref: int, enable: bool, which=slice(None)) -> int:
         return self.seq.command(ref, enable, which)
@@ -228,9 +229,11 @@ class FloatCore:
         xr = np.stack([self.xr_table[seq.ref, leg, idx[leg]] for leg in range(N_LEGS)], axis=1)
         uf = np.stack([self.uf_table[seq.ref, leg, idx[leg]] for leg in range(N_LEGS)], axis=1)
         self.x_ref, self.u_f_V = xr, uf
-        ath = np.where(seq.enabled[:, None], self.ath_table_V[seq.ref], self.ath_idle_V[None, :])
+        # the anchor thresholds of the tick: the running reference's, or the idle ones
+        self.anchor_V = np.where(seq.enabled[:, None], self.ath_table_V[seq.ref],
+                                 self.ath_idle_V[None, :])
         dac = self.loop.step(vm_counts, v_counts, xr, uf, feedback=True, resync=seq.resync,
-                             run=seq.enabled, anchor_V=ath)
+                             run=seq.enabled, anchor_V=self.anchor_V)
         return np.where(seq.enabled[:, None], dac, self.u0_counts).astype(np.int32)
 
     @property

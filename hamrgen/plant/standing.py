@@ -76,24 +76,22 @@ def check_standing(robot: Robot) -> None:
             f"the chassis' underside is {-bottom_m * 1e3:.2f} mm below the feet's lowest point "
             "(fix [body] chassis_size_m, [body.legs.*] hip_position_m or [legs.*] foot_offset_m)")
     headroom_V = Board.of(robot).headroom_V
-    for leg, load_N in leg_loads_N(robot).items():
-        p = transmission_params(robot, leg)
-        force_N = abs(lift_ratio(robot, leg)) * load_N
-        volts = force_N / p[PARAM_INDEX["lift_c0_N_per_V"]]
-        if volts > headroom_V:
+    loads = leg_loads_N(robot)
+    for leg, share in standing_margins(robot).items():
+        if share > 1.0:
             raise RobotError(
                 f"{robot.source}: the lifts cannot hold the body: standing, leg {leg} carries "
-                f"{load_N * 1e3:.1f} mN, which asks its lift for {volts:.0f} V about u_0 against "
-                f"the drive's {headroom_V:.0f} V (lighten [body], or a stronger lift: "
-                "force_per_volt_N_per_V)")
+                f"{loads[leg] * 1e3:.1f} mN, which asks its lift for {share * headroom_V:.0f} V "
+                f"about u_0 against the drive's {headroom_V:.0f} V (lighten [body], or a "
+                "stronger lift: force_per_volt_N_per_V)")
 
 
 def standing_margins(robot: Robot) -> dict[str, float]:
-    """Per leg: the lift volts that hold it standing, as a fraction of the drive's headroom
-    (for ``robot show``)."""
+    """Per leg: the lift volts that hold it standing (its weight share through the lift
+    Jacobian, over c0), as a fraction of the drive's headroom about u_0."""
     headroom_V = Board.of(robot).headroom_V
     out = {}
     for leg, load_N in leg_loads_N(robot).items():
-        p = transmission_params(robot, leg)
-        out[leg] = abs(lift_ratio(robot, leg)) * load_N / p[PARAM_INDEX["lift_c0_N_per_V"]] / headroom_V
+        c0 = transmission_params(robot, leg)[PARAM_INDEX["lift_c0_N_per_V"]]
+        out[leg] = float(abs(lift_ratio(robot, leg)) * load_N / c0 / headroom_V)
     return out

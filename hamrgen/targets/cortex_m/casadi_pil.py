@@ -132,8 +132,7 @@ def reference_inputs(des, core, streams: list[Stream]) -> Inputs:
         rows = offset[live] + k
         dac[rows] = d[live]
         xr[rows], uf[rows] = fc.x_ref[live], fc.u_f_V[live]
-        ath[rows] = np.where(fc.seq.enabled[live, None], fc.ath_table_V[fc.seq.ref[live]],
-                             fc.ath_idle_V[None, :])
+        ath[rows] = fc.anchor_V[live]
         flags[rows] = ((FIRST if k == 0 else 0) | np.where(fc.seq.enabled[live], ENABLED, 0)
                        | np.where(fc.seq.resync[live], RESYNC, 0))
     cols = []   # the CasADi function's ref vector: per leg, the IR's table inputs in order
