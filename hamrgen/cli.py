@@ -143,6 +143,8 @@ def _design_options(args: argparse.Namespace, base=None):
             if not (np.isfinite(over["k_i"]) and over["k_i"] >= 0):
                 raise UserError(f"--k-i {k_i}: must be a number >= 0 (0: no integral action) "
                                 "or 'derived'")
+    if getattr(args, "learning", None) is not None:
+        over["learning"] = args.learning
     return replace(opts, **over)
 
 
@@ -474,6 +476,10 @@ def _design_option_args(p: argparse.ArgumentParser) -> None:
                         "stride, docs/design.md 'Integral action')")
     p.add_argument("--process-noise-scale", type=float, default=None,
                    help="multiplier of the identified process noise W^p")
+    p.add_argument("--learning", default=None, choices=("off", "lift", "both"),
+                   help="a stride-phase learning feed-forward on the running robot: the lift "
+                        "actuators (which carry the body), both, or off (default: off; "
+                        "docs/design.md 'A stride-phase learning feed-forward')")
 
 
 def _design_input_args(p: argparse.ArgumentParser) -> None:

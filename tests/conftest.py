@@ -64,3 +64,20 @@ def write_robot(tmp_path: Path):
         p.write_text(text)
         return p
     return write
+
+
+def adc_counts(rng, k: int, n: int):
+    """Tick ``k``'s ADC counts (V^m, V: (n, 8)) of the twin-against-C streams: in blocks of
+    50 ticks, uniform 12-bit counts, railed and alternating channels, counts about
+    mid-scale with a small V^m - V, or any 16-bit count (saturated by the core)."""
+    import numpy as np
+    kind = (k // 50) % 4
+    if kind == 3:   # any 16-bit count: saturated at the ADC full scale, counted
+        return rng.integers(0, 2 ** 16, (n, 8)), rng.integers(0, 2 ** 16, (n, 8))
+    if kind == 0:
+        return rng.integers(0, 4096, (n, 8)), rng.integers(0, 4096, (n, 8))
+    if kind == 1:
+        vm = np.where((np.arange(8) + k) % 2, 4095, 0) * np.ones((n, 1), int)
+        return vm, 4095 - vm
+    vm = 1843 + rng.integers(-400, 400, (n, 8))
+    return vm, np.clip(vm + rng.integers(-30, 30, (n, 8)), 0, 4095)

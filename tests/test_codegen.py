@@ -15,7 +15,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from conftest import run_main
+from conftest import adc_counts, run_main
 from hamrgen.codegen.firmware import build_host
 from hamrgen.sil.host import HostCore, as_records
 from hamrgen.codegen.casadi_tick import casadi_tick, ref_size, state_size
@@ -87,17 +87,7 @@ def test_twin_and_compiled_c_agree_on_every_tick(which, request):
             twin.missed(0)
             host.missed(2 ** 32 - 1)
             twin.missed(2 ** 32 - 1)
-        kind = (k // 50) % 4
-        if kind == 3:   # any 16-bit count: saturated at the ADC full scale, counted
-            vm, v = rng.integers(0, 2 ** 16, (n, 8)), rng.integers(0, 2 ** 16, (n, 8))
-        elif kind == 0:
-            vm, v = rng.integers(0, 4096, (n, 8)), rng.integers(0, 4096, (n, 8))
-        elif kind == 1:
-            vm = np.where((np.arange(8) + k) % 2, 4095, 0) * np.ones((n, 1), int)
-            v = 4095 - vm
-        else:
-            vm = 1843 + rng.integers(-400, 400, (n, 8))
-            v = np.clip(vm + rng.integers(-30, 30, (n, 8)), 0, 4095)
+        vm, v = adc_counts(rng, k, n)
         a, b = host.step(vm, v), twin.step(vm, v)
         assert np.array_equal(a, b), k
         assert np.all((a >= 0) & (a <= 4095))

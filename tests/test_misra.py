@@ -7,6 +7,7 @@ misra-deviations.txt; a finding no entry covers fails. docs/firmware-checks.md.
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import subprocess
 import sys
@@ -28,7 +29,11 @@ pytestmark = pytest.mark.skipif(shutil.which("cppcheck") is None,
 
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory):
+    # the test design with the learning term on: its C is the default core's plus the
+    # learning statements and sequencing (the templates only add them), so one folder
+    # covers both and every deviation is used
     des = load_design(TEST_DESIGN)
+    des = dataclasses.replace(des, options=dataclasses.replace(des.options, learning="lift"))
     out = tmp_path_factory.mktemp("misra") / "firmware"
     write(build_core(des), des, out)
     return out

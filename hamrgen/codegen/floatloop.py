@@ -20,9 +20,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from hamrgen.codegen.plan import Program, Stmt, build_programs
+from hamrgen.codegen.plan import LEARN_TAGS, Program, Stmt, build_programs, learning_harmonics
 from hamrgen.codegen.render import reference_tables
-from hamrgen.codegen.twin import Sequencer, anchor_tables
+from hamrgen.codegen.twin import (LearnSeq, Sequencer, anchor_tables, learning_basis,
+                                 learning_gain_inputs)
 from hamrgen.design.pipeline import Design
 from hamrgen.robot.shape import N_LEGS
 
@@ -56,6 +57,12 @@ def evaluate(stmts: list[Stmt], sig: dict[str, Any], ops: Ops, first: bool = Fal
                 v = ops.clip(v, st.real_clamp[0], st.real_clamp[1])
         elif st.kind == "mul":
             v = st.coef * sig[st.operands[0]] * sig[st.operands[1]]
+        elif st.kind == "mac":
+            base, reset = st.operands
+            v = sum(sg * sig[a] * sig[b] for sg, a, b in st.pairs)
+            if base is not None:
+                v = v + (sig[base] if reset is None else ops.where(sig[reset] != 0, 0.0, sig[base]))
+            v = ops.clip(v, -st.real_limit, st.real_limit)
         elif st.kind == "flag":
             ok = None
             for g, t in st.real_gate:
@@ -98,7 +105,8 @@ def stack(progs: list[Program]) -> list[Stmt]:
         out.append(Stmt(st0.target, [], 0, const=st0.const, kind=st0.kind, operands=st0.operands,
                         guard=st0.guard, real_terms=terms,
                         real_const=np.array([st.real_const for st in sts]), real_clamp=clamp,
-                        coef=np.array([st.coef for st in sts]), real_gate=gate))
+                        coef=np.array([st.coef for st in sts]), real_gate=gate, pairs=st0.pairs,
+                        real_limit=np.array([st.real_limit for st in sts])))
     return out
 
 
@@ -127,6 +135,7 @@ class FloatLoop:
         self.dac_lsb_V, self.dac_max = p.dac_lsb_V, p.dac_max
         self.batch = batch
         self.anchoring = "ath" in p.inputs
+        self.persistent, self.extra_names = p.persistent, tuple(p.c_inputs)
         self.reset()
 
     @classmethod
@@ -136,6 +145,8 @@ class FloatLoop:
     def reset(self) -> None:
         z = np.zeros((self.batch, N_LEGS))
         self.sig: dict[str, np.ndarray] = {state: z.copy() for state, _ in self.carried}
+        for state in self.persistent:
+            self.sig[state] = z.copy()
         self._first = True
 
     @property
@@ -151,8 +162,9 @@ class FloatLoop:
     def step(self, vm_counts: np.ndarray, v_counts: np.ndarray, x_ref: np.ndarray,
              u_f_V: np.ndarray, feedback: bool | np.ndarray = True,
              resync: np.ndarray | None = None, run: np.ndarray | None = None,
-             anchor_V: np.ndarray | None = None) -> np.ndarray:
-        """One tick. ``x_ref`` (B, 4, 4) and ``u_f_V`` (B, 4, 2); ``feedback``: for all, or
+             anchor_V: np.ndarray | None = None, extra: dict | None = None) -> np.ndarray:
+        """One tick. ``extra``: the learning term's inputs (name -> (B, 4), real units;
+        required when the design learns). ``x_ref`` (B, 4, 4) and ``u_f_V`` (B, 4, 2); ``feedback``: for all, or
         per robot (B,) bools (False: the feed-forward alone); ``resync`` (B,) bools: ticks
         were missed before this one (no correction, as in the core); ``anchor_V`` (B, 4)
         or (4,): the lift voltages from which each transmission may anchor (a design that
@@ -163,6 +175,12 @@ class FloatLoop:
                 raise ValueError("this design anchors: FloatLoop.step needs anchor_V "
                                  "(Design.anchor_threshold_V / anchor_idle_V)")
             s["ath"] = np.broadcast_to(np.asarray(anchor_V, float), (self.batch, N_LEGS))
+        if self.extra_names:
+            if extra is None:
+                raise ValueError("this design learns: FloatLoop.step needs the learning inputs "
+                                 "(FloatCore forms them)")
+            for name in self.extra_names:
+                s[name] = np.broadcast_to(np.asarray(extra[name], float), (self.batch, N_LEGS))
         vm = np.asarray(vm_counts, float).reshape(self.batch, N_LEGS, 2)
         v = np.asarray(v_counts, float).reshape(self.batch, N_LEGS, 2)
         xr = np.broadcast_to(x_ref, (self.batch, N_LEGS, 4))
@@ -208,6 +226,9 @@ class FloatCore:
         self.seq = Sequencer([r["dphase"] for r in core.refs], [r["offsets"] for r in core.refs],
                              core.table_points, n)
         self.loop = FloatLoop(core.programs, n)
+        self.learn = None
+        if core.learn:
+            self.learn = LearnSeq(core, n, real=True, gains_real=learning_gains_real(des, core))
         self.u0_counts = core.u0_counts
         self.n = n
         self.init()
@@ -215,6 +236,8 @@ class FloatCore:
     def init(self) -> None:
         self.loop.reset()
         self.seq.init()
+        if self.learn is not None:
+            self.learn.init()
         self.x_ref = np.zeros((self.n, N_LEGS, 4))
         self.u_f_V = np.zeros((self.n, N_LEGS, 2))
         self.anchor_V = np.zeros((self.n, N_LEGS))
@@ -232,8 +255,14 @@ class FloatCore:
         # the anchor thresholds of the tick: the running reference's, or the idle ones
         self.anchor_V = np.where(seq.enabled[:, None], self.ath_table_V[seq.ref],
                                  self.ath_idle_V[None, :])
+        extra = None
+        if self.learn is not None:
+            extra, changed = self.learn.inputs(seq)
+            self.learn_in, self.learn_zeroed = extra, changed
+            for name in self.learn.weights:   # a new reference starts from zero weights
+                self.loop.sig[name] = np.where(changed[:, None], 0.0, self.loop.sig[name])
         dac = self.loop.step(vm_counts, v_counts, xr, uf, feedback=True, resync=seq.resync,
-                             run=seq.enabled, anchor_V=self.anchor_V)
+                             run=seq.enabled, anchor_V=self.anchor_V, extra=extra)
         return np.where(seq.enabled[:, None], dac, self.u0_counts).astype(np.int32)
 
     @property
@@ -244,3 +273,53 @@ class FloatCore:
     @property
     def q_ref_m(self) -> np.ndarray:
         return self.x_ref[:, :, [0, 2]].reshape(self.n, 2 * N_LEGS)
+
+
+def learning_gains_real(des: Design, core) -> np.ndarray:
+    """(R, legs, learned, 2 H_max + 1): each reference's learning gains as the design has
+    them, [Re G_0 .. Re G_H, Im G_1 .. Im G_H] (0 above the reference's own H)."""
+    return np.stack([reference_gains_real(des, r["key"]) for r in core.refs])
+
+
+def reference_gains_real(des: Design, key: str) -> np.ndarray:
+    """(legs, learned, 2 H_max + 1) of reference ``key`` (see :func:`learning_gains_real`)."""
+    H = learning_harmonics(des)
+    acts = des.learned_actuators
+    plan = des.learning_plan(key)
+    out = np.zeros((N_LEGS, len(acts), 2 * H + 1))
+    for i, a in enumerate(acts):
+        g = plan.gain[:, a, :plan.harmonics + 1]
+        out[:, i, :plan.harmonics + 1] = g.real
+        out[:, i, H + 1:H + 1 + plan.harmonics] = g.imag[:, 1:]
+    return out
+
+
+class PhaseLearning:
+    """The learning term's inputs for the float loop of experiments that run on time, not
+    on the core's phase accumulator (hamrgen.sil.experiments): per robot of the batch its
+    reference (None: the core is disabled, nothing is learned), the legs' stride phase
+    from the time, the wraps and the gains."""
+
+    def __init__(self, des: Design, keys: list[str | None]):
+        self.H = learning_harmonics(des)
+        self.tags = [LEARN_TAGS[a] for a in des.learned_actuators]
+        B = len(keys)
+        self.active = np.array([k is not None for k in keys])
+        self.freq = np.array([des.references[k].spec.freq_Hz if k else 0.0 for k in keys])
+        self.offsets = np.array([des.references[k].phase_offsets if k else np.zeros(N_LEGS)
+                                 for k in keys], float)
+        self.h_ref = np.array([des.learning_plan(k).harmonics if k else 0 for k in keys])[:, None]
+        self.gain = np.stack([reference_gains_real(des, k) if k else
+                              np.zeros((N_LEGS, len(self.tags), 2 * self.H + 1)) for k in keys])
+        self.prev = np.full((B, N_LEGS), -1.0)
+
+    def inputs(self, t_s: float) -> dict[str, np.ndarray]:
+        phase = np.mod(self.freq[:, None] * t_s + self.offsets, 1.0)
+        wrap = phase < self.prev
+        self.prev = phase
+        act = self.active[:, None]
+        out = {"lb0": np.ones(phase.shape), "lu": (wrap & act).astype(float),
+               "lw": (wrap | ~act).astype(float)}
+        out.update(learning_basis(phase, self.h_ref, self.H))
+        out.update(learning_gain_inputs(self.gain, self.tags, self.H))
+        return out

@@ -87,6 +87,14 @@ class Stmt:
     real_clamp: tuple[float, float] | None = None
     coef: float = 1.0
     real_gate: tuple[tuple[str, float], ...] = ()
+    # mac: target = (reset != 0 ? 0 : base) + round_shift(sum sign a b, shift), clamped to
+    # +-limit (per leg); operands = (base or None, reset or None)
+    pairs: tuple[tuple[int, str, str], ...] = ()
+    limit: int = 0
+    real_limit: float = 0.0
+    #: the shift shared across legs is the largest natural one (the target's scale follows
+    #: the shift: products) rather than the smallest (coefficients that must fit)
+    fit_up: bool = False
 
     @property
     def key(self) -> str:
@@ -121,6 +129,10 @@ class Program:
     feedback: tuple[str, ...] = ()
     #: outputs: the DAC command of each actuator
     outputs: tuple[str, ...] = ()
+    #: states updated in place (a statement reads and writes them; zero after reset)
+    persistent: tuple[str, ...] = ()
+    #: C expressions of inputs that are not of the fixed kinds (the learning term's)
+    c_inputs: dict[str, str] = field(default_factory=dict)
 
     def add(self, name: str, bound: float, unit: str, doc: str = "", scale: float | None = None) -> Signal:
         if not np.isfinite(bound):
@@ -214,6 +226,46 @@ class Program:
                                acc_bound=reload))
 
 
+    def mac(self, target: str, pairs: list[tuple[int, str, str]], bound: float, unit: str,
+            base: str | None = None, reset: str | None = None, guard: tuple[str, bool] | None = None,
+            shift: int | None = None, natural: int | None = None, doc: str = "") -> None:
+        """Append ``target = (reset ? 0 : base) + sum sign a b``, limited to +-``bound``.
+
+        Every product ``a b`` has the same scale s_a s_b. Without ``shift`` the target's
+        scale follows (s_a s_b 2^F, F the smallest that fits ``bound`` in the signal
+        range); with ``shift`` the target exists and its scale is s_a s_b 2^shift (the
+        caller chose the scales so). The sum is formed in int64, rounded, added to the
+        base and limited before it is narrowed: the limit is the proof of the range."""
+        sc = [self.signals[a].scale * self.signals[b].scale for _, a, b in pairs]
+        if max(sc) > min(sc) * (1 + 1e-9):
+            raise AssertionError(f"{self.leg}.{target}: products of different scales")
+        prod = sum(self.signals[a].int_bound * self.signals[b].int_bound for _, a, b in pairs)
+        if shift is None:
+            need = bound * HEADROOM / (sc[0] * SIGNAL_LIMIT)
+            natural = max(0, math.ceil(math.log2(max(need, 1.0))))
+            sh = max(natural, self.forced.get(target, 0))
+            scale = sc[0] * 2.0 ** sh
+            if target not in self.signals:
+                self.signals[target] = Signal(target, scale, bound * HEADROOM, unit, doc)
+            elif abs(self.signals[target].scale / scale - 1) > 1e-9:
+                raise AssertionError(f"{self.leg}.{target}: scale changed")
+            fit_up = True
+        else:
+            sh = shift
+            natural = shift if natural is None else natural
+            fit_up = False
+            if abs(self.signals[target].scale / (sc[0] * 2.0 ** sh) - 1) > 1e-9:
+                raise AssertionError(f"{self.leg}.{target}: the products' scale is not the target's")
+        t = self.signals[target]
+        limit = int(math.floor(bound / t.scale))
+        if (prod >= ACC_LIMIT or limit > INT32_MAX) and self.strict:
+            raise CodegenError(f"statement {self.leg}.{target}: accumulator bound {prod:.3g} "
+                               "exceeds 2^62")
+        self.stmts.append(Stmt(target, [], sh, kind="mac", operands=(base, reset), acc_bound=prod,
+                               natural=natural, guard=guard, pairs=tuple(pairs), limit=limit,
+                               real_limit=bound, fit_up=fit_up))
+
+
 def l1_gain(M: np.ndarray, G: np.ndarray, exact_steps: int = 4096, tol: float = 1e-12) -> np.ndarray:
     """An upper bound on sum_k |M^k G| (elementwise).
 
@@ -298,7 +350,7 @@ def build_programs(des, ref_bounds: np.ndarray, uf_bound_V: float,
         for sts in zip(*(p.stmts for p in progs)):
             t = sts[0].key
             assert all(s.key == t for s in sts)
-            new[t] = (max if sts[0].kind == "mul" else min)(s.natural for s in sts)
+            new[t] = (max if sts[0].kind == "mul" or sts[0].fit_up else min)(s.natural for s in sts)
         if all(s.shift == new[s.key] for p in progs for s in p.stmts):
             return progs
         forced = new
@@ -465,14 +517,21 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
                   carry=True, real_clamp=(-zmax, zmax))
             p.pick(f"zi{a}", "run", f"zt{a}", None)
             zb[a] = p.signals[f"zi{a}"].bound
+    learned = des.learned_actuators
+    du_max = board.headroom_V
+    if learned:
+        _learning_synthesis(p, des, leg_index, learned, du_max)
     for a in range(2):
         p.add(f"uf{a}", uf_bound_V, "V", "feed-forward table")
-        cmd_bound = uf_bound_V + np.abs(ctl.L[a]) @ eb + np.abs(ctl.Li[a]) @ zb
+        cmd_bound = (uf_bound_V + np.abs(ctl.L[a]) @ eb + np.abs(ctl.Li[a]) @ zb
+                     + (du_max if a in learned else 0.0))
         p.add(f"cmd{a}", cmd_bound, "V", "DAC command", scale=dac_lsb)
         p.lin(f"cmd{a}", [(1.0, f"uf{a}")] + [(ctl.L[a, i], f"e{i}") for i in range(4)]
-              + ([(ctl.Li[a, b], f"zi{b}") for b in range(2)] if ctl.integral else []),
+              + ([(ctl.Li[a, b], f"zi{b}") for b in range(2)] if ctl.integral else [])
+              + ([(1.0, f"du{a}")] if a in learned else []),
               clamp=(lo, hi), real_clamp=(board.v_min_V, board.v_max_V))
-    if ctl.integral:
+    free = ctl.integral or bool(learned)
+    if free:
         for a in range(2):
             # free: the command is strictly inside the drive limits, |2 cmd - (lo + hi)| <=
             # hi - lo - 2 in half DAC counts (exact integers), carried to the next tick
@@ -482,19 +541,114 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
             p.flag(f"free{a}", [(f"cmc{a}", (hi - lo - 2) / 2 * dac_lsb)],
                    doc="the command is inside the drive limits")
             p.signals[f"free_p{a}"] = Signal(f"free_p{a}", 1.0, 1.0, "1", "free, previous tick")
+    if learned:
+        _learning_update(p, des, leg_index, learned, du_max)
     p.dac_limits = (lo, hi)
     p.u0_counts = board.u0_counts
     p.dac_lsb_V, p.dac_max = dac_lsb, board.dac_max
     p.inputs = (*(f"{n}{a}" for a in range(2) for n in ("vm_raw", "v_raw")),
                 *(f"xr{i}" for i in range(4)), "uf0", "uf1", *(("ath",) if des.anchoring else ()),
-                "resync", "run")
+                *learning_inputs(p), "resync", "run")
     p.carried = (*((f"{st}{a}", f"{src}{a}") for a in range(2)
                    for st, src in (("vm_p", "vm"), ("v_p", "v"), ("vlp_p", "vlp"), ("cb_p", "cb"))),
                  *((f"x{i}", f"xn{i}") for i in range(6)), ("rec_p0", "rec0"),
                  *((f"zi_p{a}", f"zi{a}") for a in range(2) if ctl.integral),
-                 *((f"free_p{a}", f"free{a}") for a in range(2) if ctl.integral))
+                 *((f"free_p{a}", f"free{a}") for a in range(2) if free))
     p.first_tick = {f"{src}{a}": tuple(f"{st}{a}" for st in sts) for a in range(2)
                     for src, sts in (("vm", ("vm_p",)), ("v", ("v_p", "vlp_p")), ("cb", ("cb_p",)))}
     p.feedback = tuple(f"e{i}" for i in range(4))
     p.outputs = ("cmd0", "cmd1")
     return p
+
+
+# -- the stride-phase learning feed-forward (hamrgen.design.learning) -----------------------
+
+#: the learning basis' integer scale: cos and sin in 2^-14 (products with 30-bit weights
+#: stay far inside 2^62 for any number of harmonics the ideal Q-filter keeps)
+BASIS_BITS = 14
+LEARN_TAGS = "sl"   # the learned actuator's letter: swing, lift
+
+
+def learning_harmonics(des) -> int:
+    """H_max: the most harmonics any reference learns (the statements cover them all; a
+    reference with fewer gets zero basis values above its own)."""
+    return max([des.learning_plan(k).harmonics for k in des.references] or [0])
+
+
+def learning_inputs(p: Program) -> tuple[str, ...]:
+    return tuple(n for n in p.c_inputs)
+
+
+def _learning_synthesis(p: Program, des, leg: int, learned: tuple[int, ...], du_max: float) -> None:
+    """The learned weights' stride update (on the tick the leg's stride wraps, from the
+    sums of the stride that ended) and the learned drive du = sum W_k b_k of this tick."""
+    H = learning_harmonics(des)
+    K = 2 * H + 1
+    for k in range(K):
+        p.add(f"lb{k}", 1.0 / HEADROOM, "1", "learning basis: 1, cos h phi, sin h phi", scale=2.0 ** -BASIS_BITS)
+        p.c_inputs[f"lb{k}"] = f"lb[{k}]"
+    for flag, doc in (("lu", "the leg's stride wrapped while enabled: update the weights"),
+                      ("lw", "the leg's stride wrapped or the core is disabled: restart the sums")):
+        p.add(flag, 1.0 / HEADROOM, "1", doc, scale=1.0)
+        p.c_inputs[flag] = flag
+    plans = [des.learning_plan(k) for k in des.references]
+    n_max = max(pl.ticks_per_stride for pl in plans) + 2.0
+    for a in learned:
+        tag = LEARN_TAGS[a]
+        e_bound = p.signals[f"e{2 * a}"].bound + des.learning_leak_m_per_V[leg, a] * du_max
+        p.add(f"ler{a}", e_bound / HEADROOM, "m", "learning error e - c du")
+        lep = p.signals[f"ler{a}"]
+        p.signals[f"lep{a}"] = Signal(f"lep{a}", lep.scale, lep.bound, "m", "learning error, 0 on a railed tick")
+        for k in range(K):
+            # the stride's sum of lep b_k: its scale follows from lep's and the basis'
+            p.mac(f"le{tag}{k}", [(1, f"lep{a}", f"lb{k}")], n_max * lep.bound, "m", doc="stride sum")
+        p.stmts = p.stmts[:-K]    # (declared here for their scales; computed after the command)
+        s_e = p.signals[f"le{tag}0"].scale
+        for k in range(K):
+            p.add(f"lw{tag}{k}", du_max / HEADROOM, "V", "learned weight")
+        s_w = p.signals[f"lw{tag}0"].scale
+        g_max = max([float(np.abs(pl.gain[leg, a]).max()) for pl in plans if pl.harmonics >= 0] + [1e-30])
+        # the gains' scale puts the largest at <= 2^30: s_g = s_w / (s_e 2^F)
+        natural = int(math.floor(math.log2(SIGNAL_LIMIT * s_w / (g_max * HEADROOM * s_e))))
+        key = f"lw{tag}0"
+        sh = min(natural, p.forced.get(key, natural))
+        if sh < 0 and p.strict:
+            raise CodegenError(f"learning gains of {p.leg} do not fit their scale")
+        s_g = s_w / (s_e * 2.0 ** sh)
+        for h in range(H + 1):
+            for part in ("c", "s") if h else ("c",):
+                nm = f"lg{part}{tag}{h}"
+                p.signals[nm] = Signal(nm, s_g, g_max * HEADROOM, "V/m", "learning gain Re/Im G_h")
+                p.c_inputs[nm] = f"lg{tag}[{h if part == 'c' else H + h}]"
+        for k in range(K):
+            h = (k + 1) // 2
+            if k == 0:
+                pairs = [(1, f"lgc{tag}0", f"le{tag}0")]
+            elif k % 2:   # cos: Re G Sc + Im G Ss
+                pairs = [(1, f"lgc{tag}{h}", f"le{tag}{k}"), (1, f"lgs{tag}{h}", f"le{tag}{k + 1}")]
+            else:         # sin: Re G Ss - Im G Sc
+                pairs = [(1, f"lgc{tag}{h}", f"le{tag}{k}"), (-1, f"lgs{tag}{h}", f"le{tag}{k - 1}")]
+            p.mac(f"lw{tag}{k}", pairs, du_max, "V", base=f"lw{tag}{k}", guard=("lu", True),
+                  shift=sh, natural=natural)
+            p.stmts[-1].resid = key if k else None   # one shared shift for the group
+        p.mac(f"du{a}", [(1, f"lw{tag}{k}", f"lb{k}") for k in range(K)], du_max, "V",
+              doc="learned drive")
+        p.persistent += tuple(f"lw{tag}{k}" for k in range(K)) + tuple(f"le{tag}{k}" for k in range(K))
+
+
+def _learning_update(p: Program, des, leg: int, learned: tuple[int, ...], du_max: float) -> None:
+    """The learning error of this tick and the stride sums (restarted on lw)."""
+    K = 2 * learning_harmonics(des) + 1
+    for a in learned:
+        tag = LEARN_TAGS[a]
+        c = float(des.learning_leak_m_per_V[leg, a])
+        p.lin(f"ler{a}", [(1.0, f"e{2 * a}"), (-c, f"du{a}")])
+        # conditional learning: a tick after one whose command sat on a drive rail teaches
+        # nothing (more learned drive could not move it), as the integrator's anti-windup
+        p.pick(f"lep{a}", f"free_p{a}", f"ler{a}", None)
+        lep = p.signals[f"ler{a}"]
+        plans = [des.learning_plan(k) for k in des.references]
+        n_max = max(pl.ticks_per_stride for pl in plans) + 2.0
+        for k in range(K):
+            p.mac(f"le{tag}{k}", [(1, f"lep{a}", f"lb{k}")], n_max * lep.bound, "m",
+                  base=f"le{tag}{k}", reset="lw", doc="stride sum of the learning error x basis")

@@ -22,7 +22,7 @@ import jinja2
 import numpy as np
 
 from hamrgen._version import __version__
-from hamrgen.codegen.plan import Program, build_programs
+from hamrgen.codegen.plan import BASIS_BITS, LEARN_TAGS, learning_harmonics, Program, build_programs
 from hamrgen.codegen.sources import FOLDER_SOURCES, SourceSet, TemplateFile
 from hamrgen.codegen.telemetry import TELEMETRY_BYTES
 from hamrgen.design.artifact import to_document
@@ -138,9 +138,12 @@ def c_names(prog: Program) -> dict[str, str]:
     """C expression of every input and carried state of the IR (the rest are locals)."""
     out = {}
     for name in prog.inputs:
+        if name in prog.c_inputs:
+            out[name] = prog.c_inputs[name]
+            continue
         base, idx = _split(name)
         out[name] = INPUT_C[base].format(idx)
-    for state, _ in prog.carried:
+    for state in (*(st for st, _ in prog.carried), *prog.persistent):
         base, idx = _split(state)
         out[state] = f"t->{base}[{idx}]"
     return out
@@ -159,6 +162,9 @@ class Core:
     adc_max: int = 4095       # ADC full scale: the step saturates counts above it
     #: the anchor threshold's integer per leg while disabled (None: the design does not anchor)
     ath_idle: list[int] | None = None
+    #: the learning term (None: the design does not learn): harmonics H_max, the learned
+    #: actuators, the basis' cosine table (table_points entries, 2^-14)
+    learn: dict | None = None
 
 
 def sources_hash() -> str:
@@ -237,9 +243,36 @@ def build_core(des: Design, gaits: tuple[str, ...] | None = None,
             "xr": xr.tolist(), "uf": uf.tolist()})
         if des.anchoring:
             refs[-1]["ath"] = anchor_counts(progs, des.anchor_threshold_V(k))
+        if des.learning:
+            refs[-1]["lh"], refs[-1]["lgain"] = learning_gain_counts(des, progs, k)
     idle = anchor_counts(progs, des.anchor_idle_V) if des.anchoring else None
+    learn = None
+    if des.learning:
+        learn = {"H": learning_harmonics(des), "actuators": list(des.learned_actuators),
+                 "cos": [int(np.floor(np.cos(2 * np.pi * j / points) * 2 ** BASIS_BITS + 0.5))
+                         for j in range(points)]}
     return Core(progs, refs, progs[0].u0_counts, design_hash(des), points, prefix,
-                int(des.board.adc_max), idle)
+                int(des.board.adc_max), idle, learn)
+
+
+def learning_gain_counts(des: Design, progs: list[Program], key: str) -> tuple[int, list]:
+    """Reference ``key``'s harmonics and its learning gains' integers, per leg and learned
+    actuator: [Re G_0 .. Re G_H, Im G_1 .. Im G_H] of H_max (0 above the reference's H)."""
+    plan = des.learning_plan(key)
+    H = learning_harmonics(des)
+    out = []
+    for leg, prog in enumerate(progs):
+        rows = []
+        for a in des.learned_actuators:
+            tag = LEARN_TAGS[a]
+            sc = prog.signals[f"lgc{tag}0"].scale
+            lim = prog.signals[f"lgc{tag}0"].int_bound
+            g = np.zeros(H + 1, complex)
+            g[:plan.harmonics + 1] = plan.gain[leg, a, :plan.harmonics + 1]
+            row = [*np.real(g), *np.imag(g[1:])]
+            rows.append([int(np.clip(np.floor(v / sc + 0.5), -lim, lim)) for v in row])
+        out.append(rows)
+    return plan.harmonics, out
 
 
 def anchor_counts(progs: list[Program], threshold_V: np.ndarray) -> list[int]:
@@ -299,6 +332,15 @@ def _shared_context(progs: list[Program]) -> dict:
                     coef_k[leg].append(st.gate[j][1])
                 entry["gate_terms"].append((n_k, c_name(g)))
                 n_k += 1
+        elif st0.kind == "mac":
+            base, reset = st0.operands
+            entry["pairs"] = [(sg, c_name(a), c_name(b)) for sg, a, b in st0.pairs]
+            entry["base"] = c_name(base) if base else ""
+            entry["reset"] = c_name(reset) if reset else ""
+            for leg, st in enumerate(sts):
+                coef_k[leg].append(st.limit)
+            entry["limit_slot"] = n_k
+            n_k += 1
         elif st0.kind == "pick":
             cond, a, b = st0.operands
             entry["cond"], entry["a"] = c_name(cond), c_name(a)
@@ -378,6 +420,10 @@ def render(core: Core, des: Design, sources: tuple[SourceSet, ...] = FOLDER_SOUR
            "n_channels": N_CHANNELS, "n_legs": N_LEGS,
            "integral": any("zi0" in q.signals for q in core.programs),
            "anchor": core.ath_idle is not None, "ath_idle": core.ath_idle or [],
+           "learn": core.learn is not None,
+           "learn_tags": [LEARN_TAGS[a] for a in (core.learn or {}).get("actuators", [])],
+           "learn_h": (core.learn or {}).get("H", 0), "learn_k": 2 * (core.learn or {}).get("H", 0) + 1,
+           "learn_cos": (core.learn or {}).get("cos", []),
            "tx": _shared_context(core.programs)}
     if len({q.dac_limits for q in core.programs}) != 1 or len({q.dac_lsb_V for q in core.programs}) != 1:
         raise CodegenError("the transmissions have different DAC limits or scales; one board "

@@ -18,8 +18,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from hamrgen.codegen.fixedpoint import INT32_MAX, round_shift, to_int32
-from hamrgen.codegen.plan import Program
+from hamrgen.codegen.plan import BASIS_BITS, LEARN_TAGS, Program
 from hamrgen.codegen.telemetry import TELEMETRY_DTYPE
+from hamrgen.robot.shape import N_LEGS
 
 INT32_MIN = -INT32_MAX - 1
 INT64_MAX = np.iinfo(np.int64).max
@@ -34,7 +35,7 @@ class TransmissionTwin:
 
     def reset(self) -> None:
         self.sig: dict[str, np.ndarray] = {}
-        for state, _ in self.prog.carried:
+        for state in (*(st for st, _ in self.prog.carried), *self.prog.persistent):
             self.sig[state] = np.zeros(self.n, np.int32)
         self.resid: dict[str, np.ndarray] = {st.key: np.zeros(self.n, np.int64)
                                              for st in self.prog.stmts if st.carry}
@@ -42,12 +43,16 @@ class TransmissionTwin:
 
     def step(self, vm_raw: np.ndarray, v_raw: np.ndarray, xr: np.ndarray, uf: np.ndarray,
              resync: np.ndarray | None = None, run: np.ndarray | None = None,
-             ath: np.ndarray | None = None) -> np.ndarray:
+             ath: np.ndarray | None = None, extra: dict | None = None) -> np.ndarray:
         """One tick. ``vm_raw``, ``v_raw`` (n, 2) counts; ``xr`` (n, 4), ``uf`` (n, 2) table
         integers; ``resync`` (n,) bool: ticks were missed before this one; ``run`` (n,)
         bool: the core drives the actuators (None: all do); ``ath`` (n,) the anchor
-        threshold's integer (programs that anchor). Returns DAC counts (n, 2) int32."""
+        threshold's integer (programs that anchor); ``extra``: the learning term's inputs
+        (name -> (n,) integers; missing ones 0). Returns DAC counts (n, 2) int32."""
         s = self.sig
+        for name in self.prog.c_inputs:
+            s[name] = (np.zeros(self.n, np.int32) if not extra or name not in extra
+                       else np.asarray(extra[name]).astype(np.int32))
         if "ath" in self.prog.inputs:   # None: at the signal's bound (no anchoring, in effect)
             s["ath"] = (np.full(self.n, self.prog.signals["ath"].int_bound, np.int32) if ath is None
                         else np.asarray(ath).astype(np.int32))
@@ -92,6 +97,16 @@ class TransmissionTwin:
             cond, prev = st.operands
             down = np.maximum(s[prev] - 1, 0)
             return np.where(s[cond] != 0, down, st.const).astype(np.int32)
+        if st.kind == "mac":
+            acc = np.zeros(self.n, np.int64)
+            for sg, a, b in st.pairs:
+                acc = acc + np.int64(sg) * (s[a].astype(np.int64) * s[b].astype(np.int64))
+            out = round_shift(acc, st.shift)
+            base, reset = st.operands
+            if base is not None:
+                b0 = s[base].astype(np.int64)
+                out = out + (b0 if reset is None else np.where(s[reset] != 0, 0, b0))
+            return to_int32(np.clip(out, -st.limit, st.limit))
         if st.kind == "mul":
             a, b = st.operands
             acc = s[a].astype(np.int64) * s[b].astype(np.int64)
@@ -133,6 +148,9 @@ class _Group:
     alias_dst: np.ndarray | None = None  # first tick: rows set to ...
     alias_src: np.ndarray | None = None  # ... these rows, right after the group
     check: bool = False              # range-check here (else once per tick, from S)
+    msign: np.ndarray | None = None  # mac: (P, g, 1) signs of the products (src: (P, 2, g))
+    base: np.ndarray | None = None   # mac: (g,) base rows, None: no base
+    reset: int | None = None         # mac: row of the reset flag
 
 
 class StackedTwin:
@@ -166,9 +184,10 @@ class StackedTwin:
             return rows.setdefault(name, len(rows))
 
         self.anchoring = "ath" in p0.inputs
+        self.extra_names = tuple(p0.c_inputs)
         self.in_names = (*(f"vm_raw{a}" for a in range(2)), *(f"v_raw{a}" for a in range(2)),
                          *(f"xr{i}" for i in range(4)), *(f"uf{a}" for a in range(2)),
-                         *(("ath",) if self.anchoring else ()), "resync", "run")
+                         *(("ath",) if self.anchoring else ()), *self.extra_names, "resync", "run")
         self.in_rows = np.array([row(s) for s in self.in_names])
         for state, src in p0.carried:
             row(state), row(src)
@@ -184,7 +203,9 @@ class StackedTwin:
                 res_rows[st.key] = len(res_rows)
             clamp = any(p.stmts[j].clamp is not None for p in self.progs)
             key = (levels[j], st.kind, carry, st.guard, clamp,
-                   j if st.kind == "flag" else -1)   # flags: one each (own gate lists)
+                   j if st.kind == "flag" else -1,   # flags: one each (own gate lists)
+                   (len(st.pairs), st.operands[0] is None, st.operands[1])
+                   if st.kind == "mac" else None)
             groups.setdefault(key, []).append(j)
         self.groups = []
         for key in sorted(groups, key=lambda k: (k[0], min(groups[k]))):
@@ -227,7 +248,7 @@ class StackedTwin:
         if dst:
             kw["alias_dst"], kw["alias_src"] = np.array(dst), np.array(src)
         col = (L, len(idx), 1)
-        if kind in ("lin", "mul"):
+        if kind in ("lin", "mul", "mac"):
             shift = np.array([[st.shift for st in leg] for leg in sts], np.int64).reshape(col)
             if shift.min() < 0:
                 raise ValueError("negative shift")
@@ -254,6 +275,19 @@ class StackedTwin:
         elif kind == "mul":
             kw["src"] = np.array([[row(st.operands[0]) for st in st0s],
                                   [row(st.operands[1]) for st in st0s]])
+        elif kind == "mac":
+            P = len(st0s[0].pairs)
+            kw["src"] = np.array([[[row(st.pairs[q][1]) for st in st0s],
+                                   [row(st.pairs[q][2]) for st in st0s]] for q in range(P)])
+            kw["msign"] = np.array([[st.pairs[q][0] for st in st0s] for q in range(P)],
+                                   np.int64).reshape(P, len(idx), 1)
+            base, reset = st0s[0].operands
+            if base is not None:
+                kw["base"] = np.array([row(st.operands[0]) for st in st0s])
+            if reset is not None:
+                kw["reset"] = row(reset)
+            lim = np.array([[st.limit for st in leg] for leg in sts], np.int64).reshape(col)
+            kw["lo"], kw["hi"] = -lim, lim
         elif kind == "flag":
             (st,) = st0s
             kw["src"] = np.array([row(g) for g, _ in st.gate], np.intp)
@@ -289,8 +323,9 @@ class StackedTwin:
 
     def step(self, vm_raw: np.ndarray, v_raw: np.ndarray, xr: np.ndarray, uf: np.ndarray,
              resync: np.ndarray | None = None, run: np.ndarray | None = None,
-             ath: np.ndarray | None = None) -> np.ndarray:
-        """One tick. ``vm_raw``, ``v_raw`` (n, legs, 2) counts; ``xr`` (n, legs, 4),
+             ath: np.ndarray | None = None, extra: np.ndarray | None = None) -> np.ndarray:
+        """One tick. ``extra`` (n, legs, len(extra_names)): the learning term's inputs.
+        ``vm_raw``, ``v_raw`` (n, legs, 2) counts; ``xr`` (n, legs, 4),
         ``uf`` (n, legs, 2) table integers; ``resync`` (n,) bool: ticks were missed before
         this one; ``run`` (n,) bool: the core drives the actuators (None: all do); ``ath``
         (n, legs) the anchor thresholds' integers (programs that anchor). Returns DAC
@@ -300,6 +335,9 @@ class StackedTwin:
         if self.anchoring and ath is None:   # at the signal's bound (no anchoring, in effect)
             ath = np.broadcast_to([p.signals["ath"].int_bound for p in self.progs], (len(xr), self.legs))
         parts = [vm_raw, v_raw, xr, uf] + ([np.asarray(ath)[..., None]] if self.anchoring else [])
+        if self.extra_names:
+            parts.append(np.zeros((len(xr), self.legs, len(self.extra_names)), np.int64)
+                         if extra is None else np.asarray(extra))
         block = np.concatenate(parts, axis=2).astype(np.int32)
         S[:, self.in_rows[:-2]] = block.transpose(1, 2, 0)
         S[:, self.in_rows[-2]] = 0 if resync is None else np.asarray(resync).astype(np.int32)
@@ -323,6 +361,17 @@ class StackedTwin:
                     out = np.clip(out, g.lo, g.hi)
                 if g.check:
                     _check_int32(out)
+            elif kind == "mac":
+                acc = 0
+                for q in range(len(g.src)):
+                    acc = acc + g.msign[q] * (S.take(g.src[q, 0], axis=1) * S.take(g.src[q, 1], axis=1))
+                out = (acc + g.half) >> g.shift
+                if g.base is not None:
+                    b0 = S.take(g.base, axis=1)
+                    if g.reset is not None:
+                        b0 = np.where(S[:, g.reset][:, None, :] != 0, 0, b0)
+                    out = out + b0
+                out = np.clip(out, g.lo, g.hi)
             elif kind == "flag":
                 ok = np.all(np.abs(S.take(g.src, axis=1)) <= g.gate_T, axis=1, keepdims=True)
                 if len(g.ops):
@@ -365,8 +414,8 @@ def _check_same_structure(progs: list[Program]) -> None:
                 and p.first_tick == p0.first_tick and p.outputs == p0.outputs)
         for a, b in zip(p0.stmts, p.stmts):
             same = same and (a.target, a.kind, a.key, a.guard, a.operands,
-                             tuple(g for g, _ in a.gate)) == \
-                (b.target, b.kind, b.key, b.guard, b.operands, tuple(g for g, _ in b.gate))
+                             tuple(g for g, _ in a.gate), a.pairs) == \
+                (b.target, b.kind, b.key, b.guard, b.operands, tuple(g for g, _ in b.gate), b.pairs)
         if not same:
             raise ValueError(f"transmissions {p0.leg} and {p.leg} differ in statement "
                              "structure; the stacked twin needs one shared structure")
@@ -381,6 +430,7 @@ def _levels(prog: Program) -> list[int]:
     out = []
     for st in prog.stmts:
         reads = [s for _, s in st.terms] + [g for g, _ in st.gate]
+        reads += [x for _, a, b in st.pairs for x in (a, b)]
         reads += [o for o in (st.operands or ()) if o is not None]
         writes = [st.target, *prog.first_tick.get(st.target, ())]
         if st.guard is not None:
@@ -484,6 +534,82 @@ class Sequencer:
         return (((self.phase[:, None] + self.offsets[self.ref]) & mask) >> self.shift).astype(np.int64)
 
 
+def learning_basis(phase: np.ndarray, h_ref: np.ndarray, H: int) -> dict[str, np.ndarray]:
+    """The learning basis in real units at stride phase ``phase`` (fraction): cos and sin of
+    h 2 pi phase for h = 1 .. H, 0 above ``h_ref`` (broadcast against phase)."""
+    out = {}
+    for h in range(1, H + 1):
+        on = h <= h_ref
+        out[f"lb{2 * h - 1}"] = np.where(on, np.cos(2 * np.pi * h * phase), 0.0)
+        out[f"lb{2 * h}"] = np.where(on, np.sin(2 * np.pi * h * phase), 0.0)
+    return out
+
+
+def learning_gain_inputs(g: np.ndarray, tags: list[str], H: int) -> dict[str, np.ndarray]:
+    """``g`` (..., learned, 2H + 1) [Re G_0..G_H, Im G_1..G_H] -> the gain inputs by name."""
+    out = {}
+    for i, tag in enumerate(tags):
+        for h in range(H + 1):
+            out[f"lgc{tag}{h}"] = g[..., i, h]
+            if h:
+                out[f"lgs{tag}{h}"] = g[..., i, H + h]
+    return out
+
+
+class LearnSeq:
+    """The learning term's per-leg inputs as ``<prefix>_ctrl_step`` forms them, for ``n``
+    instances: the stride basis at the leg's table index (cos and sin of h times its
+    phase, 0 above the running reference's harmonics), the stride-wrap flags and the
+    running reference's gains; and the reference the weights were learned for (a new
+    reference starts from zero weights). ``real``: the basis and the gains in real units
+    (the float loop's), else the core's integers."""
+
+    def __init__(self, core, n: int, real: bool = False, gains_real: np.ndarray | None = None):
+        lrn = core.learn
+        self.H = int(lrn["H"])
+        self.cos = np.array(lrn["cos"], np.int64)
+        self.P = len(self.cos)
+        self.bits = int(np.log2(self.P))
+        self.h_ref = np.array([r["lh"] for r in core.refs], np.int64)
+        self.gain = (np.array([r["lgain"] for r in core.refs], np.int64) if gains_real is None
+                     else np.asarray(gains_real))          # (R, legs, learned, 2H + 1)
+        self.tags = [LEARN_TAGS[a] for a in lrn["actuators"]]
+        self.weights = [f"lw{t}{k}" for t in self.tags for k in range(2 * self.H + 1)]
+        self.real = real
+        self.n = n
+        self.init()
+
+    def init(self) -> None:
+        self.lph = np.zeros((self.n, N_LEGS), np.uint64)
+        self.lref = np.zeros(self.n, np.int64)
+
+    def inputs(self, seq: "Sequencer") -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """(name -> (n, legs) values, (n,) instances whose weights restart at zero)."""
+        mask = np.uint64(2 ** 32 - 1)
+        ph = (seq.phase[:, None] + seq.offsets[seq.ref]) & mask
+        idx = (ph >> np.uint64(32 - self.bits)).astype(np.int64)
+        wrap = ph < self.lph
+        self.lph = ph
+        en = seq.enabled[:, None]
+        one = 1.0 if self.real else 2 ** BASIS_BITS
+        out: dict[str, np.ndarray] = {"lb0": np.full(ph.shape, one), "lu": (wrap & en).astype(np.int64),
+                                      "lw": (wrap | ~en).astype(np.int64)}
+        h_ref = self.h_ref[seq.ref][:, None]
+        P = self.P
+        if self.real:
+            out.update(learning_basis(idx / P, h_ref, self.H))
+        else:
+            for h in range(1, self.H + 1):
+                j = (h * idx) & (P - 1)
+                on = h <= h_ref
+                out[f"lb{2 * h - 1}"] = np.where(on, self.cos[j], 0)
+                out[f"lb{2 * h}"] = np.where(on, self.cos[(j + 3 * P // 4) & (P - 1)], 0)
+        out.update(learning_gain_inputs(self.gain[seq.ref], self.tags, self.H))
+        changed = seq.ref != self.lref
+        self.lref = seq.ref.copy()
+        return out, changed
+
+
 def anchor_tables(core) -> tuple[np.ndarray, np.ndarray]:
     """The anchor thresholds' integers: per reference and leg (R, legs), and idle (legs,)
     (zeros when the design does not anchor: the input is then not read)."""
@@ -517,6 +643,7 @@ class CoreTwin:
         else:
             self.legs = StackedTwin(core.programs, n)
         self.gate_flag = next(st.target for st in core.programs[0].stmts if st.kind == "flag")
+        self.learn = LearnSeq(core, n) if core.learn else None
         self.init()
 
     def init(self) -> None:
@@ -526,6 +653,8 @@ class CoreTwin:
         else:
             self.legs.reset()
         self.seq.init()
+        if self.learn is not None:
+            self.learn.init()
         self.xr = np.zeros((self.n, self.n_legs, 4), np.int64)
         self.ticks = np.zeros(self.n, np.uint64)
         self.clamped = np.zeros(self.n, np.uint64)
@@ -556,6 +685,11 @@ class CoreTwin:
         v_c = np.minimum(v16, adc_max).astype(np.int32)
         seq = self.seq
         seq.advance()
+        self.extra = None
+        if self.learn is not None:
+            self.extra, changed = self.learn.inputs(seq)
+            if changed.any():
+                self._zero_weights(changed)
         if self.per_leg:
             return self._step_per_leg(vm_c, v_c)
         n, L = self.n, self.n_legs
@@ -564,8 +698,11 @@ class CoreTwin:
         self.xr = self.xr_table[ref, self._legs, idx]                        # (n, L, 4)
         uf = self.uf_table[ref, self._legs, idx]                             # (n, L, 2)
         ath = np.where(seq.enabled[:, None], self.ath_table[seq.ref], self.ath_idle[None, :])
+        extra = None
+        if self.extra is not None:
+            extra = np.stack([self.extra[name] for name in self.legs.extra_names], axis=2)
         out = self.legs.step(vm_c.reshape(n, L, 2), v_c.reshape(n, L, 2), self.xr, uf, seq.resync,
-                             seq.enabled, ath)
+                             seq.enabled, ath, extra)
         self.gate_open = (self.legs.S[:, self.legs.rows[self.gate_flag]] != 0).T.astype(np.uint8)
         self.ticks = (self.ticks + np.uint64(1)) & np.uint64(2 ** 32 - 1)
         return np.where(seq.enabled[:, None], out.reshape(n, 2 * L),
@@ -580,13 +717,24 @@ class CoreTwin:
             uf = self.uf_table[seq.ref, leg, idx]
             self.xr[:, leg] = xr
             ath = np.where(seq.enabled, self.ath_table[seq.ref, leg], self.ath_idle[leg])
+            extra = None if self.extra is None else {k: v[:, leg] for k, v in self.extra.items()}
             out = t.step(vm_c[:, 2 * leg:2 * leg + 2], v_c[:, 2 * leg:2 * leg + 2], xr, uf,
-                         seq.resync, seq.enabled, ath)
+                         seq.resync, seq.enabled, ath, extra)
             self.gate_open[:, leg] = (t.sig[self.gate_flag] != 0)
             dac[:, 2 * leg:2 * leg + 2] = np.where(seq.enabled[:, None], out,
                                                     self.core.u0_counts)
         self.ticks = (self.ticks + np.uint64(1)) & np.uint64(2 ** 32 - 1)
         return dac
+
+    def _zero_weights(self, which: np.ndarray) -> None:
+        """A new reference: its learned weights start at zero (the C zeroes them too)."""
+        for name in self.learn.weights:
+            if self.per_leg:
+                for t in self.tx:
+                    t.sig[name] = np.where(which, 0, t.sig[name]).astype(np.int32)
+            else:
+                r = self.legs.rows[name]
+                self.legs.S[:, r, which] = 0
 
     def x_hat(self) -> np.ndarray:
         """Estimates (n, 4, 6) as integers."""

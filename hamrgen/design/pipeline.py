@@ -23,6 +23,8 @@ import numpy as np
 from hamrgen.design.controller import Controller, design_controller
 from hamrgen.design.estimator import Estimator, design_estimator
 from hamrgen.design.anchor import idle_threshold_V, innovation_limit_V, reference_threshold_V
+from hamrgen.design.learning import (LEARNED, LearningPlan, body_time_constant_s, checked_loops, dc_gain_m_per_V,
+                                     leak_m_per_V, plan_reference)
 from hamrgen.design.feedforward import Feedforward, periodic_feedforward
 from hamrgen.design.references import (TABLE1_AMPLITUDE_M, GaitSpec, Reference,
                                        build_reference)
@@ -33,6 +35,7 @@ from hamrgen.ident.model import TransmissionModel
 from hamrgen.plant.drives import STRIDE_FREQS_HZ
 from hamrgen.robot.board import Board
 from hamrgen.robot.load import Robot
+from hamrgen.errors import DesignError
 
 Progress = Callable[[str], None]
 
@@ -60,6 +63,19 @@ class DesignOptions:
     # innovations within ``anchor_sigmas`` of the model-trusting filter's; 0: never
     anchor_fraction: float = 0.3
     anchor_sigmas: float = 3.0
+    # A stride-phase learning feed-forward on the running robot (hamrgen.design.learning,
+    # docs/design.md): "off", "lift" (the lift actuators, which carry the body) or "both";
+    # learned harmonics up to ``learn_cut_Hz`` and only those that converge on every
+    # checked loop (in air and in contact)
+    learning: str = "off"
+    learn_cut_Hz: float = 100.0
+
+    def __post_init__(self) -> None:
+        if self.learning not in ("off", *LEARNED):
+            raise DesignError(f"design option learning = {self.learning!r}: give 'off', "
+                              f"{', '.join(repr(k) for k in LEARNED)}")
+        if not (np.isfinite(self.learn_cut_Hz) and self.learn_cut_Hz >= 0):
+            raise DesignError(f"design option learn_cut_Hz = {self.learn_cut_Hz!r}: must be >= 0 Hz")
 
     @property
     def resolved(self) -> bool:
@@ -268,6 +284,39 @@ class Design:
         """(4,): the lift voltage above which reference ``key`` anchors."""
         return np.array([reference_threshold_V(f.cmd_V[:, 1], self.options.anchor_fraction)
                          for f in self.feedforward[key]])
+
+    @property
+    def learning(self) -> bool:
+        return self.options.learning != "off"
+
+    @property
+    def learned_actuators(self) -> tuple[int, ...]:
+        return LEARNED[self.options.learning] if self.learning else ()
+
+    @cached_property
+    def learning_tau_body_s(self) -> float:
+        return body_time_constant_s(self.robot)
+
+    def learning_plan(self, key: str) -> LearningPlan:
+        """The learned term of reference ``key`` (hamrgen.design.learning)."""
+        cache = self.__dict__.setdefault("_learning_plans", {})
+        if key not in cache:
+            cache[key] = plan_reference(self, self.references[key].spec.freq_Hz,
+                                        self.options.learn_cut_Hz, self.learned_actuators,
+                                        self.learning_tau_body_s, self.learning_loops)
+        return cache[key]
+
+    @cached_property
+    def learning_loops(self) -> list:
+        """Per transmission: the identified in-air model and the contact family's models
+        the learning is checked on (hamrgen.design.learning.CONTACT_FAMILY)."""
+        return [checked_loops(m.A, m.B, self.robot.period_s) for m in self.models]
+
+    @cached_property
+    def learning_leak_m_per_V(self) -> np.ndarray:
+        """(4, 2): c of the learning error e - c du, per transmission and actuator."""
+        return np.stack([[leak_m_per_V(t) for t in dc_gain_m_per_V(self, i)]
+                         for i in range(len(self.models))])
 
     @property
     def recovery_ticks(self) -> int:

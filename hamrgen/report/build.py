@@ -259,7 +259,7 @@ def report_document(des, core, ident: dict, sil: dict, bench: dict, how: dict,
         "whole_robot": _without_key(bench.get("whole")),
         "identification": ident,
         "tuning": {**des.tuning, "resolved": dataclasses.asdict(des.options),
-                   "anchor": anchor_document(des)},
+                   "anchor": anchor_document(des), "learning": learning_document(des)},
         "checks": checks(sil, bench.get("whole")),
     }
     if limits:
@@ -436,13 +436,26 @@ def anchor_document(des) -> dict | None:
                                           for k in sorted(des.feedforward)}}
 
 
+def learning_document(des) -> dict | None:
+    """The learning term's derived constants (docs/design.md, "A stride-phase learning
+    feed-forward"): per reference its harmonics and worst convergence figure."""
+    if not getattr(des, "learning", False):
+        return None
+    return {"actuators": des.options.learning, "cut_Hz": des.options.learn_cut_Hz,
+            "tau_body_s": round(des.learning_tau_body_s, 4),
+            "references": {k: {"harmonics": des.learning_plan(k).harmonics,
+                               "rho": round(des.learning_plan(k).rho, 4)}
+                           for k in sorted(des.references)}}
+
+
 def tuning_lines(tuning: dict) -> list[str]:
     """The chosen estimator and controller tuning, where each value came from, and the
     search's candidates (docs/design.md, "Tuning")."""
     resolved, sources = tuning.get("resolved", {}), tuning.get("sources", {})
     lines = ["| option | value | chosen by |", "|---|---|---|"]
     for k, v in resolved.items():
-        shown = "-" if v is None else f"{v:.4g}"   # None: not resolved (an older design file)
+        # None: not resolved (an older design file); text options as they are
+        shown = "-" if v is None else (v if isinstance(v, str) else f"{v:.4g}")
         lines.append(f"| `{k}` | {shown} | {sources.get(k, 'option')} |")
     gate = tuning.get("gate") or {}
     if gate:
@@ -469,6 +482,16 @@ def tuning_lines(tuning: dict) -> list[str]:
                   f"are within {anc['sigmas']:g} standard deviations of the model-trusting "
                   f"filter's ({min(lim):.2f} to {max(lim):.2f} V): derived from the references, "
                   "the identified model and its DARE."]
+    lrn = tuning.get("learning")
+    if lrn:
+        refs = lrn["references"]
+        lines += ["", f"Learning (docs/design.md, \"A stride-phase learning feed-forward\"): the "
+                  f"{lrn['actuators']} actuators learn the stride's harmonics up to "
+                  f"{lrn['cut_Hz']:g} Hz that converge on the identified loop in air and in "
+                  f"contact (H {min(r['harmonics'] for r in refs.values())}-"
+                  f"{max(r['harmonics'] for r in refs.values())} over the references, worst "
+                  f"|1 - gamma e^(j theta) (T + c)| {max(r['rho'] for r in refs.values()):.3f}), "
+                  f"at one fifth of the body's slowest mode (tau {lrn['tau_body_s'] * 1e3:.0f} ms)."]
     search = tuning.get("search") or []
     if search:
         lines += ["", f"Search ({len(search)} evaluations of the float loop's validation metrics, "

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hamrgen.codegen.floatloop import FloatLoop
+from hamrgen.codegen.floatloop import FloatLoop, PhaseLearning
 from hamrgen.design.pipeline import Design
 from hamrgen.plant.drives import (MEASURE_CYCLES, SETTLE_CYCLES, SINE_AMPLITUDE_M, sine_drive_V,
                                   small_signal_drive_V)
@@ -125,10 +125,14 @@ def run_experiments(design: Design, freq_Hz: float, conditions: list[tuple[bool,
     q_hat = np.empty((n, B, N_CHANNELS))
     dac = np.empty((n, B, N_CHANNELS), np.int32)
     fb_arg = bool(fb[0]) if np.all(fb == fb[0]) else fb
+    # the learned term (a design that learns): on the controller trials with feedback
+    learning = (PhaseLearning(design, [f"{g}-{freq_Hz:g}Hz" if g is not None and feedback else None
+                                       for _, g in conditions]) if design.learning else None)
     for k in range(n):
         q[k] = plant.truth().q_m
         d = loop.step(s.vm_counts, s.v_counts, x_ref[k], u_f[k], feedback=fb_arg,
-                      anchor_V=anchor if design.anchoring else None)
+                      anchor_V=anchor if design.anchoring else None,
+                      extra=None if learning is None else learning.inputs(t[k]))
         q_hat[k] = loop.x_hat[:, :, [0, 2]].reshape(B, N_CHANNELS)
         dac[k] = d
         s = plant.step(d)

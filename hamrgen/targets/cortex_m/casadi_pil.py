@@ -44,7 +44,7 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
-from hamrgen.codegen.casadi_tick import casadi_first_state, casadi_tick, ref_size, state_size
+from hamrgen.codegen.casadi_tick import casadi_first_state, casadi_tick, ref_size, state_size, table_inputs
 from hamrgen.codegen.floatloop import FloatCore
 from hamrgen.errors import UserError
 from hamrgen.targets.cortex_m import pil
@@ -119,6 +119,8 @@ def reference_inputs(des, core, streams: list[Stream]) -> Inputs:
     xr = np.zeros((n, N_LEGS, 4))
     uf = np.zeros((n, N_LEGS, 2))
     ath = np.zeros((n, N_LEGS))
+    lrn: dict[str, np.ndarray] = {name: np.zeros((n, N_LEGS)) for name in table_inputs(progs[0])
+                                  if name in progs[0].c_inputs or name == "lz"}
     dac = np.zeros((n, N_CHANNELS), np.int32)
     for k in range(length):
         for b in np.flatnonzero(command[k]):
@@ -133,6 +135,10 @@ def reference_inputs(des, core, streams: list[Stream]) -> Inputs:
         dac[rows] = d[live]
         xr[rows], uf[rows] = fc.x_ref[live], fc.u_f_V[live]
         ath[rows] = fc.anchor_V[live]
+        if fc.learn is not None:
+            for name, col in lrn.items():
+                col[rows] = (np.repeat(fc.learn_zeroed[live, None], N_LEGS, axis=1) if name == "lz"
+                             else np.broadcast_to(fc.learn_in[name], (b_all, N_LEGS))[live])
         flags[rows] = ((FIRST if k == 0 else 0) | np.where(fc.seq.enabled[live], ENABLED, 0)
                        | np.where(fc.seq.resync[live], RESYNC, 0))
     cols = []   # the CasADi function's ref vector: per leg, the IR's table inputs in order
@@ -144,6 +150,9 @@ def reference_inputs(des, core, streams: list[Stream]) -> Inputs:
                 cols.append(uf[:, leg, int(name[2:])])
             elif name == "ath":
                 cols.append(ath[:, leg])
+        for name in table_inputs(p):
+            if name in lrn:
+                cols.append(lrn[name][:, leg])
     ref = np.stack(cols, axis=1)
     assert ref.shape[1] == ref_size(progs)
     return Inputs(flags, np.concatenate([vm[:k, b] for b, k in enumerate(steps)]),

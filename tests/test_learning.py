@@ -1,0 +1,138 @@
+"""The stride-phase learning feed-forward (hamrgen.design.learning, docs/design.md): its
+convergence check, its statements in the one tick (the compiled C, the stacked and the
+per-leg twin agree on every tick, for any input), and that it learns: on the whole robot
+the compiled firmware's weights move and its tracking error falls (trot 30 Hz: 35.9 % ->
+10 % over 30 s on the default build, docs/design.md), bit-exact against the twin."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from conftest import adc_counts, run_main
+from hamrgen.checks.fuzz import load_design
+from hamrgen.codegen.firmware import build_host
+from hamrgen.codegen.floatloop import FloatCore
+from hamrgen.codegen.render import build_core, write
+from hamrgen.codegen.twin import CoreTwin
+from hamrgen.design.learning import closed_loop_T
+from hamrgen.design.pipeline import DesignOptions
+from hamrgen.errors import DesignError
+from hamrgen.sil.host import HostCore, as_records
+from hamrgen.whole.locomotion import window_cycle_metric
+from hamrgen.whole.run import RunSpec, run
+
+
+def _with(des, **options):
+    return dataclasses.replace(des, options=dataclasses.replace(des.options, **options))
+
+
+@pytest.fixture(scope="module")
+def des():
+    return _with(load_design(), learning="lift")
+
+
+@pytest.fixture(scope="module")
+def built(des, tmp_path_factory):
+    out = tmp_path_factory.mktemp("fw_learn") / "firmware"
+    core = build_core(des)
+    write(core, des, out)
+    return core, build_host(out)
+
+
+def test_every_learned_harmonic_converges_on_every_checked_loop(des):
+    """|1 - gamma e^{j theta} (T + c)| < 1 per harmonic on the in-air loop and the contact
+    family; the ideal Q-filter ends below the first harmonic that would not (a cut far
+    above the loop's bandwidth is trimmed, not obeyed)."""
+    for key in des.references:
+        plan = des.learning_plan(key)
+        assert 0 <= plan.harmonics and plan.rho < 1.0, (key, plan.rho)
+    wide = _with(des, learn_cut_Hz=2500.0)
+    assert wide.learning_plan("trot-30Hz").harmonics < 2500.0 / 30.0   # trimmed by the check
+    assert wide.learning_plan("trot-30Hz").rho < 1.0
+    # the lead undoes the identified loop's phase at each learned harmonic
+    plan = des.learning_plan("trot-30Hz")
+    assert plan.harmonics == 3       # 100 Hz / 30 Hz, all convergent
+    ffm = des.ff_models[0]
+    w = 2 * np.pi * 30.0 * np.arange(plan.harmonics + 1) / des.robot.loop_hz
+    T = closed_loop_T(des.models[0].A, des.models[0].B, des.controllers[0].L, ffm.lag_a, ffm.lag_b, w)
+    assert np.allclose(np.angle(plan.gain[0, 1] * T[:, 1, 1]), 0.0, atol=1e-9)
+
+
+def test_bad_learning_option_is_refused():
+    with pytest.raises(DesignError, match="learning"):
+        DesignOptions(learning="legs")
+    r = run_main("design", "--learning", "legs")
+    assert r.returncode == 2 and "--learning" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_c_and_both_twins_agree_on_any_input(built):
+    """Random, railed and realistic counts with reference changes (the weights restart),
+    disables (the sums restart) and missed ticks: the compiled core, the stacked twin and
+    the per-leg twin give the same DAC counts and telemetry on every tick."""
+    core, lib = built
+    n = 8
+    host, twin, per_leg = HostCore(lib, n), CoreTwin(core, n), CoreTwin(core, n, per_leg=True)
+    rng = np.random.default_rng(3)
+    moved = 0
+    for k in range(2400):
+        if k % 600 == 5:
+            ref, en = int(rng.integers(0, len(core.refs))), bool(k % 1200 != 5)
+            for c in (host, twin, per_leg):
+                assert c.command(ref, en) == 0
+        if k % 600 == 305:
+            for c in (host, twin, per_leg):
+                c.missed(3)
+        vm, v = adc_counts(rng, k, n)
+        a, b, c = host.step(vm, v), twin.step(vm, v), per_leg.step(vm, v)
+        assert np.array_equal(a, b) and np.array_equal(b, c), k
+        if k % 211 == 0:
+            assert np.array_equal(as_records(host.telemetry()), twin.telemetry()), k
+        moved = max(moved, int(np.abs(twin.signal("lwl1")).max()))
+    assert moved > 0      # the weights were updated (the statements under test ran)
+
+
+def test_the_firmware_learns_on_the_running_robot_bit_exact(des):
+    """trot 30 Hz, 6 s on the whole robot, the compiled firmware in the loop and every tick
+    checked against the twin: the lift's error over the last 15 strides is well below the
+    first 15 strides' and below the law without the learned term (measured on the default build's
+    design: 35.9 % without; 10-11 % from 4 s with it)."""
+    spec = RunSpec("trot", 30.0, seconds=6.0, seed=0)
+    res = run(des, spec, allow_hard_stop=True)
+    base = run(_with(des, learning="off"), spec, allow_hard_stop=True, check_twin=False)
+    assert res.bit_exact
+    tr, tb = res.trajectory, base.trajectory
+    def worst(t, t0):
+        return float(window_cycle_metric(t["q_m"], t["q_ref_m"], t["q_ref_m"], t["t_s"], 30.0,
+                                         t0, 15).max())
+    first, last, without = worst(tr, 0.2), worst(tr, 5.4), worst(tb, 5.4)
+    assert last < 0.75 * without, (first, last, without)
+    assert last < first, (first, last)
+
+
+def test_float_loop_learns_the_same_term(des, built):
+    """The float loop (the same statements in real arithmetic) on the fixed core's own
+    closed-loop ADC counts: its learned drive follows the core's within 2 % of the drive
+    range over 2.5 s (the same input, so only the arithmetic differs)."""
+    core, lib = built
+    spec = RunSpec("trot", 30.0, seconds=2.5, seed=1)
+    res = run(des, spec, allow_hard_stop=True, check_twin=False)
+    tr = res.trajectory
+    fc = FloatCore(des, core, 1)
+    twin = CoreTwin(core, 1)
+    ref = [r["key"] for r in core.refs].index("trot-30Hz")
+    fc.command(ref, True)
+    twin.command(ref, True)
+    vm, v = tr["vm_counts"], tr["v_counts"]
+    scale = np.array([p.signals["du1"].scale for p in core.programs])
+    du_f, du_x = [], []
+    for k in range(len(vm)):
+        fc.step(vm[k:k + 1], v[k:k + 1])
+        twin.step(vm[k:k + 1], v[k:k + 1])
+        du_f.append(fc.loop.sig["du1"][0].copy())
+        du_x.append(twin.signal("du1")[0] * scale)
+    du_f, du_x = np.array(du_f), np.array(du_x)
+    assert np.abs(du_x).max() > 5.0                         # it learned something
+    assert np.abs(du_f - du_x).max() < 0.02 * des.board.headroom_V * 2, np.abs(du_f - du_x).max()
