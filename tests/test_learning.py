@@ -17,7 +17,7 @@ from hamrgen.codegen.firmware import build_host
 from hamrgen.codegen.floatloop import FloatCore
 from hamrgen.codegen.render import build_core, write
 from hamrgen.codegen.twin import CoreTwin
-from hamrgen.design.learning import closed_loop_T
+from hamrgen.design.learning import DECIMATION, closed_loop_T
 from hamrgen.design.pipeline import DesignOptions
 from hamrgen.errors import DesignError
 from hamrgen.sil.host import HostCore, as_records
@@ -58,7 +58,8 @@ def test_every_learned_harmonic_converges_on_every_checked_loop(des):
     ffm = des.ff_models[0]
     w = 2 * np.pi * 30.0 * np.arange(plan.harmonics + 1) / des.robot.loop_hz
     T = closed_loop_T(des.models[0].A, des.models[0].B, des.controllers[0].L, ffm.lag_a, ffm.lag_b, w)
-    assert np.allclose(np.angle(plan.gain[0, 1] * T[:, 1, 1]), 0.0, atol=1e-9)
+    hold = np.mean([np.exp(-1j * w * d) for d in range(DECIMATION)], axis=0)   # the held drive
+    assert np.allclose(np.angle(plan.gain[0, 1] * T[:, 1, 1] * hold), 0.0, atol=1e-9)
 
 
 def test_bad_learning_option_is_refused():

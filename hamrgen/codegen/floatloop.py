@@ -23,7 +23,7 @@ import numpy as np
 from hamrgen.codegen.plan import LEARN_TAGS, Program, Stmt, build_programs, learning_harmonics
 from hamrgen.codegen.render import reference_tables
 from hamrgen.codegen.twin import (LearnSeq, Sequencer, anchor_tables, learning_basis,
-                                 learning_gain_inputs)
+                                 learning_gain_inputs, learning_ticks)
 from hamrgen.design.pipeline import Design
 from hamrgen.robot.shape import N_LEGS
 
@@ -241,6 +241,7 @@ class FloatCore:
         self.x_ref = np.zeros((self.n, N_LEGS, 4))
         self.u_f_V = np.zeros((self.n, N_LEGS, 2))
         self.anchor_V = np.zeros((self.n, N_LEGS))
+        self.ticks = np.zeros(self.n, np.int64)   # the core's tick count (its learning ticks)
 
     def command(self, ref: int, enable: bool, which=slice(None)) -> int:
         return self.seq.command(ref, enable, which)
@@ -257,12 +258,13 @@ class FloatCore:
                                  self.ath_idle_V[None, :])
         extra = None
         if self.learn is not None:
-            extra, changed = self.learn.inputs(seq)
+            extra, changed = self.learn.inputs(seq, self.ticks)
             self.learn_in, self.learn_zeroed = extra, changed
             for name in self.learn.weights:   # a new reference starts from zero weights
                 self.loop.sig[name] = np.where(changed[:, None], 0.0, self.loop.sig[name])
         dac = self.loop.step(vm_counts, v_counts, xr, uf, feedback=True, resync=seq.resync,
                              run=seq.enabled, anchor_V=self.anchor_V, extra=extra)
+        self.ticks = self.ticks + 1
         return np.where(seq.enabled[:, None], dac, self.u0_counts).astype(np.int32)
 
     @property
@@ -298,7 +300,8 @@ class PhaseLearning:
     """The learning term's inputs for the float loop of experiments that run on time, not
     on the core's phase accumulator (hamrgen.sil.experiments): per robot of the batch its
     reference (None: the core is disabled, nothing is learned), the legs' stride phase
-    from the time, the wraps and the gains."""
+    from the time, the wraps, the learning ticks (tick k of the run is the core's k-th)
+    and the gains."""
 
     def __init__(self, des: Design, keys: list[str | None]):
         self.H = learning_harmonics(des)
@@ -308,18 +311,22 @@ class PhaseLearning:
         self.freq = np.array([des.references[k].spec.freq_Hz if k else 0.0 for k in keys])
         self.offsets = np.array([des.references[k].phase_offsets if k else np.zeros(N_LEGS)
                                  for k in keys], float)
-        self.h_ref = np.array([des.learning_plan(k).harmonics if k else 0 for k in keys])[:, None]
         self.gain = np.stack([reference_gains_real(des, k) if k else
                               np.zeros((N_LEGS, len(self.tags), 2 * self.H + 1)) for k in keys])
         self.prev = np.full((B, N_LEGS), -1.0)
+        self.pending = np.zeros((B, N_LEGS), bool)
 
-    def inputs(self, t_s: float) -> dict[str, np.ndarray]:
+    def inputs(self, k: int, t_s: float) -> dict[str, np.ndarray]:
         phase = np.mod(self.freq[:, None] * t_s + self.offsets, 1.0)
         wrap = phase < self.prev
         self.prev = phase
         act = self.active[:, None]
-        out = {"lb0": np.ones(phase.shape), "lu": (wrap & act).astype(float),
-               "lw": (wrap | ~act).astype(float)}
-        out.update(learning_basis(phase, self.h_ref, self.H))
+        la = np.broadcast_to(learning_ticks(np.array([k]), N_LEGS), phase.shape)
+        self.pending |= wrap | ~act
+        lw = la & self.pending
+        self.pending &= ~la
+        out = {"lb0": np.where(la, 1.0, 0.0), "lu": (wrap & act).astype(float),
+               "la": la.astype(float), "lw": lw.astype(float)}
+        out.update({n: np.where(la, v, 0.0) for n, v in learning_basis(phase, self.H).items()})
         out.update(learning_gain_inputs(self.gain, self.tags, self.H))
         return out

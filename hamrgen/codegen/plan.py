@@ -588,7 +588,8 @@ def _learning_synthesis(p: Program, des, leg: int, learned: tuple[int, ...], du_
         p.add(f"lb{k}", 1.0 / HEADROOM, "1", "learning basis: 1, cos h phi, sin h phi", scale=2.0 ** -BASIS_BITS)
         p.c_inputs[f"lb{k}"] = f"lb[{k}]"
     for flag, doc in (("lu", "the leg's stride wrapped while enabled: update the weights"),
-                      ("lw", "the leg's stride wrapped or the core is disabled: restart the sums")):
+                      ("la", "this leg's learning tick (one in DECIMATION, round robin)"),
+                      ("lw", "restart the sums (the first learning tick after a wrap, or disabled)")):
         p.add(flag, 1.0 / HEADROOM, "1", doc, scale=1.0)
         p.c_inputs[flag] = flag
     plans = [des.learning_plan(k) for k in des.references]
@@ -631,9 +632,12 @@ def _learning_synthesis(p: Program, des, leg: int, learned: tuple[int, ...], du_
             p.mac(f"lw{tag}{k}", pairs, du_max, "V", base=f"lw{tag}{k}", guard=("lu", True),
                   shift=sh, natural=natural)
             p.stmts[-1].resid = key if k else None   # one shared shift for the group
+        # the learned drive, computed on the leg's learning tick and held until the next
+        p.add(f"du{a}", du_max / HEADROOM, "V", "learned drive (held)", scale=s_w)
         p.mac(f"du{a}", [(1, f"lw{tag}{k}", f"lb{k}") for k in range(K)], du_max, "V",
-              doc="learned drive")
-        p.persistent += tuple(f"lw{tag}{k}" for k in range(K)) + tuple(f"le{tag}{k}" for k in range(K))
+              base=None, guard=("la", True), shift=BASIS_BITS, doc="learned drive")
+        p.persistent += (tuple(f"lw{tag}{k}" for k in range(K)) + tuple(f"le{tag}{k}" for k in range(K))
+                         + (f"du{a}",))
 
 
 def _learning_update(p: Program, des, leg: int, learned: tuple[int, ...], du_max: float) -> None:
@@ -651,4 +655,5 @@ def _learning_update(p: Program, des, leg: int, learned: tuple[int, ...], du_max
         n_max = max(pl.ticks_per_stride for pl in plans) + 2.0
         for k in range(K):
             p.mac(f"le{tag}{k}", [(1, f"lep{a}", f"lb{k}")], n_max * lep.bound, "m",
-                  base=f"le{tag}{k}", reset="lw", doc="stride sum of the learning error x basis")
+                  base=f"le{tag}{k}", reset="lw", guard=("la", True),
+                  doc="stride sum of the learning error x basis")

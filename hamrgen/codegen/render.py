@@ -26,6 +26,7 @@ from hamrgen.codegen.plan import BASIS_BITS, LEARN_TAGS, learning_harmonics, Pro
 from hamrgen.codegen.sources import FOLDER_SOURCES, SourceSet, TemplateFile
 from hamrgen.codegen.telemetry import TELEMETRY_BYTES
 from hamrgen.design.artifact import to_document
+from hamrgen.design.learning import DECIMATION
 from hamrgen.design.pipeline import Design
 from hamrgen.design.references import TABLE_POINTS as DESIGN_POINTS
 from hamrgen.errors import CodegenError
@@ -179,6 +180,9 @@ def sources_hash() -> str:
                 h.update(str(f.relative_to(root)).encode() + b"\0" + f.read_bytes())
     for f in sorted(Path(__file__).parent.glob("*.py")):
         h.update(f.name.encode() + b"\0" + f.read_bytes())
+    # the learning term's constants and derivation are printed into the tables too
+    learning = Path(__file__).parents[1] / "design" / "learning.py"
+    h.update(b"design/learning.py\0" + learning.read_bytes())
     return h.hexdigest()
 
 
@@ -375,6 +379,12 @@ def _shared_context(progs: list[Program]) -> dict:
             else:
                 entry["const_slot"] = None
         stmts.append(entry)
+    # consecutive statements under the same guard share one block (one test)
+    for i, e in enumerate(stmts):
+        prev = stmts[i - 1]["guard"] if i else ""
+        nxt = stmts[i + 1]["guard"] if i + 1 < len(stmts) else ""
+        e["open"] = bool(e["guard"]) and (prev != e["guard"] or stmts[i - 1]["kind"] in ("flag", "pick", "count"))
+        e["close"] = bool(e["guard"]) and (nxt != e["guard"] or stmts[i + 1]["kind"] in ("flag", "pick", "count"))
     guarded = sorted({st.target for st in progs[0].stmts if st.guard})
     carried = [(c_name(state), c_name(src)) for state, src in progs[0].carried]
     outputs = [c_name(o) for o in progs[0].outputs]
@@ -423,6 +433,7 @@ def render(core: Core, des: Design, sources: tuple[SourceSet, ...] = FOLDER_SOUR
            "learn": core.learn is not None,
            "learn_tags": [LEARN_TAGS[a] for a in (core.learn or {}).get("actuators", [])],
            "learn_h": (core.learn or {}).get("H", 0), "learn_k": 2 * (core.learn or {}).get("H", 0) + 1,
+           "learn_m": DECIMATION,
            "learn_cos": (core.learn or {}).get("cos", []),
            "tx": _shared_context(core.programs)}
     if len({q.dac_limits for q in core.programs}) != 1 or len({q.dac_lsb_V for q in core.programs}) != 1:

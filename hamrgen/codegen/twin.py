@@ -19,6 +19,7 @@ import numpy as np
 
 from hamrgen.codegen.fixedpoint import INT32_MAX, round_shift, to_int32
 from hamrgen.codegen.plan import BASIS_BITS, LEARN_TAGS, Program
+from hamrgen.design.learning import DECIMATION
 from hamrgen.codegen.telemetry import TELEMETRY_DTYPE
 from hamrgen.robot.shape import N_LEGS
 
@@ -534,15 +535,22 @@ class Sequencer:
         return (((self.phase[:, None] + self.offsets[self.ref]) & mask) >> self.shift).astype(np.int64)
 
 
-def learning_basis(phase: np.ndarray, h_ref: np.ndarray, H: int) -> dict[str, np.ndarray]:
+def learning_basis(phase: np.ndarray, H: int) -> dict[str, np.ndarray]:
     """The learning basis in real units at stride phase ``phase`` (fraction): cos and sin of
-    h 2 pi phase for h = 1 .. H, 0 above ``h_ref`` (broadcast against phase)."""
+    h 2 pi phase for h = 1 .. H (a reference with fewer harmonics has zero gains and
+    weights above its own, so its basis need not end)."""
     out = {}
     for h in range(1, H + 1):
-        on = h <= h_ref
-        out[f"lb{2 * h - 1}"] = np.where(on, np.cos(2 * np.pi * h * phase), 0.0)
-        out[f"lb{2 * h}"] = np.where(on, np.sin(2 * np.pi * h * phase), 0.0)
+        out[f"lb{2 * h - 1}"] = np.cos(2 * np.pi * h * phase)
+        out[f"lb{2 * h}"] = np.sin(2 * np.pi * h * phase)
     return out
+
+
+def learning_ticks(ticks: np.ndarray, legs: int) -> np.ndarray:
+    """(n, legs) bool: each leg's learning tick, one in DECIMATION round robin over the legs
+    (``(ticks + leg) mod DECIMATION == 0``, ``ticks`` the core's count before this tick)."""
+    t = np.asarray(ticks).astype(np.int64).reshape(-1, 1)
+    return ((t + np.arange(legs)[None, :]) % DECIMATION) == 0
 
 
 def learning_gain_inputs(g: np.ndarray, tags: list[str], H: int) -> dict[str, np.ndarray]:
@@ -570,7 +578,6 @@ class LearnSeq:
         self.cos = np.array(lrn["cos"], np.int64)
         self.P = len(self.cos)
         self.bits = int(np.log2(self.P))
-        self.h_ref = np.array([r["lh"] for r in core.refs], np.int64)
         self.gain = (np.array([r["lgain"] for r in core.refs], np.int64) if gains_real is None
                      else np.asarray(gains_real))          # (R, legs, learned, 2H + 1)
         self.tags = [LEARN_TAGS[a] for a in lrn["actuators"]]
@@ -581,29 +588,34 @@ class LearnSeq:
 
     def init(self) -> None:
         self.lph = np.zeros((self.n, N_LEGS), np.uint64)
+        self.pending = np.zeros((self.n, N_LEGS), bool)
         self.lref = np.zeros(self.n, np.int64)
 
-    def inputs(self, seq: "Sequencer") -> tuple[dict[str, np.ndarray], np.ndarray]:
-        """(name -> (n, legs) values, (n,) instances whose weights restart at zero)."""
+    def inputs(self, seq: "Sequencer", ticks: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """(name -> (n, legs) values, (n,) instances whose weights restart at zero);
+        ``ticks`` (n,): the core's tick count before this tick."""
         mask = np.uint64(2 ** 32 - 1)
         ph = (seq.phase[:, None] + seq.offsets[seq.ref]) & mask
         idx = (ph >> np.uint64(32 - self.bits)).astype(np.int64)
         wrap = ph < self.lph
         self.lph = ph
         en = seq.enabled[:, None]
+        la = learning_ticks(ticks, N_LEGS)
+        # a wrap (or the core disabled) restarts the sums on the leg's next learning tick
+        self.pending |= wrap | ~en
+        lw = la & self.pending
+        self.pending &= ~la
         one = 1.0 if self.real else 2 ** BASIS_BITS
-        out: dict[str, np.ndarray] = {"lb0": np.full(ph.shape, one), "lu": (wrap & en).astype(np.int64),
-                                      "lw": (wrap | ~en).astype(np.int64)}
-        h_ref = self.h_ref[seq.ref][:, None]
+        out: dict[str, np.ndarray] = {"lb0": np.where(la, one, 0), "lu": (wrap & en).astype(np.int64),
+                                      "la": la.astype(np.int64), "lw": lw.astype(np.int64)}
         P = self.P
         if self.real:
-            out.update(learning_basis(idx / P, h_ref, self.H))
+            out.update({k: np.where(la, v, 0.0) for k, v in learning_basis(idx / P, self.H).items()})
         else:
             for h in range(1, self.H + 1):
                 j = (h * idx) & (P - 1)
-                on = h <= h_ref
-                out[f"lb{2 * h - 1}"] = np.where(on, self.cos[j], 0)
-                out[f"lb{2 * h}"] = np.where(on, self.cos[(j + 3 * P // 4) & (P - 1)], 0)
+                out[f"lb{2 * h - 1}"] = np.where(la, self.cos[j], 0)
+                out[f"lb{2 * h}"] = np.where(la, self.cos[(j + 3 * P // 4) & (P - 1)], 0)
         out.update(learning_gain_inputs(self.gain[seq.ref], self.tags, self.H))
         changed = seq.ref != self.lref
         self.lref = seq.ref.copy()
@@ -687,7 +699,7 @@ class CoreTwin:
         seq.advance()
         self.extra = None
         if self.learn is not None:
-            self.extra, changed = self.learn.inputs(seq)
+            self.extra, changed = self.learn.inputs(seq, self.ticks)
             if changed.any():
                 self._zero_weights(changed)
         if self.per_leg:

@@ -49,6 +49,12 @@ RESIDUAL = 0.05
 CONTACT_FAMILY = tuple((r, z) for r in (0.5, 1.0, 3.0) for z in (0.0, 0.2, 0.5))
 #: which actuators learn: "lift" (the transmissions that carry the body's weight) or "both"
 LEARNED = {"lift": (1,), "both": (0, 1)}
+#: the learning's work (stride sums and the learned drive) runs on one tick in this many
+#: for each leg, round robin over the legs: on each tick one leg does it. The drive is
+#: held between (its zero-order hold is part of the loop the lead and the check see) and
+#: the stride sums are taken over every DECIMATION-th tick (625 Hz: far above the learned
+#: harmonics). It keeps the per-tick cost a quarter of the full term's.
+DECIMATION = 4
 
 
 def _cont(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
@@ -148,7 +154,10 @@ def plan_reference(des, freq_Hz: float, cut_Hz: float, actuators: tuple[int, ...
     for leg in range(legs):
         L = des.controllers[leg].L
         ffm = des.ff_models[leg]
-        Ts = [closed_loop_T(A, B, L, ffm.lag_a, ffm.lag_b, w) for A, B in loops[leg]]
+        # the drive held for DECIMATION ticks after it is computed
+        hold = np.mean([np.exp(-1j * w * d) for d in range(DECIMATION)], axis=0)
+        Ts = [closed_loop_T(A, B, L, ffm.lag_a, ffm.lag_b, w) * hold[:, None, None]
+              for A, B in loops[leg]]
         for a in actuators:
             t_air = Ts[0][:, a, a]
             t0 = abs(t_air[0])
@@ -158,7 +167,9 @@ def plan_reference(des, freq_Hz: float, cut_Hz: float, actuators: tuple[int, ...
             rho = np.max([np.abs(1 - gamma * lead * (T[:, a, a] + c)) for T in Ts], axis=0)
             rhos[leg, a] = rho
             ok &= rho < 1.0
-            gain[leg, a] = gamma * lead * np.where(np.arange(H + 1) > 0, 2.0, 1.0) / N
+            # the stride's sums hold N / DECIMATION samples
+            gain[leg, a] = (gamma * lead * np.where(np.arange(H + 1) > 0, 2.0, 1.0)
+                            * DECIMATION / N)
     # a harmonic that does not converge on every loop is not learned; the ideal Q-filter
     # then ends below it
     keep = int(np.argmin(ok)) if not ok.all() else H + 1

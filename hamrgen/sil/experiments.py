@@ -132,7 +132,7 @@ def run_experiments(design: Design, freq_Hz: float, conditions: list[tuple[bool,
         q[k] = plant.truth().q_m
         d = loop.step(s.vm_counts, s.v_counts, x_ref[k], u_f[k], feedback=fb_arg,
                       anchor_V=anchor if design.anchoring else None,
-                      extra=None if learning is None else learning.inputs(t[k]))
+                      extra=None if learning is None else learning.inputs(k, t[k]))
         q_hat[k] = loop.x_hat[:, :, [0, 2]].reshape(B, N_CHANNELS)
         dac[k] = d
         s = plant.step(d)
