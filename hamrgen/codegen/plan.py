@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hamrgen.codegen.fixedpoint import ACC_LIMIT, INT32_MAX, SIGNAL_LIMIT, quantize
+from hamrgen.design.learning import DECIMATION
 from hamrgen.errors import CodegenError
 
 HEADROOM = 1.02  # bounds grow by 2 % for the rounding the analysis does not model
@@ -530,9 +531,10 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
               + ([(ctl.Li[a, b], f"zi{b}") for b in range(2)] if ctl.integral else [])
               + ([(1.0, f"du{a}")] if a in learned else []),
               clamp=(lo, hi), real_clamp=(board.v_min_V, board.v_max_V))
-    free = ctl.integral or bool(learned)
+    # the actuators whose rail state the next tick needs: the integrators' and the learned
+    free = tuple(range(2)) if ctl.integral else learned
     if free:
-        for a in range(2):
+        for a in free:
             # free: the command is strictly inside the drive limits, |2 cmd - (lo + hi)| <=
             # hi - lo - 2 in half DAC counts (exact integers), carried to the next tick
             p.add(f"cmc{a}", (hi - lo) / 2 * dac_lsb / HEADROOM, "V", "command about the limits' centre",
@@ -553,7 +555,7 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
                    for st, src in (("vm_p", "vm"), ("v_p", "v"), ("vlp_p", "vlp"), ("cb_p", "cb"))),
                  *((f"x{i}", f"xn{i}") for i in range(6)), ("rec_p0", "rec0"),
                  *((f"zi_p{a}", f"zi{a}") for a in range(2) if ctl.integral),
-                 *((f"free_p{a}", f"free{a}") for a in range(2) if free))
+                 *((f"free_p{a}", f"free{a}") for a in free))
     p.first_tick = {f"{src}{a}": tuple(f"{st}{a}" for st in sts) for a in range(2)
                     for src, sts in (("vm", ("vm_p",)), ("v", ("v_p", "vlp_p")), ("cb", ("cb_p",)))}
     p.feedback = tuple(f"e{i}" for i in range(4))
@@ -599,10 +601,15 @@ def _learning_synthesis(p: Program, des, leg: int, learned: tuple[int, ...], du_
         e_bound = p.signals[f"e{2 * a}"].bound + des.learning_leak_m_per_V[leg, a] * du_max
         p.add(f"ler{a}", e_bound / HEADROOM, "m", "learning error e - c du")
         lep = p.signals[f"ler{a}"]
-        p.signals[f"lep{a}"] = Signal(f"lep{a}", lep.scale, lep.bound, "m", "learning error, 0 on a railed tick")
+        p.add(f"lq{a}", lep.bound / HEADROOM, "m", "learning error, 16 bits",
+              scale=lep.bound / 2 ** 15)
+        n_samples = math.ceil(n_max / DECIMATION) + 1
+        lq = p.signals[f"lq{a}"]
+        p.signals[f"lqp{a}"] = Signal(f"lqp{a}", lq.scale, lq.bound, "m", "learning error, 0 after a railed tick")
         for k in range(K):
-            # the stride's sum of lep b_k: its scale follows from lep's and the basis'
-            p.mac(f"le{tag}{k}", [(1, f"lep{a}", f"lb{k}")], n_max * lep.bound, "m", doc="stride sum")
+            # the stride's sum of lqp b_k: its scale follows from lq's and the basis'
+            p.mac(f"le{tag}{k}", [(1, f"lqp{a}", f"lb{k}")], n_samples * lq.bound,
+                  "m", doc="stride sum")
         p.stmts = p.stmts[:-K]    # (declared here for their scales; computed after the command)
         s_e = p.signals[f"le{tag}0"].scale
         for k in range(K):
@@ -646,14 +653,21 @@ def _learning_update(p: Program, des, leg: int, learned: tuple[int, ...], du_max
     for a in learned:
         tag = LEARN_TAGS[a]
         c = float(des.learning_leak_m_per_V[leg, a])
-        p.lin(f"ler{a}", [(1.0, f"e{2 * a}"), (-c, f"du{a}")])
+        # (on the leg's learning ticks only, as everything the stride sums read)
+        p.lin(f"ler{a}", [(1.0, f"e{2 * a}"), (-c, f"du{a}")], guard=("la", True))
+        plans = [des.learning_plan(k) for k in des.references]
+        # the most learning ticks a stride holds (one in DECIMATION of its ticks)
+        n_samples = math.ceil((max(pl.ticks_per_stride for pl in plans) + 2.0) / DECIMATION) + 1
+        # the learning error in 16 bits: its products with the 14-bit basis and their
+        # stride sums then stay in 32-bit arithmetic (the learning needs no more resolution
+        # than 2^-15 of the error's proven bound)
+        p.lin(f"lq{a}", [(1.0, f"ler{a}")], guard=("la", True))
         # conditional learning: a tick after one whose command sat on a drive rail teaches
         # nothing (more learned drive could not move it), as the integrator's anti-windup
-        p.pick(f"lep{a}", f"free_p{a}", f"ler{a}", None)
-        lep = p.signals[f"ler{a}"]
-        plans = [des.learning_plan(k) for k in des.references]
-        n_max = max(pl.ticks_per_stride for pl in plans) + 2.0
+        lq = p.signals[f"lq{a}"]
+        p.signals[f"lqp{a}"] = Signal(f"lqp{a}", lq.scale, lq.bound, "m", "learning error, 0 after a railed tick")
+        p.pick(f"lqp{a}", f"free_p{a}", f"lq{a}", None)
         for k in range(K):
-            p.mac(f"le{tag}{k}", [(1, f"lep{a}", f"lb{k}")], n_max * lep.bound, "m",
+            p.mac(f"le{tag}{k}", [(1, f"lqp{a}", f"lb{k}")], n_samples * p.signals[f"lq{a}"].bound, "m",
                   base=f"le{tag}{k}", reset="lw", guard=("la", True),
                   doc="stride sum of the learning error x basis")

@@ -338,6 +338,13 @@ def _shared_context(progs: list[Program]) -> dict:
                 n_k += 1
         elif st0.kind == "mac":
             base, reset = st0.operands
+            # 32-bit arithmetic where every leg's products, their sum, the shifted sum plus
+            # the base's range and the limit all stay below 2^31 (proven bounds)
+            entry["narrow32"] = all(
+                st.acc_bound < 2 ** 31
+                and ((st.acc_bound >> st.shift) + 1
+                     + (progs[leg].signals[base].int_bound if base else 0)) < 2 ** 31
+                for leg, st in enumerate(sts))
             entry["pairs"] = [(sg, c_name(a), c_name(b)) for sg, a, b in st0.pairs]
             entry["base"] = c_name(base) if base else ""
             entry["reset"] = c_name(reset) if reset else ""

@@ -50,11 +50,12 @@ CONTACT_FAMILY = tuple((r, z) for r in (0.5, 1.0, 3.0) for z in (0.0, 0.2, 0.5))
 #: which actuators learn: "lift" (the transmissions that carry the body's weight) or "both"
 LEARNED = {"lift": (1,), "both": (0, 1)}
 #: the learning's work (stride sums and the learned drive) runs on one tick in this many
-#: for each leg, round robin over the legs: on each tick one leg does it. The drive is
+#: for each leg, the legs staggered: on no tick does more than one leg do it. The drive is
 #: held between (its zero-order hold is part of the loop the lead and the check see) and
-#: the stride sums are taken over every DECIMATION-th tick (625 Hz: far above the learned
-#: harmonics). It keeps the per-tick cost a quarter of the full term's.
-DECIMATION = 4
+#: the stride sums are taken over every DECIMATION-th tick (312 Hz at 2.5 kHz: above twice
+#: the learned harmonics). It keeps the per-tick cost within a quarter of the core's
+#: (PIL, docs/design.md); measured against the full-rate term it learns the same.
+DECIMATION = 8
 
 
 def _cont(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
