@@ -665,8 +665,15 @@ def _learning_update(p: Program, des, leg: int, learned: tuple[int, ...], du_max
         # conditional learning: a tick after one whose command sat on a drive rail teaches
         # nothing (more learned drive could not move it), as the integrator's anti-windup
         lq = p.signals[f"lq{a}"]
-        p.signals[f"lqp{a}"] = Signal(f"lqp{a}", lq.scale, lq.bound, "m", "learning error, 0 after a railed tick")
-        p.pick(f"lqp{a}", f"free_p{a}", f"lq{a}", None)
+        p.signals[f"lqr{a}"] = Signal(f"lqr{a}", lq.scale, lq.bound, "m", "learning error, 0 after a railed tick")
+        p.pick(f"lqr{a}", f"free_p{a}", f"lq{a}", None)
+        # nor does a tick whose estimate is not trusted: the innovation gate closed, or the
+        # recovery after it still running (a sensing fault would otherwise be learned as a
+        # load, and unlearned only over many strides)
+        if f"ltr{a}" not in p.signals:
+            p.flag(f"ltr{a}", [("rec0", 0.0)], doc="no recovery running: the estimate may teach")
+        p.signals[f"lqp{a}"] = Signal(f"lqp{a}", lq.scale, lq.bound, "m", "learning error of a trusted, free tick")
+        p.pick(f"lqp{a}", f"ltr{a}", f"lqr{a}", None)
         for k in range(K):
             p.mac(f"le{tag}{k}", [(1, f"lqp{a}", f"lb{k}")], n_samples * p.signals[f"lq{a}"].bound, "m",
                   base=f"le{tag}{k}", reset="lw", guard=("la", True),
