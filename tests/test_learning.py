@@ -42,6 +42,17 @@ def built(des, tmp_path_factory):
     return core, build_host(out)
 
 
+@pytest.fixture(scope="module")
+def built_open(des, tmp_path_factory):
+    """The same with an innovation gate no random count closes (2 kV): random inputs then
+    reach the learning statements, which a closed gate (or its recovery) vetoes."""
+    d = _with(des, innovation_gate_V=2000.0)
+    out = tmp_path_factory.mktemp("fw_learn_open") / "firmware"
+    core = build_core(d)
+    write(core, d, out)
+    return core, build_host(out)
+
+
 def test_every_learned_harmonic_converges_on_every_checked_loop(des):
     """|1 - gamma e^{j theta} (T + c)| < 1 per harmonic on the in-air loop and the contact
     family; the ideal Q-filter ends below the first harmonic that would not (a cut far
@@ -69,11 +80,14 @@ def test_bad_learning_option_is_refused():
     assert r.returncode == 2 and "--learning" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_c_and_both_twins_agree_on_any_input(built):
+@pytest.mark.parametrize("which", ["built", "built_open"])
+def test_c_and_both_twins_agree_on_any_input(which, request):
     """Random, railed and realistic counts with reference changes (the weights restart),
     disables (the sums restart) and missed ticks: the compiled core, the stacked twin and
-    the per-leg twin give the same DAC counts and telemetry on every tick."""
-    core, lib = built
+    the per-leg twin give the same DAC counts and telemetry on every tick; with the gate
+    open the weights move (the learning statements ran), with the default gate the random
+    counts keep it closed and nothing is learned (the veto)."""
+    core, lib = request.getfixturevalue(which)
     n = 8
     host, twin, per_leg = HostCore(lib, n), CoreTwin(core, n), CoreTwin(core, n, per_leg=True)
     rng = np.random.default_rng(3)
@@ -92,7 +106,7 @@ def test_c_and_both_twins_agree_on_any_input(built):
         if k % 211 == 0:
             assert np.array_equal(as_records(host.telemetry()), twin.telemetry()), k
         moved = max(moved, int(np.abs(twin.signal("lwl1")).max()))
-    assert moved > 0      # the weights were updated (the statements under test ran)
+    assert (moved > 0) == (which == "built_open"), moved
 
 
 def test_the_firmware_learns_on_the_running_robot_bit_exact(des):
