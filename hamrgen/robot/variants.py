@@ -133,3 +133,22 @@ def family() -> list[Variant]:
         Variant("mu03", "floor friction 0.3", (Edit("arena", "friction_coefficient", value=0.3),)),
     ]
     return out
+
+
+#: per-leg manufacturing factor on bender stiffness and force per volt (the reflected inertia
+#: varies the other way, 2 - f), as tests/data/hamr_variant.toml
+SPREAD_FACTORS = {"FL": 0.8, "FR": 1.2, "RL": 0.9, "RR": 1.1}
+
+
+def manufacturing_spread() -> Variant:
+    """The second robot of the sweep (the paper explored two robots): the default robot with
+    tests/data/hamr_variant.toml's manufacturing spread (lift benders 40 % stiffer, legs
+    +-20 % apart), applied to today's description rather than that file's older copy of it."""
+    edits = [Edit(r"legs\.(FL|FR|RL|RR)\.lift", "stiffness_N_per_m", scale=1.4)]
+    for leg, f in SPREAD_FACTORS.items():
+        edits += [Edit(rf"legs\.{leg}\.(swing|lift)", "stiffness_N_per_m", scale=f),
+                  Edit(rf"legs\.{leg}\.(swing|lift)", "force_per_volt_N_per_V", scale=f),
+                  Edit(rf"legs\.{leg}", "reflected_inertia_swing_kg", scale=2 - f),
+                  Edit(rf"legs\.{leg}", "reflected_inertia_lift_kg", scale=2 - f)]
+    return Variant("spread", "lift benders x1.4; FL x0.8, FR x1.2, RL x0.9, RR x1.1 on bender "
+                   "stiffness and force per volt, reflected inertia x(2 - f)", tuple(edits))

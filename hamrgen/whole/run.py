@@ -397,6 +397,8 @@ def run(des: Design, spec: RunSpec, robot: Robot | None = None, closed: dict | N
         "bit_exact": None if mismatched is None else mismatched == 0,
         "mismatched_ticks": mismatched, "first_mismatch": first,
         "dac_in_range": bool(np.all((seg.fw_dac >= lo) & (seg.fw_dac <= hi))),
+        # ticks where the innovation gate held any transmission (as the SIL counts them)
+        "gated_ticks": int((tel["gate_open"] == 0).any(axis=1).sum()),
         "ticks": int(n), "hard_stop": None if stop is None else {
             **stop, "channel": f"{robot.legs[stop['channel'] // 2]}."
                                f"{('swing', 'lift')[stop['channel'] % 2]}",
