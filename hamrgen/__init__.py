@@ -27,14 +27,14 @@ from hamrgen.errors import (CodegenError, DesignError, IdentificationError, Robo
 _API = ("BuildResult", "Design", "DesignOptions", "Firmware", "Identification", "IdentOptions",
         "Records", "ReferenceSet", "Robot", "RunResult", "RunSpec", "Validation", "build",
         "design_robot", "generate", "identify", "load_design", "load_robot", "run", "save_design",
-        "validate")
+        "validate", "run_sweep", "sweep_report", "Grid", "SweepResult", "default_robots")
 
 __all__ = ["__version__", "load_robot", "identify", "design_robot", "generate", "validate",
            "build",
            "Robot", "Identification", "IdentOptions", "Design", "DesignOptions", "ReferenceSet",
            "Firmware", "Validation", "BuildResult", "Records", "run", "RunSpec", "RunResult",
-           "load_design", "save_design",
-           "UserError", "RobotError",
+           "load_design", "save_design", "run_sweep", "sweep_report", "Grid", "SweepResult",
+           "default_robots", "UserError", "RobotError",
            "TrajectoryError", "IdentificationError", "DesignError", "CodegenError"]
 
 

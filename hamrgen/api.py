@@ -10,6 +10,7 @@ returns a plain, frozen result::
     val = validate(des, fw)                   # SIL: fixed vs float, twin check per tick
     res = build(robot, "build/hamr")          # all of the above, cached, with the report
     r = run(des, RunSpec("trot", 30.0))       # the whole robot, the firmware in charge
+    s = run_sweep(Grid(gaits=("trot",), freqs_Hz=(30.0,)))  # trials on Dask, in SQLite
 
 Errors a caller can cause are typed (``RobotError``, ``IdentificationError``,
 ``DesignError``, ``CodegenError``, all :class:`UserError`) and name the argument at fault.
@@ -18,7 +19,7 @@ Errors a caller can cause are typed (``RobotError``, ``IdentificationError``,
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -34,6 +35,10 @@ from hamrgen.robot.load import Robot
 from hamrgen.robot.load import load as load_robot
 from hamrgen.tuning import tuned_design
 from hamrgen.sil.validation import REPLICAS, Validation
+from hamrgen.sweep.engine import SweepResult, default_robots
+from hamrgen.sweep.engine import sweep as sweep_grid
+from hamrgen.sweep.grid import Grid
+from hamrgen.sweep.report import sweep_report
 from hamrgen.whole.run import RunResult, RunSpec
 from hamrgen.whole.run import run as run_whole
 from hamrgen.workspace import load_design, save_design
@@ -44,7 +49,8 @@ Progress = Callable[[str], None]
 __all__ = ["load_robot", "identify", "design", "design_robot", "generate", "validate", "build",
            "Robot", "Identification", "IdentOptions", "Design", "DesignOptions",
            "ReferenceSet", "Firmware", "Validation", "BuildResult", "Records", "run", "RunSpec",
-           "RunResult", "load_design", "save_design"]
+           "RunResult", "load_design", "save_design", "run_sweep", "sweep_report", "Grid",
+           "SweepResult", "default_robots"]
 
 
 def identify(robot: Robot, options: IdentOptions = IdentOptions(),
@@ -145,5 +151,27 @@ def build(robot: Robot | str | Path | None = None, out: str | Path | None = None
     return BuildResult(folder, json.loads((folder / "report.json").read_text()))
 
 
-
+def run_sweep(grid: Grid = Grid(robots=()), robots: Sequence[Robot | str | Path] | None = None,
+          out: str | Path = "build/sweep", db: str | Path | None = None,
+          designs: Sequence[Design | str | Path] = (), workers: int = 2,
+          scheduler: str | None = None, force: bool = False, baselines: bool = True,
+          report: bool = True, progress: Progress | None = None,
+          optimise: str | None = None) -> SweepResult:
+    """The paper's leg-trajectory exploration (docs/sweep.md): every trial of ``grid`` (its
+    axes; its robots are ``robots``', default :func:`default_robots`) a whole-robot run with
+    the generated firmware in the loop, bit-exact against its twin, on Dask (a local cluster
+    of ``workers`` processes, or the scheduler at ``scheduler``), committed one by one to the
+    SQLite database ``db`` (default ``out/sweep.sqlite``; a re-run resumes it, ``force``
+    starts a new one), then the open-loop baselines of the best trials and (``report``)
+    :func:`sweep_report` into ``out``. (Not ``sweep``: ``hamrgen.sweep`` is the subpackage.) ``designs``: designs (or design files) to use for
+    robots they were made for; the others come from ``out/designs/``, ``build/<robot>/``,
+    or are designed once now. ``optimise`` (``speed``, ``cot``, ``sigma``): then search the
+    continuous shape space per robot, gait and frequency, seeded by the grid's best trial."""
+    robots = default_robots() if robots is None else [
+        r if isinstance(r, Robot) else load_robot(str(r)) for r in robots]
+    given = [d if isinstance(d, Design) else load_design(d) for d in designs]
+    grid = replace(grid, robots=tuple(r.name for r in robots))
+    return sweep_grid(grid, robots, Path(out), None if db is None else Path(db), given, workers,
+                      scheduler, force, baselines, progress,
+                      sweep_report if report else None, optimise)
 

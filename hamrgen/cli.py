@@ -429,6 +429,67 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep_status(quiet: bool):
+    """The sweep's messages; its status line (``sweep: N/M trials ...``) live on a terminal,
+    every tenth (and the last) otherwise."""
+    if quiet:
+        return None
+    tty = sys.stderr.isatty()
+    seen = [0]
+
+    def say(line: str) -> None:
+        _check_interrupt()
+        live = any(f" {k}/min" in line for k in ("trials", "baseline sets", "candidates"))
+        if not live:
+            print(("\n" if tty and seen[0] else "") + line, file=sys.stderr, flush=True)
+            seen[0] = 0
+            return
+        seen[0] += 1
+        done, total = line.split()[1].split("/")
+        if tty:
+            print(line.ljust(100), end="\r" if done != total else "\n", file=sys.stderr, flush=True)
+        elif seen[0] % 10 == 0 or done == total:
+            print(line, file=sys.stderr, flush=True)
+    return say
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from hamrgen.sweep.grid import Grid, SweepError, parse_floats, parse_ints
+
+    gaits = tuple(g.strip() for g in args.gait.split(",") if g.strip())
+    grid = Grid(robots=(), gaits=gaits, freqs_Hz=parse_floats(args.freqs, "--freqs"),
+                s1=parse_floats(args.s1, "--s1"), s2=parse_floats(args.s2, "--s2"),
+                s3=parse_floats(args.s3, "--s3"), seeds=parse_ints(args.seeds, "--seeds"),
+                seconds=args.seconds)
+    grid.axes_checked()   # before the API's seconds of imports
+    if args.workers < 1:
+        raise SweepError(f"--workers {args.workers}: give at least 1")
+    from hamrgen.api import run_sweep
+    res = run_sweep(grid, args.robot or None, args.out, args.db, args.design or (), args.workers,
+                    args.scheduler, args.force, not args.no_baselines, True,
+                    _sweep_status(args.quiet), args.optimise)
+    if not args.quiet:
+        st = ", ".join(f"{n} {k}" for k, n in sorted(res.by_status.items()))
+        print(f"sweep: {res.trials} trials in {res.db} ({st}); {res.ran} run now, {res.skipped} "
+              f"already there; {res.baselines} open-loop baseline rows"
+              + (f", {res.searched} searched trials" if res.searched else "")
+              + f"; {res.wall_s / 60:.1f} min")
+        print(f"wrote {res.report} and its figures")
+    if res.not_bit_exact:
+        print(f"hamrgen: error: {res.not_bit_exact} trial(s) whose firmware differs from its twin "
+              f"(bit_exact = 0 in {res.db})", file=sys.stderr)
+        return EXIT_FIRMWARE_MISMATCH
+    return 0
+
+
+def cmd_sweep_report(args: argparse.Namespace) -> int:
+    from hamrgen.api import sweep_report
+    path = sweep_report(Path(args.db), Path(args.out))
+    if not args.quiet:
+        print(f"wrote {path} and its figures")
+    return 0
+
+
 class _FaultNamesHelp(argparse.HelpFormatter):
     """`hamrgen sil --help`: the fault names appended to --fault's help when the help is
     printed (the fault campaign's module loads the compiled core's bindings, too slow to
@@ -684,9 +745,71 @@ def _add_run(sub: Sub) -> None:
     rn.set_defaults(func=cmd_run)
 
 
+def _add_sweep(sub: Sub) -> None:
+    from_table = "default: the paper's Table 1 grid"
+    sw = sub.add_parser(
+        "sweep", help="the paper's leg-trajectory exploration over a grid, on Dask",
+        description="Run every grid point (robot x gait x stride frequency x S1 x S2|S3 x seed) "
+                    "as a whole-robot run with the generated fixed-point firmware in the loop, "
+                    "checked against its twin on every tick, on a Dask cluster (a local one by "
+                    "default), each finished trial committed to a SQLite database; re-running "
+                    "the same command resumes. Then the open-loop baselines of the best trial "
+                    "per frequency and the report (hamrgen sweep-report). docs/sweep.md. Exit 1 "
+                    "if a trial's firmware differs from its twin, 2 on bad input (nothing "
+                    "written), 130 when interrupted (finished trials kept).")
+    sw.add_argument("--robot", action="append", default=None, metavar="FILE",
+                    help="robot description TOML file or embedded name, repeatable (default: "
+                         "hamr and hamr-spread, the same robot with a manufacturing spread)")
+    sw.add_argument("--design", action="append", default=None, metavar="DESIGN",
+                    help="design file (.json) to use for the robot it was made for, repeatable "
+                         "(default: OUT/designs/<robot>.json, build/<robot>/design.json, or "
+                         "designed once now)")
+    sw.add_argument("--gait", default="trot,pronk", metavar="LIST", help="gaits (default trot,pronk)")
+    sw.add_argument("--freqs", default="10,20,30,40,50", metavar="HZ,...",
+                    help=f"stride frequencies ({from_table})")
+    sw.add_argument("--s1", default="50,60,70,80", metavar="P,...",
+                    help=f"leg retraction periods, %% T ({from_table})")
+    sw.add_argument("--s2", default="-75,-50,-25,0,25", metavar="P,...",
+                    help=f"trot: maximum leg adductions, %% A_L ({from_table})")
+    sw.add_argument("--s3", default="20,35,50,65,80", metavar="P,...",
+                    help=f"pronk: leg adduction periods, %% T ({from_table})")
+    sw.add_argument("--seeds", default="0", metavar="N,...", help="ADC noise seeds (default 0)")
+    sw.add_argument("--seconds", type=float, default=None, metavar="S",
+                    help="simulated time per trial (default: settle, then 15 measured strides)")
+    sw.add_argument("--workers", type=int, default=os.cpu_count() or 1, metavar="N",
+                    help="local cluster's worker processes (default: the machine's cores)")
+    sw.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                    help="an existing Dask scheduler instead of a local cluster")
+    sw.add_argument("--out", default="build/sweep", metavar="DIR",
+                    help="database, designs, figures and report.md (default build/sweep)")
+    sw.add_argument("--db", default=None, metavar="FILE", help="database (default OUT/sweep.sqlite)")
+    sw.add_argument("--force", action="store_true",
+                    help="start a new database where one of another hamrgen version, robot or "
+                         "design is (the old one is deleted)")
+    sw.add_argument("--no-baselines", action="store_true",
+                    help="skip the open-loop sinusoid baselines of the best trials")
+    sw.add_argument("--optimise", choices=("speed", "cot", "sigma"), default=None,
+                    help="then search the continuous (S1, S2|S3) space per robot, gait and "
+                         "frequency beyond the grid, seeded by its best trial (docs/sweep.md)")
+    _quiet_arg(sw)
+    sw.set_defaults(func=cmd_sweep)
+
+
+def _add_sweep_report(sub: Sub) -> None:
+    rp = sub.add_parser("sweep-report", help="figures and report.md from a sweep's database",
+                        description="Contour maps of nu, sigma and epsilon over the shape grid "
+                                    "(the paper's Fig. 8), the best trial per frequency against "
+                                    "the open-loop sinusoids (Fig. 9) and report.md.")
+    rp.add_argument("--db", required=True, metavar="FILE", help="the sweep's database")
+    rp.add_argument("--out", required=True, metavar="DIR", help="folder for the figures and report")
+    _quiet_arg(rp)
+    rp.set_defaults(func=cmd_sweep_report)
+
+
 #: The commands in the order `hamrgen --help` lists them.
 COMMANDS = (_add_robot, _add_simulate, _add_identify, _add_design, _add_reference, _add_codegen,
-            _add_build, _add_sil, _add_pil, _add_run)
+            _add_build, _add_sil, _add_pil, _add_run, _add_sweep,
+            _add_sweep_report)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -75,7 +75,8 @@ def test_every_command_has_its_own_parser_from_the_shared_groups():
     ap = cli.build_parser()
     sub = next(a for a in ap._actions if isinstance(a, cli.argparse._SubParsersAction))
     assert list(sub.choices) == ["robot", "simulate", "identify", "design", "reference",
-                                 "codegen", "build", "sil", "pil", "run"]
+                                 "codegen", "build", "sil", "pil", "run", "sweep",
+                                 "sweep-report"]
     assert len(cli.COMMANDS) == len(sub.choices)
     for argv, func in ((["build", "--quiet", "--k-p", "2e11"], cli.cmd_build),
                        (["sil", "--design", "d.json", "--firmware", "fw"], cli.cmd_sil),

@@ -31,6 +31,8 @@ LAYERS = [
     ("hamrgen.report",),
     # the build's stages and the workspace they (and the CLI) take designs and firmware from
     ("hamrgen.stages", "hamrgen.workspace"),
+    # the sweep: whole-robot trials of the workspace's designs on Dask, and their report
+    ("hamrgen.sweep",),
     ("hamrgen.api", "hamrgen.cli", "hamrgen.__main__", "hamrgen"),
 ]
 RANK = {unit: i for i, units in enumerate(LAYERS) for unit in units}
