@@ -111,6 +111,8 @@ def test_a_killed_worker_loses_no_trial_and_repeats_none(tmp_path, des):
     victim = next(r for r in rows if killed["key"].endswith(r[0]))
     assert not victim[3].endswith(f":{killed['pid']}")             # rerun on a live worker
     assert result["res"].by_status == {"ok": len(KEYS)}
+    print(f"killed worker pid {killed['pid']} mid-trial {victim[0]}; rerun on {victim[3]}; "
+          f"{len(rows)} rows for {len(KEYS)} trials")
 
 
 def _cli_inputs(tmp_path: Path, des) -> list[str]:
@@ -155,6 +157,8 @@ def test_an_interrupted_sweep_resumes_without_repeating_finished_trials(tmp_path
     assert set(before) <= set(after)      # finished trials kept as they were (worker, time)
     assert all(r[1] == "ok" and r[2] == 1 for r in after)
     assert (tmp_path / "out" / "report.md").is_file()
+    print(f"interrupted with {len(before)} of {len(KEYS)} trials committed; the re-run ran "
+          f"{len(KEYS) - len(before)}, kept the {len(before)} as they were")
 
 
 def _refused(capsys, argv: list[str]) -> str:

@@ -220,7 +220,7 @@ def markdown(rs: list[dict], db: Path) -> str:
                          + (f"; coupled {min(cp):.0f} – {max(cp):.0f} mm/s" if cp else "")
                          + f"; the closed loop beats the coupled sinusoids at "
                          f"{sum(1 for b, c in pts if c is not None and c['status'] == 'ok' and b['nu'] > c['nu'])}"
-                         f" of {len(pts)} frequencies")
+                         f" of the {len(cp)} frequencies with an ok baseline (of {len(pts)})")
     lines += _searched(rs)
     lines += ["\n## The grid (ν / σ / ε per cell, mean over seeds)\n"]
     for rb, g in groups:
@@ -251,7 +251,7 @@ def _searched(rs: list[dict]) -> list[str]:
     lines: list[str] = []
     for origin in origins:
         objective = origin.split("-", 1)[1]
-        grid = [r for r in _closed(rs)]
+        grid = _closed(rs)
         cands = [r for r in rs if r["origin"] == origin]
         lines += [f"\n## Beyond the grid: --optimise {objective}\n",
                   f"The best grid trial by {objective} against the best of the search's "
