@@ -115,18 +115,27 @@ def test_a_killed_worker_loses_no_trial_and_repeats_none(tmp_path, des):
           f"{len(rows)} rows for {len(KEYS)} trials")
 
 
-def _cli_inputs(tmp_path: Path, des) -> list[str]:
+def _cli_inputs(tmp_path: Path, des, s1: str = "50,60") -> list[str]:
     design = tmp_path / "design.json"
     save_design(des, design)
     robot = tmp_path / "robot.toml"
     robot.write_text(des.robot.text)
     return ["--robot", str(robot), "--design", str(design), "--gait", "trot", "--freqs", "30",
-            "--s1", "50,60", "--s2=-25,0", "--seconds", "0.25", "--workers", "2",
+            "--s1", s1, "--s2=-25,0", "--seconds", "0.25", "--workers", "2",
             "--no-baselines", "--out", str(tmp_path / "out")]
 
 
+#: the interrupt test's grid: eight trials, so that on a quick machine the interrupt after
+#: the first committed one still finds most of them to do
+INTERRUPT_S1 = (50.0, 60.0, 70.0, 80.0)
+INTERRUPT_KEYS = sorted(t.key for t in Grid(robots=("hamr",), gaits=("trot",), freqs_Hz=(30.0,),
+                                            s1=INTERRUPT_S1, s2=(-25.0, 0.0), seconds=0.25).trials())
+
+
 def test_an_interrupted_sweep_resumes_without_repeating_finished_trials(tmp_path, des):
-    args = [sys.executable, "-m", "hamrgen", "sweep", *_cli_inputs(tmp_path, des)]
+    args = [sys.executable, "-m", "hamrgen", "sweep",
+            *_cli_inputs(tmp_path, des, ",".join(f"{v:g}" for v in INTERRUPT_S1))]
+    KEYS = INTERRUPT_KEYS
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     db = tmp_path / "out" / "sweep.sqlite"
     proc = subprocess.Popen(args, env=env, cwd=tmp_path, stdout=subprocess.PIPE,
