@@ -125,8 +125,8 @@ def _cli_inputs(tmp_path: Path, des, s1: str = "50,60") -> list[str]:
             "--no-baselines", "--out", str(tmp_path / "out")]
 
 
-#: the interrupt test's grid: eight trials, so that on a quick machine the interrupt after
-#: the first committed one still finds most of them to do
+#: the interrupt test's grid: eight trials, so that the interrupt after the first committed
+#: one finds most of them still to do
 INTERRUPT_S1 = (50.0, 60.0, 70.0, 80.0)
 INTERRUPT_KEYS = sorted(t.key for t in Grid(robots=("hamr",), gaits=("trot",), freqs_Hz=(30.0,),
                                             s1=INTERRUPT_S1, s2=(-25.0, 0.0), seconds=0.25).trials())
@@ -138,8 +138,11 @@ def test_an_interrupted_sweep_resumes_without_repeating_finished_trials(tmp_path
     KEYS = INTERRUPT_KEYS
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     db = tmp_path / "out" / "sweep.sqlite"
+    # SIGINT at its default in the child, as under a shell (a test runner started in the
+    # background ignores it, and a Python started with it ignored keeps ignoring it)
     proc = subprocess.Popen(args, env=env, cwd=tmp_path, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 240
         while time.monotonic() < deadline and proc.poll() is None:
