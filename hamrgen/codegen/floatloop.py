@@ -20,10 +20,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from hamrgen.codegen.plan import LEARN_TAGS, Program, Stmt, build_programs, learning_harmonics
+from hamrgen.codegen.plan import LEARN_TAGS, Program, Stmt, build_programs, learning_gains, learning_harmonics
 from hamrgen.codegen.render import reference_tables
 from hamrgen.codegen.twin import (LearnSeq, Sequencer, anchor_tables, learning_basis,
-                                 learning_gain_inputs, learning_ticks)
+                                 learning_gain_inputs, learning_ticks, restart_flags)
 from hamrgen.design.pipeline import Design
 from hamrgen.robot.shape import N_LEGS
 
@@ -279,21 +279,8 @@ class FloatCore:
 
 def learning_gains_real(des: Design, core) -> np.ndarray:
     """(R, legs, learned, 2 H_max + 1): each reference's learning gains as the design has
-    them, [Re G_0 .. Re G_H, Im G_1 .. Im G_H] (0 above the reference's own H)."""
-    return np.stack([reference_gains_real(des, r["key"]) for r in core.refs])
-
-
-def reference_gains_real(des: Design, key: str) -> np.ndarray:
-    """(legs, learned, 2 H_max + 1) of reference ``key`` (see :func:`learning_gains_real`)."""
-    H = learning_harmonics(des)
-    acts = des.learned_actuators
-    plan = des.learning_plan(key)
-    out = np.zeros((N_LEGS, len(acts), 2 * H + 1))
-    for i, a in enumerate(acts):
-        g = plan.gain[:, a, :plan.harmonics + 1]
-        out[:, i, :plan.harmonics + 1] = g.real
-        out[:, i, H + 1:H + 1 + plan.harmonics] = g.imag[:, 1:]
-    return out
+    them (:func:`~hamrgen.codegen.plan.learning_gains`)."""
+    return np.stack([learning_gains(des, r["key"]) for r in core.refs])
 
 
 class PhaseLearning:
@@ -311,7 +298,7 @@ class PhaseLearning:
         self.freq = np.array([des.references[k].spec.freq_Hz if k else 0.0 for k in keys])
         self.offsets = np.array([des.references[k].phase_offsets if k else np.zeros(N_LEGS)
                                  for k in keys], float)
-        self.gain = np.stack([reference_gains_real(des, k) if k else
+        self.gain = np.stack([learning_gains(des, k) if k else
                               np.zeros((N_LEGS, len(self.tags), 2 * self.H + 1)) for k in keys])
         self.prev = np.full((B, N_LEGS), -1.0)
         self.pending = np.zeros((B, N_LEGS), bool)
@@ -322,9 +309,7 @@ class PhaseLearning:
         self.prev = phase
         act = self.active[:, None]
         la = np.broadcast_to(learning_ticks(np.array([k]), N_LEGS), phase.shape)
-        self.pending |= wrap | ~act
-        lw = la & self.pending
-        self.pending &= ~la
+        lw, self.pending = restart_flags(self.pending, wrap, act, la)
         out = {"lb0": np.where(la, 1.0, 0.0), "lu": (wrap & act).astype(float),
                "la": la.astype(float), "lw": lw.astype(float)}
         out.update({n: np.where(la, v, 0.0) for n, v in learning_basis(phase, self.H).items()})

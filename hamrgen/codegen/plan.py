@@ -229,14 +229,16 @@ class Program:
 
     def mac(self, target: str, pairs: list[tuple[int, str, str]], bound: float, unit: str,
             base: str | None = None, reset: str | None = None, guard: tuple[str, bool] | None = None,
-            shift: int | None = None, natural: int | None = None, doc: str = "") -> None:
+            shift: int | None = None, natural: int | None = None, doc: str = "",
+            declare: bool = False) -> None:
         """Append ``target = (reset ? 0 : base) + sum sign a b``, limited to +-``bound``.
 
         Every product ``a b`` has the same scale s_a s_b. Without ``shift`` the target's
         scale follows (s_a s_b 2^F, F the smallest that fits ``bound`` in the signal
         range); with ``shift`` the target exists and its scale is s_a s_b 2^shift (the
         caller chose the scales so). The sum is formed in int64, rounded, added to the
-        base and limited before it is narrowed: the limit is the proof of the range."""
+        base and limited before it is narrowed: the limit is the proof of the range.
+        ``declare``: only give the target its scale (a statement before this one reads it)."""
         sc = [self.signals[a].scale * self.signals[b].scale for _, a, b in pairs]
         if max(sc) > min(sc) * (1 + 1e-9):
             raise AssertionError(f"{self.leg}.{target}: products of different scales")
@@ -257,6 +259,8 @@ class Program:
             fit_up = False
             if abs(self.signals[target].scale / (sc[0] * 2.0 ** sh) - 1) > 1e-9:
                 raise AssertionError(f"{self.leg}.{target}: the products' scale is not the target's")
+        if declare:
+            return
         t = self.signals[target]
         limit = int(math.floor(bound / t.scale))
         if (prod >= ACC_LIMIT or limit > INT32_MAX) and self.strict:
@@ -577,6 +581,27 @@ def learning_harmonics(des) -> int:
     return max([des.learning_plan(k).harmonics for k in des.references] or [0])
 
 
+def stride_samples(des) -> int:
+    """The most learning ticks one stride holds (one in DECIMATION of its ticks, its phase
+    steps not a whole number of ticks): the stride sums' bound."""
+    n = max(des.learning_plan(k).ticks_per_stride for k in des.references) + 2.0
+    return math.ceil(n / DECIMATION) + 1
+
+
+def learning_gains(des, key: str) -> np.ndarray:
+    """(legs, learned, 2 H_max + 1): reference ``key``'s learning gains in the order of the
+    gain inputs, [Re G_0 .. Re G_H, Im G_1 .. Im G_H] of H_max (0 above its own H)."""
+    H = learning_harmonics(des)
+    acts = des.learned_actuators
+    plan = des.learning_plan(key)
+    out = np.zeros((len(des.models), len(acts), 2 * H + 1))
+    for i, a in enumerate(acts):
+        g = plan.gain[:, a, :plan.harmonics + 1]
+        out[:, i, :plan.harmonics + 1] = g.real
+        out[:, i, H + 1:H + 1 + plan.harmonics] = g.imag[:, 1:]
+    return out
+
+
 def learning_inputs(p: Program) -> tuple[str, ...]:
     return tuple(n for n in p.c_inputs)
 
@@ -595,7 +620,7 @@ def _learning_synthesis(p: Program, des, leg: int, learned: tuple[int, ...], du_
         p.add(flag, 1.0 / HEADROOM, "1", doc, scale=1.0)
         p.c_inputs[flag] = flag
     plans = [des.learning_plan(k) for k in des.references]
-    n_max = max(pl.ticks_per_stride for pl in plans) + 2.0
+    n_samples = stride_samples(des)
     for a in learned:
         tag = LEARN_TAGS[a]
         e_bound = p.signals[f"e{2 * a}"].bound + des.learning_leak_m_per_V[leg, a] * du_max
@@ -603,14 +628,13 @@ def _learning_synthesis(p: Program, des, leg: int, learned: tuple[int, ...], du_
         lep = p.signals[f"ler{a}"]
         p.add(f"lq{a}", lep.bound / HEADROOM, "m", "learning error, 16 bits",
               scale=lep.bound / 2 ** 15)
-        n_samples = math.ceil(n_max / DECIMATION) + 1
         lq = p.signals[f"lq{a}"]
         p.signals[f"lqp{a}"] = Signal(f"lqp{a}", lq.scale, lq.bound, "m", "learning error, 0 after a railed tick")
         for k in range(K):
-            # the stride's sum of lqp b_k: its scale follows from lq's and the basis'
+            # the stride's sum of lqp b_k: its scale follows from lq's and the basis' (the
+            # weight updates below read it; it is computed after the command)
             p.mac(f"le{tag}{k}", [(1, f"lqp{a}", f"lb{k}")], n_samples * lq.bound,
-                  "m", doc="stride sum")
-        p.stmts = p.stmts[:-K]    # (declared here for their scales; computed after the command)
+                  "m", doc="stride sum", declare=True)
         s_e = p.signals[f"le{tag}0"].scale
         for k in range(K):
             p.add(f"lw{tag}{k}", du_max / HEADROOM, "V", "learned weight")
@@ -655,9 +679,7 @@ def _learning_update(p: Program, des, leg: int, learned: tuple[int, ...], du_max
         c = float(des.learning_leak_m_per_V[leg, a])
         # (on the leg's learning ticks only, as everything the stride sums read)
         p.lin(f"ler{a}", [(1.0, f"e{2 * a}"), (-c, f"du{a}")], guard=("la", True))
-        plans = [des.learning_plan(k) for k in des.references]
-        # the most learning ticks a stride holds (one in DECIMATION of its ticks)
-        n_samples = math.ceil((max(pl.ticks_per_stride for pl in plans) + 2.0) / DECIMATION) + 1
+        n_samples = stride_samples(des)
         # the learning error in 16 bits: its products with the 14-bit basis and their
         # stride sums then stay in 32-bit arithmetic (the learning needs no more resolution
         # than 2^-15 of the error's proven bound)

@@ -22,7 +22,8 @@ import jinja2
 import numpy as np
 
 from hamrgen._version import __version__
-from hamrgen.codegen.plan import BASIS_BITS, LEARN_TAGS, learning_harmonics, Program, build_programs
+from hamrgen.codegen.plan import (BASIS_BITS, LEARN_TAGS, Program, build_programs, learning_gains,
+                                 learning_harmonics)
 from hamrgen.codegen.sources import FOLDER_SOURCES, SourceSet, TemplateFile
 from hamrgen.codegen.telemetry import TELEMETRY_BYTES
 from hamrgen.design.artifact import to_document
@@ -248,7 +249,7 @@ def build_core(des: Design, gaits: tuple[str, ...] | None = None,
         if des.anchoring:
             refs[-1]["ath"] = anchor_counts(progs, des.anchor_threshold_V(k))
         if des.learning:
-            refs[-1]["lh"], refs[-1]["lgain"] = learning_gain_counts(des, progs, k)
+            refs[-1]["lgain"] = learning_gain_counts(des, progs, k)
     idle = anchor_counts(progs, des.anchor_idle_V) if des.anchoring else None
     learn = None
     if des.learning:
@@ -259,24 +260,19 @@ def build_core(des: Design, gaits: tuple[str, ...] | None = None,
                 int(des.board.adc_max), idle, learn)
 
 
-def learning_gain_counts(des: Design, progs: list[Program], key: str) -> tuple[int, list]:
-    """Reference ``key``'s harmonics and its learning gains' integers, per leg and learned
-    actuator: [Re G_0 .. Re G_H, Im G_1 .. Im G_H] of H_max (0 above the reference's H)."""
-    plan = des.learning_plan(key)
-    H = learning_harmonics(des)
+def learning_gain_counts(des: Design, progs: list[Program], key: str) -> list:
+    """Reference ``key``'s learning gains (:func:`~hamrgen.codegen.plan.learning_gains`) as
+    each leg's integers, per leg and learned actuator."""
+    g = learning_gains(des, key)
     out = []
     for leg, prog in enumerate(progs):
         rows = []
-        for a in des.learned_actuators:
-            tag = LEARN_TAGS[a]
-            sc = prog.signals[f"lgc{tag}0"].scale
-            lim = prog.signals[f"lgc{tag}0"].int_bound
-            g = np.zeros(H + 1, complex)
-            g[:plan.harmonics + 1] = plan.gain[leg, a, :plan.harmonics + 1]
-            row = [*np.real(g), *np.imag(g[1:])]
-            rows.append([int(np.clip(np.floor(v / sc + 0.5), -lim, lim)) for v in row])
+        for i, a in enumerate(des.learned_actuators):
+            sg = prog.signals[f"lgc{LEARN_TAGS[a]}0"]
+            rows.append([int(np.clip(np.floor(v / sg.scale + 0.5), -sg.int_bound, sg.int_bound))
+                         for v in g[leg, i]])
         out.append(rows)
-    return plan.harmonics, out
+    return out
 
 
 def anchor_counts(progs: list[Program], threshold_V: np.ndarray) -> list[int]:

@@ -553,6 +553,14 @@ def learning_ticks(ticks: np.ndarray, legs: int) -> np.ndarray:
     return ((t + np.arange(legs)[None, :]) % DECIMATION) == 0
 
 
+def restart_flags(pending: np.ndarray, wrap: np.ndarray, enabled: np.ndarray,
+                  la: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A wrap (or the core disabled) restarts a leg's stride sums on its next learning tick:
+    (this tick's restart flags, the pending restarts after it)."""
+    pending = pending | wrap | ~enabled
+    return la & pending, pending & ~la
+
+
 def learning_gain_inputs(g: np.ndarray, tags: list[str], H: int) -> dict[str, np.ndarray]:
     """``g`` (..., learned, 2H + 1) [Re G_0..G_H, Im G_1..G_H] -> the gain inputs by name."""
     out = {}
@@ -601,10 +609,7 @@ class LearnSeq:
         self.lph = ph
         en = seq.enabled[:, None]
         la = learning_ticks(ticks, N_LEGS)
-        # a wrap (or the core disabled) restarts the sums on the leg's next learning tick
-        self.pending |= wrap | ~en
-        lw = la & self.pending
-        self.pending &= ~la
+        lw, self.pending = restart_flags(self.pending, wrap, en, la)
         one = 1.0 if self.real else 2 ** BASIS_BITS
         out: dict[str, np.ndarray] = {"lb0": np.where(la, one, 0), "lu": (wrap & en).astype(np.int64),
                                       "la": la.astype(np.int64), "lw": lw.astype(np.int64)}
