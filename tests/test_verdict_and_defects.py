@@ -82,6 +82,31 @@ def test_the_whole_robots_estimator_is_part_of_the_verdict_and_its_e_cont_is_not
     assert checks(synthetic_sil(), None) == checks(synthetic_sil())    # no whole stage: the SIL's
 
 
+def test_a_hold_past_a_hard_stop_in_a_judged_whole_robot_experiment_fails_the_verdict():
+    """Issue 23: the estimator experiments and the long run are judged on their holds too
+    (a lift pressed on its stop for over 10 ms is no experiment of the estimate); the
+    verdict names the stroke as the limit met; the running robot's holds are reported."""
+    from hamrgen.report.build import limits_met
+    hold = {"channel": "FL.lift", "start_s": 0.512, "held_s": 0.016, "ticks_past": 80}
+    short = {**hold, "held_s": 0.0096}
+    doc = _whole()
+    doc["runs"][2]["hard_stop"] = {**hold, "held_s": 0.035}            # running robot: reported
+    assert checks(synthetic_sil(), doc)["within_bounds"]
+    doc["runs"][0]["hard_stop"] = short                                # within 10 ms: passes
+    assert checks(synthetic_sil(), doc)["within_bounds"]
+    doc["runs"][1]["hard_stop"] = hold
+    doc["long_run"] = {"freq_Hz": 30.0, "windows": [], "hard_stop": hold}
+    c = checks(synthetic_sil(), doc)
+    assert c["over_bounds"] == [
+        "hard_stop.whole.estimator.30Hz = 16.0 ms > 10 ms (FL.lift held past its hard stop "
+        "from t = 0.512 s)",
+        "hard_stop.whole.long_run.30Hz = 16.0 ms > 10 ms (FL.lift held past its hard stop "
+        "from t = 0.512 s)"]
+    assert verdict_exit_code(c) == 3
+    named = limits_met(c, [{"name": "drive", "value": 0.5}])
+    assert len(named) == 2 and all("limited by the stroke" in x for x in named)
+
+
 def test_checks_name_each_failing_metric_with_its_margin():
     ok = checks(synthetic_sil())
     assert ok["within_bounds"] and ok["fixed_minus_float_within_budget"]

@@ -13,7 +13,7 @@ from hamrgen._version import __version__
 from hamrgen.plant.from_robot import robot_params
 from hamrgen.plant.drives import voltage_frequency_response
 from hamrgen.report.whole import leg_tip_over_bound, whole_lines, whole_verdict_lines
-from hamrgen.whole.validation import long_run_over_bound
+from hamrgen.whole.validation import hard_stop_over_limit, long_run_over_bound
 from hamrgen.sil.experiments import BOUNDS
 
 #: Fixed-minus-float budget per metric, percentage points.
@@ -37,7 +37,8 @@ def checks(sil: dict, whole: dict | None = None) -> dict:
     ``whole``: the whole-robot stage's document, when it ran. Its full-robot estimator
     experiment (leg-tip E_est against its bound, the paper's 6-15 %), its long run (the
     estimate over the last 15 strides of 30 s and its drift: ``long_run_over_bound``) and
-    its DAC range are part of the verdict; its E_cont on the running robot is reported
+    its DAC range are part of the verdict, and so is a hold past a hard stop longer than
+    ``hamrgen run`` allows in any of those experiments; its E_cont on the running robot is reported
     beside it, not part of it (issue 23: the default design does not meet 16 % there yet;
     report.md says where).
 
@@ -49,6 +50,7 @@ def checks(sil: dict, whole: dict | None = None) -> dict:
         over.append(f"E_est_leg_tip.whole.{f:g} = {val:.2f} % > {bound:g} % "
                     f"(by {val - bound:.2f} points)")
     over += long_run_over_bound(whole)
+    over += hard_stop_over_limit(whole)
     for metric, envs in BOUNDS.items():
         for path, val in _leaves(sil["fixed"][metric]):
             env, side = path[0], path[-1]
@@ -205,6 +207,13 @@ def limits_met(checks: dict, limits: list) -> list[str]:
     elif est_failed and sensing:
         out.append(f"E_est out of bounds: limited by the sensing, {sensing.get('text', '')}")
     for line in failed:
+        if line.startswith("hard_stop.whole."):
+            # the estimator experiments run open loop (L = 0): the operator's sine and the
+            # body's standing load, not a controller, put the lift on its stop
+            out.append(f"{line.split(' =')[0]}: limited by the stroke, the estimator "
+                       "experiment's open-loop sine on top of the body's standing load drives "
+                       "the lift past its hard stop (robot show: the standing share of the drive)")
+            continue
         m = re.match(r"E_cont\.(\w+)\.(\w+)\.([\d.]+)\.(\w+)", line)
         if not m:
             continue
@@ -430,6 +439,7 @@ def anchor_document(des) -> dict | None:
         return None
     u0 = des.u0_V
     return {"fraction": des.options.anchor_fraction, "sigmas": des.options.anchor_sigmas,
+            "latch_ticks": getattr(des, "anchor_latch_ticks", 0),
             "innovation_limit_V": np.round(des.anchor_innovation_V, 3).tolist(),
             "idle_lift_above_u0_V": np.round(des.anchor_idle_V - u0, 2).tolist(),
             "reference_lift_above_u0_V": {k: np.round(des.anchor_threshold_V(k) - u0, 2).tolist()

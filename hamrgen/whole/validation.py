@@ -26,7 +26,8 @@ from hamrgen.errors import UserError
 from hamrgen.plant.whole_robot import UnstableError
 from hamrgen.robot.ground import COLUMNS, ENDS, ground_range
 from hamrgen.whole.locomotion import window_cycle_metric
-from hamrgen.whole.run import MEASURE_STRIDES, PAPER_RANGES, RunSpec, run, twin_check
+from hamrgen.whole.run import (HARD_STOP_LIMIT_S, MEASURE_STRIDES, PAPER_RANGES, RunSpec, run,
+                               twin_check)
 
 E_EST_TIP_BOUND = 15.0
 E_CONT_BOUND = 16.0
@@ -216,7 +217,8 @@ def _long_run(res) -> dict:
     m = res.metrics
     return {"gait": res.spec.gait, "freq_Hz": f, "seconds": res.spec.seconds,
             "ticks": m["ticks"], "bit_exact": m["bit_exact"],
-            "first_mismatch": m["first_mismatch"], "windows": windows}
+            "first_mismatch": m["first_mismatch"], "windows": windows,
+            "hard_stop": m["hard_stop"]}
 
 
 def _grouped(results) -> list[dict]:
@@ -275,6 +277,29 @@ def long_run_over_bound(doc: dict | None) -> list[str]:
     return out
 
 
-__all__ = ["WholeValidation", "validate_whole", "E_EST_TIP_BOUND", "E_CONT_BOUND", "LONG_RUN_S",
+def hard_stop_over_limit(doc: dict | None) -> list[str]:
+    """One line per judged whole-robot experiment (the estimator experiments, the long run)
+    that held an actuator past its hard stop for longer than the HARD_STOP_LIMIT_S a
+    ``hamrgen run`` refuses: a leg pressed on its stop is no experiment of the estimate.
+    The running robot's holds are reported beside the verdict, with its E_cont (issue 23)."""
+    if not doc:
+        return []
+    runs = [r for r in doc.get("runs") or [] if r.get("mode") == "estimator"]
+    lr = doc.get("long_run")
+    if lr:
+        runs.append({**lr, "long": True})
+    out = []
+    for r in runs:
+        h = r.get("hard_stop")
+        if not h or h["held_s"] <= HARD_STOP_LIMIT_S + 1e-12:
+            continue
+        what = f"long_run.{r['freq_Hz']:g}Hz" if r.get("long") else f"estimator.{r['freq_Hz']:g}Hz"
+        out.append(f"hard_stop.whole.{what} = {1e3 * h['held_s']:.1f} ms > "
+                   f"{1e3 * HARD_STOP_LIMIT_S:g} ms ({h['channel']} held past its hard stop "
+                   f"from t = {h['start_s']:.3f} s)")
+    return out
+
+
+__all__ = ["WholeValidation", "hard_stop_over_limit", "validate_whole", "E_EST_TIP_BOUND", "E_CONT_BOUND", "LONG_RUN_S",
            "LONG_RUN_E_EST_BOUND", "LONG_RUN_TIP_BOUND", "LONG_RUN_DRIFT_PP", "long_run_over_bound",
            "CONTROLLER_SEEDS", "GROUND_SEED", "GROUND_METRICS"]
