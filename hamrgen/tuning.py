@@ -56,9 +56,12 @@ from hamrgen.sil.experiments import BOUNDS, channel_pair, cycle_metric, run_expe
 
 PROCESS_NOISE_GRID = (1e6, 1e7, 1e8, 1e9, 1e10)
 #: k_p is searched at and below its nominal value only. Stiffer gains score better on the
-#: nominal metrics but break fault recovery, which the objective does not see: on the
-#: default robot k_p = 3.16e11 left a 20 ms ADC noise burst unrecovered after 60 s, and
-#: dropped ticks took 22-54 s, against 14 ms at the nominal 1e11 (docs/design.md, "Tuning").
+#: nominal metrics but can break fault recovery, which the objective does not see: before
+#: anchoring, on the default robot k_p = 3.16e11 left a 20 ms ADC noise burst unrecovered
+#: after 60 s, and dropped ticks took 22-54 s, against 14 ms at the nominal 1e11. With
+#: anchoring 3.16e11 recovers within 21 ms and 1e12 still does not (38-57 s), and the
+#: running robot gains nothing from 3.16e11 (docs/design.md, "Why k_p stops at its nominal
+#: value"): stiffer gains stay behind the fault check below.
 K_P_FACTORS = (10 ** -0.5, 1.0)
 #: Stiffer k_p, tried only when the design at the search's choice fails its bounds, and
 #: accepted only when the compiled core recovers from every fault of the recovery check

@@ -472,8 +472,26 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
         p.add("gan", 2 * w_V + vs1.bound, "V", "lift voltage above the anchor threshold, less W")
         p.lin("gan", [(1.0, "v1"), (-1.0, "ath")], const=-w_V)
         lim = des.anchor_innovation_V[leg_index]
-        p.flag("anc", [("gan", w_V)] + [(f"inn{r}", float(lim[r])) for r in range(2)],
-               veto="resync", doc="anchored: the leg in the air and the model holding")
+        hold = des.anchor_latch_ticks
+        if hold:
+            # the veto latched: a landing shows in the innovation as the foot meets the
+            # floor, and the load it leaves does not (the model's DC is wrong under it), so
+            # a veto holds the anchor off for the rest of its window (hl: a count cleared
+            # outside the window; `hold` only has to outlast the longest window)
+            p.flag("win", [("gan", w_V)], doc="the lift voltage in the anchor window")
+            p.flag("iok", [(f"inn{r}", float(lim[r])) for r in range(2)], veto="resync",
+                   doc="both innovations within the model-trusting filter's spread")
+            p.add("okw", 2.0, "1", "no veto in the window (iok or outside it)", scale=1.0)
+            p.lin("okw", [(1.0, "iok"), (-1.0, "win")], const=1.0)
+            p.count("hld0", "okw", "hl_p0", hold, "ticks the anchor stays off after a veto")
+            p.signals["hl0"] = Signal("hl0", 1.0, float(hold), "tick",
+                                      "the veto's latch: held to the window's end")
+            p.pick("hl0", "win", "hld0", None)
+            p.flag("anc", [("gan", w_V), ("hl0", 0.5)], veto="resync",
+                   doc="anchored: the leg in the air, no veto since the window began")
+        else:
+            p.flag("anc", [("gan", w_V)] + [(f"inn{r}", float(lim[r])) for r in range(2)],
+                   veto="resync", doc="anchored: the leg in the air and the model holding")
         p.add("mt", des.recovery_ticks + 1.0, "tick", "model-trusting gain this tick (!= 0)", scale=1.0)
         p.lin("mt", [(1.0, "rec_p0"), (1.0, "anc")])
         trust = "mt"
@@ -558,6 +576,7 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     p.carried = (*((f"{st}{a}", f"{src}{a}") for a in range(2)
                    for st, src in (("vm_p", "vm"), ("v_p", "v"), ("vlp_p", "vlp"), ("cb_p", "cb"))),
                  *((f"x{i}", f"xn{i}") for i in range(6)), ("rec_p0", "rec0"),
+                 *((("hl_p0", "hl0"),) if "hl0" in p.signals else ()),
                  *((f"zi_p{a}", f"zi{a}") for a in range(2) if ctl.integral),
                  *((f"free_p{a}", f"free{a}") for a in free))
     p.first_tick = {f"{src}{a}": tuple(f"{st}{a}" for st in sts) for a in range(2)

@@ -40,6 +40,11 @@ from hamrgen.errors import DesignError
 Progress = Callable[[str], None]
 
 
+#: the anchoring veto's latch, ticks: longer than any anchor window (it is released when
+#: the lift leaves its window), within a 16-bit count
+ANCHOR_LATCH_TICKS = 65535
+
+
 @dataclass(frozen=True)
 class DesignOptions:
     """Gains and estimator tuning. ``None``: chosen for the robot (docs/design.md,
@@ -63,6 +68,9 @@ class DesignOptions:
     # innovations within ``anchor_sigmas`` of the model-trusting filter's; 0: never
     anchor_fraction: float = 0.3
     anchor_sigmas: float = 3.0
+    # a veto latched to the end of its anchor window (a contact shows in the innovation
+    # where it begins, not while it lasts); False: the veto acts on its own tick only
+    anchor_latch: bool = True
     # A stride-phase learning feed-forward on the running robot (hamrgen.design.learning,
     # docs/design.md): "off", "lift" (the lift actuators, which carry the body) or "both";
     # learned harmonics up to ``learn_cut_Hz`` and only those that converge on every
@@ -279,6 +287,13 @@ class Design:
         """(4,): the lift voltage above which a disabled core anchors."""
         return np.array([idle_threshold_V(m, self.u0_V, TABLE1_AMPLITUDE_M["sine"],
                                           self.options.anchor_fraction) for m in self.models])
+
+    @property
+    def anchor_latch_ticks(self) -> int:
+        """How long a veto holds the anchor off, ticks (0: no latch). The latch is cleared
+        when the lift leaves its anchor window, so this only has to outlast any window,
+        of any reference or operator's sine: ANCHOR_LATCH_TICKS (26 s at 2.5 kHz) does."""
+        return ANCHOR_LATCH_TICKS if self.anchoring and self.options.anchor_latch else 0
 
     def anchor_threshold_V(self, key: str) -> np.ndarray:
         """(4,): the lift voltage above which reference ``key`` anchors."""
