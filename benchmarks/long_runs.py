@@ -13,10 +13,11 @@ B. The whole robot with the build's fixed-point firmware in charge: the estimato
    E_track) at each frequency, and the longest hold past a hard stop.
 
 ``--anchor 0.3,0`` compares the design's anchoring with none (``anchor_fraction = 0``:
-the filter of before, docs/design.md "Anchoring").
+the filter of before, docs/design.md "Anchoring"); ``--latch 1,0`` the veto latched to
+its window's end with the veto on its own tick only (``anchor_latch``).
 
 Run: PYTHONPATH=. python benchmarks/long_runs.py --design build/hamr/design.json
-     [--seconds 60] [--freqs 10,30,50] [--anchor 0.3,0] [--no-rig] [--no-whole]
+     [--seconds 60] [--freqs 10,30,50] [--anchor 0.3,0] [--latch 1,0] [--no-rig] [--no-whole]
      [--gaits sine,trot,pronk] [--seeds 0]
 (about 12 minutes on one core for the defaults: 60 s runs)
 """
@@ -91,6 +92,8 @@ def main() -> None:
     ap.add_argument("--seeds", default="0")
     ap.add_argument("--anchor", default=None,
                     help="anchor fractions to compare (default: the design's)")
+    ap.add_argument("--latch", default=None,
+                    help="anchor_latch values to compare, 1 or 0 (default: the design's)")
     ap.add_argument("--no-rig", action="store_true")
     ap.add_argument("--no-whole", action="store_true")
     a = ap.parse_args()
@@ -98,9 +101,12 @@ def main() -> None:
     fractions = ([base.options.anchor_fraction] if a.anchor is None
                  else [float(x) for x in a.anchor.split(",")])
     freqs = [float(x) for x in a.freqs.split(",")]
-    for fr in fractions:
-        des = dataclasses.replace(base, options=dataclasses.replace(base.options, anchor_fraction=fr))
-        print(f"## anchor_fraction {fr:g}; windows from " + ", ".join(
+    latches = ([base.options.anchor_latch] if a.latch is None
+               else [bool(int(x)) for x in a.latch.split(",")])
+    for fr, latch in ((fr, latch) for fr in fractions for latch in latches):
+        des = dataclasses.replace(base, options=dataclasses.replace(
+            base.options, anchor_fraction=fr, anchor_latch=latch))
+        print(f"## anchor_fraction {fr:g}, latch {latch}; windows from " + ", ".join(
             ("0.2 s", "30 s", "the last 15 strides")), flush=True)
         t0 = time.perf_counter()
         for f in freqs:
