@@ -432,3 +432,19 @@ def test_fixed_minus_float_is_judged_on_the_same_input_and_against_its_own_sprea
     assert not c["fixed_minus_float_within_budget"] and "E_cont.contact.trot.10.lift" in c["over_budget"][0]
     c = checks(sil(0.2, 1.5, 2.0))
     assert not c["fixed_minus_float_within_budget"] and "same input" in c["over_budget"][0]
+
+
+def test_the_report_shows_where_the_search_and_the_validation_disagree():
+    """Issue 23: the search scores its candidates on fewer realisations than the
+    validation; report.md puts both worst metrics side by side and says when they
+    disagree on the bounds."""
+    from hamrgen.report.build import search_vs_validation
+    sil = synthetic_sil(cont=8.0)
+    doc = {"E_est": sil["fixed"]["E_est"], "E_cont": sil["fixed"]["E_cont"], "sil": {"replicas": 8},
+           "tuning": {"chosen_objective": 0.95, "chosen_worst": "E_cont.contact.pronk.50.lift = 15.2 %"}}
+    line, = [x for x in search_vs_validation(doc) if x]
+    assert "0.950" in line and "8 realisations" in line and "disagree" not in line
+    doc["E_cont"]["contact"]["pronk"]["30"]["swing"] = 16.4        # over its 16 % bound
+    line, = [x for x in search_vs_validation(doc) if x]
+    assert "E_cont.contact.pronk.30.swing = 16.40 %" in line and "they disagree on the bounds" in line
+    assert search_vs_validation({"tuning": {}}) == []

@@ -15,6 +15,7 @@ from hamrgen.plant.drives import voltage_frequency_response
 from hamrgen.report.whole import leg_tip_over_bound, whole_lines, whole_verdict_lines
 from hamrgen.whole.validation import hard_stop_over_limit, long_run_over_bound
 from hamrgen.sil.experiments import BOUNDS
+from hamrgen.tuning import REPLICAS as SEARCH_REPLICAS
 
 #: Fixed-minus-float budget per metric, percentage points.
 FIXED_FLOAT_BUDGET_PP = 1.0
@@ -419,7 +420,7 @@ def markdown(doc: dict, figures: list[str], how: dict) -> str:
     lines += [""] + casadi_lines((doc.get("pil") or {}).get("casadi"))
     for note in fw["notes"]:
         lines.append(f"\nNote: {note}")
-    lines += ["", "## Tuning", ""] + tuning_lines(doc.get("tuning", {}))
+    lines += ["", "## Tuning", ""] + tuning_lines(doc.get("tuning", {})) + search_vs_validation(doc)
     lines += ["", "## Identification", ""] + identification_lines(doc["identification"])
     lines += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figures]
     lines += ["", "`firmware/` builds on its own (`make -C firmware`; `make -C firmware bench` "
@@ -458,6 +459,36 @@ def learning_document(des) -> dict | None:
                            for k in sorted(des.references)}}
 
 
+def validated_worst(doc: dict) -> tuple[float, str] | None:
+    """The validation's worst metric / bound over E_est and E_cont (the fixed-point SIL,
+    every realisation), as the tuning search scores its candidates."""
+    worst = None
+    for metric in ("E_est", "E_cont"):
+        for path, val in _leaves(doc.get(metric) or {}):
+            bound = BOUNDS[metric][path[0]][path[-1]]
+            if worst is None or val / bound > worst[0]:
+                worst = (val / bound, f"{metric}.{'.'.join(path)} = {val:.2f} %")
+    return worst
+
+
+def search_vs_validation(doc: dict) -> list[str]:
+    """One line: the search's score of the chosen design (its realisations) beside the
+    validation's (more realisations): the two can name different worst metrics, and a
+    candidate the search passed can fail the validation (issue 23)."""
+    t = doc.get("tuning") or {}
+    val = validated_worst(doc)
+    if t.get("chosen_objective") is None or val is None:
+        return []
+    s_pass, v_pass = t["chosen_objective"] <= 1.0, val[0] <= 1.0
+    return ["", f"Search against validation: the search scored the chosen design "
+            f"{t['chosen_objective']:.3f} of its bounds (worst {t['chosen_worst']}; "
+            f"{SEARCH_REPLICAS} noise realisations per experiment), the validation above "
+            f"{val[0]:.3f} (worst {val[1]}; {(doc.get('sil') or {}).get('replicas', '?')} "
+            "realisations)" + ("." if s_pass == v_pass else
+                               ": **they disagree on the bounds** (the search's realisations "
+                               "are fewer; the verdict is the validation's).")]
+
+
 def tuning_lines(tuning: dict) -> list[str]:
     """The chosen estimator and controller tuning, where each value came from, and the
     search's candidates (docs/design.md, "Tuning")."""
@@ -491,7 +522,9 @@ def tuning_lines(tuning: dict) -> list[str]:
                   f"{max(anc['idle_lift_above_u0_V']):.1f} V while disabled) and both innovations "
                   f"are within {anc['sigmas']:g} standard deviations of the model-trusting "
                   f"filter's ({min(lim):.2f} to {max(lim):.2f} V): derived from the references, "
-                  "the identified model and its DARE."]
+                  "the identified model and its DARE."
+                  + (" A veto holds the anchor off until the lift leaves its window (latched)."
+                     if anc.get("latch_ticks") else "")]
     lrn = tuning.get("learning")
     if lrn:
         refs = lrn["references"]
