@@ -48,10 +48,11 @@ def test_leakage_change_after_calibration_keeps_the_rig_estimate(des):
     assert out["before"][1] > 8.0, out        # without anchoring it fails (15.9 % measured)
 
 
-def _flag_run(core, v_lift_counts: int, vm_jump_counts: int, ath, ticks: int = 40) -> list[int]:
+def _flag_run(core, v_lift_counts: int, vm_jump_counts: int, ath, ticks: int = 60,
+              jump_at: int = 45) -> list[int]:
     """One transmission at rest, then its lift's V held at ``v_lift_counts`` from tick 5
-    (the step's transient settles by tick 25), and one tick (30) whose V^m jumps by
-    ``vm_jump_counts``; ``ath(k)``: the anchor threshold on tick k. The anchor flag of
+    (the step's transient settles by tick 25), and one tick (``jump_at``) whose V^m jumps
+    by ``vm_jump_counts``; ``ath(k)``: the anchor threshold on tick k. The anchor flag of
     each tick."""
     prog = core.programs[0]
     t = TransmissionTwin(prog, 1)
@@ -62,7 +63,7 @@ def _flag_run(core, v_lift_counts: int, vm_jump_counts: int, ath, ticks: int = 4
     for k in range(ticks):
         v = np.array([[rest, rest if k < 5 else v_lift_counts]])
         vm = v.copy()
-        if k == 30:
+        if k == jump_at:
             vm[0, 1] += vm_jump_counts
         t.step(vm, v, xr, uf, None, np.array([False]), np.array([ath(k)]))
         flags.append(int(t.sig["anc"][0]))
@@ -70,11 +71,13 @@ def _flag_run(core, v_lift_counts: int, vm_jump_counts: int, ath, ticks: int = 4
 
 
 def test_anchor_flag_needs_the_drive_in_its_window_and_the_model_holding(des):
-    """The tick's anchor flag: set while the lift's voltage is at or above the threshold
-    and no innovation since the window began has exceeded the model-trusting filter's
-    spread; cleared below the threshold; and from the tick a V^m jump (a foot meeting the
-    floor, say) makes the innovation exceed the spread (though not the innovation gate)
-    to the end of the window: the veto is latched, and leaving the window releases it."""
+    """The tick's anchor flag: set while the lift's voltage is at or above the threshold;
+    cleared below it; and, once the anchored stretch has settled (``anchor_arm_ticks``,
+    the model-trusting filter's time constant), cleared from the tick a V^m jump (a foot
+    meeting the floor, say) makes the innovation exceed that filter's spread (though not
+    the innovation gate) to the end of the window; leaving the window releases it. Within
+    the stretch's first time constant the innovation is the estimate converging and
+    vetoes nothing. Without the latch the veto acts on its own tick only."""
     core = build_core(des)
     prog = core.programs[0]
     vs = prog.signals["ath"].scale
@@ -84,27 +87,30 @@ def test_anchor_flag_needs_the_drive_in_its_window_and_the_model_holding(des):
     high_ath = int(round(((1843 + 2 * int(round(30.0 / lsb))) * lsb) / vs))
     lim_V = float(des.anchor_innovation_V[0, 1])
     assert 0.5 < lim_V < des.options.innovation_gate_V / 4
-    assert des.anchor_latch_ticks > 0
-    jump = int(round(3 * lim_V / lsb))            # 3x the spread: vetoed, not gated
+    arm = des.anchor_arm_ticks
+    assert 2 <= arm < 20 and des.anchor_latch_ticks > 0
+    jump = int(round(3.5 * lim_V / lsb))          # 3.5x the spread: vetoed, not gated
     # the window opens at tick 25, after the drive step's transient (itself a veto)
     opens = lambda k: low_ath if k >= 25 else high_ath
     anchored = _flag_run(core, up, 0, opens)
     assert not any(anchored[:25]) and all(anchored[25:]), anchored
+    # a veto 20 ticks into the anchored stretch: latched to the window's end
     vetoed = _flag_run(core, up, jump, opens)
-    assert all(vetoed[25:30]) and not any(vetoed[30:]), vetoed   # latched to the window's end
-    # leaving the window (ticks 34-35) releases the latch
-    again = _flag_run(core, up, jump, lambda k: high_ath if k < 25 or 34 <= k < 36 else low_ath, 45)
-    assert not any(again[30:36]) and all(again[36:]), again
-    # entering the window on the step's transient latches the veto at once
-    latched = _flag_run(core, up, 0, lambda k: low_ath)
-    assert not any(latched[5:]), latched
+    assert all(vetoed[25:45]) and not any(vetoed[45:]), vetoed
+    # leaving the window (ticks 50-51) releases the latch
+    again = _flag_run(core, up, jump, lambda k: high_ath if k < 25 or 50 <= k < 52 else low_ath)
+    assert not any(again[45:52]) and all(again[52:]), again
+    # within the stretch's first time constant the innovation is the estimate converging
+    # onto the model: no veto
+    early = _flag_run(core, up, jump, opens, jump_at=25 + arm // 2)
+    assert all(early[25:]), early
     below = _flag_run(core, up, 0, lambda k: high_ath)
     assert not any(below[5:]), below              # below the threshold: never
-    # without the latch (anchor_latch=False) the veto acts on its own tick only
+    # without the latch (anchor_latch=False) every veto acts on its own tick only
     unlatched = build_core(_with(des, anchor_latch=False))
     assert "hl0" not in unlatched.programs[0].signals
     vetoed = _flag_run(unlatched, up, jump, opens)
-    assert vetoed[30] == 0 and all(vetoed[25:30]) and all(vetoed[32:]), vetoed
+    assert vetoed[45] == 0 and all(vetoed[25:45]) and all(vetoed[47:]), vetoed
 
 
 def test_a_latched_veto_keeps_the_whole_robots_in_phase_sine_on_its_estimate(des):

@@ -478,17 +478,29 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
             # floor, and the load it leaves does not (the model's DC is wrong under it), so
             # a veto holds the anchor off for the rest of its window (hl: a count cleared
             # outside the window; `hold` only has to outlast the longest window)
+            # The innovation test's spread is the model-trusting filter's steady state. For
+            # its first time constant an anchored stretch is the estimate converging onto
+            # the model (a current error the last windows left shows as innovations from
+            # the window's first ticks), so the test applies only once the stretch has
+            # settled (arl: anchored ticks still needed, reloaded on a tick not anchored);
+            # from then on a veto is the model failing, a landing, and it holds the anchor
+            # off to the window's end (hl, cleared outside the window).
+            arm = des.anchor_arm_ticks
             p.flag("win", [("gan", w_V)], doc="the lift voltage in the anchor window")
             p.flag("iok", [(f"inn{r}", float(lim[r])) for r in range(2)], veto="resync",
                    doc="both innovations within the model-trusting filter's spread")
-            p.add("okw", 2.0, "1", "no veto in the window (iok or outside it)", scale=1.0)
-            p.lin("okw", [(1.0, "iok"), (-1.0, "win")], const=1.0)
+            p.signals["anc_p0"] = Signal("anc_p0", 1.0, 1.0, "1", "anchored on the last tick")
+            p.count("arl0", "anc_p0", "arl_p0", arm, "anchored ticks before a veto latches")
+            p.flag("arm", [("arl0", 0.5)], doc="anchored long enough for a veto to latch")
+            # okw = 0 exactly on a latching veto: in the window, a veto, armed
+            p.add("okw", 3.0, "1", "not a latching veto (0: one)", scale=1.0)
+            p.lin("okw", [(-1.0, "win"), (1.0, "iok"), (-1.0, "arm")], const=2.0)
             p.count("hld0", "okw", "hl_p0", hold, "ticks the anchor stays off after a veto")
             p.signals["hl0"] = Signal("hl0", 1.0, float(hold), "tick",
                                       "the veto's latch: held to the window's end")
             p.pick("hl0", "win", "hld0", None)
             p.flag("anc", [("gan", w_V), ("hl0", 0.5)], veto="resync",
-                   doc="anchored: the leg in the air, no veto since the window began")
+                   doc="anchored: the leg in the air, no veto since the stretch settled")
         else:
             p.flag("anc", [("gan", w_V)] + [(f"inn{r}", float(lim[r])) for r in range(2)],
                    veto="resync", doc="anchored: the leg in the air and the model holding")
@@ -576,7 +588,8 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     p.carried = (*((f"{st}{a}", f"{src}{a}") for a in range(2)
                    for st, src in (("vm_p", "vm"), ("v_p", "v"), ("vlp_p", "vlp"), ("cb_p", "cb"))),
                  *((f"x{i}", f"xn{i}") for i in range(6)), ("rec_p0", "rec0"),
-                 *((("hl_p0", "hl0"),) if "hl0" in p.signals else ()),
+                 *((("hl_p0", "hl0"), ("anc_p0", "anc"), ("arl_p0", "arl0"))
+                   if "hl0" in p.signals else ()),
                  *((f"zi_p{a}", f"zi{a}") for a in range(2) if ctl.integral),
                  *((f"free_p{a}", f"free{a}") for a in free))
     p.first_tick = {f"{src}{a}": tuple(f"{st}{a}" for st in sts) for a in range(2)

@@ -43,6 +43,14 @@ Progress = Callable[[str], None]
 #: the anchoring veto's latch, ticks: longer than any anchor window (it is released when
 #: the lift leaves its window), within a 16-bit count
 ANCHOR_LATCH_TICKS = 65535
+#: the anchoring veto applies (and latches) only after this many time constants of an
+#: anchored stretch (the model-trusting filter's slowest error mode); before, the
+#: innovation is the estimate converging onto the model: one, the error down to 1/e.
+#: Measured on the default robot
+#: (docs/design.md, "The veto, latched"): after 1 tick the rig's changed leakage locks the
+#: anchor out (23.7 % at 12 s), after 2-3 time constants the whole robot's 10 Hz sine keeps
+#: 7-14 %; after one both hold
+ARM_TIME_CONSTANTS = 1.0
 
 
 @dataclass(frozen=True)
@@ -294,6 +302,18 @@ class Design:
         when the lift leaves its anchor window, so this only has to outlast any window,
         of any reference or operator's sine: ANCHOR_LATCH_TICKS (26 s at 2.5 kHz) does."""
         return ANCHOR_LATCH_TICKS if self.anchoring and self.options.anchor_latch else 0
+
+    @property
+    def anchor_arm_ticks(self) -> int:
+        """Anchored ticks before the veto applies (and latches): ARM_TIME_CONSTANTS of the
+        model-trusting filter's slowest error mode, after which a veto is the model
+        failing (a landing), not the estimate still converging (docs/design.md, "The
+        veto, latched")."""
+        taus = []
+        for e in self.recovery_estimators:
+            rho = float(np.max(np.abs(np.linalg.eigvals((np.eye(e.A.shape[0]) - e.K @ e.H) @ e.A))))
+            taus.append(-1.0 / np.log(rho))
+        return int(np.ceil(ARM_TIME_CONSTANTS * max(taus)))
 
     def anchor_threshold_V(self, key: str) -> np.ndarray:
         """(4,): the lift voltage above which reference ``key`` anchors."""
