@@ -90,7 +90,10 @@ def test_recovery_duration_is_derived_from_the_recovery_filter_and_the_gate(iden
 def test_the_recovery_check_tells_a_broken_hand_back_from_a_good_one(tmp_path):
     """The tuning's guard on stiffer gains: the compiled core's fault recovery at every
     stride phase. A 1-tick recovery hands back before the recovery filter removed the
-    fault's error (seconds to recover); the derived duration recovers in milliseconds."""
+    fault's error (seconds to recover); the derived duration recovers in milliseconds.
+    Anchoring is off in both, so that the check is of the recovery alone: with the
+    latched anchoring the anchor's windows finish a 1-tick hand-back's work too (137 ms
+    on this design, measured)."""
     from hamrgen.codegen.firmware import generate
     from hamrgen.sil import faults
     from hamrgen.design.pipeline import derived_recovery_s
@@ -99,7 +102,8 @@ def test_the_recovery_check_tells_a_broken_hand_back_from_a_good_one(tmp_path):
     derived = derived_recovery_s(des0.identification, des0.options.innovation_gate_V, 1.0)[0]
     res = {}
     for name, rec_s in (("derived", derived), ("one-tick", des0.robot.period_s)):
-        des = design(des0.identification, replace(des0.options, recovery_s=rec_s),
+        des = design(des0.identification, replace(des0.options, recovery_s=rec_s,
+                                                  anchor_fraction=0.0),
                      des0.reference_set, reuse=des0)
         fw = generate(des, tmp_path / name).compile()
         res[name] = faults.recovery_check(des, fw.core, fw.library)
