@@ -126,7 +126,7 @@ def test_a_latched_veto_keeps_the_whole_robots_in_phase_sine_on_its_estimate(des
         tr = r.trajectory
         out[name] = [float(window_cycle_metric(tr["q_hat_m"], tr["q_m"], tr["q_m"], tr["t_s"],
                                                10.0, s0, 15).max()) for s0 in (0.2, 2.4)]
-    # measured on the checked-in design: 6.5 / 7.9 % latched, 13.5 / 14.4 % per tick
-    # (the default build's design: 5.3 % from 0.2 s, 4.6 % over the last strides of 30 s)
-    assert max(out["latched"]) < 9.0, out
+    # measured on the checked-in design: 3.9 / 4.0 % latched, 13.5 / 14.4 % per tick
+    # (the default build's design over 60 s: 4.2 / 4.2 / 4.0 %, docs/design.md)
+    assert max(out["latched"]) <= 8.0, out    # the long run's bound
     assert min(out["per tick"]) > 12.0, out   # the mechanism's own figure: it fails without
