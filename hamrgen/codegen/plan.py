@@ -474,17 +474,14 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
         lim = des.anchor_innovation_V[leg_index]
         hold = des.anchor_latch_ticks
         if hold:
-            # the veto latched: a landing shows in the innovation as the foot meets the
-            # floor, and the load it leaves does not (the model's DC is wrong under it), so
-            # a veto holds the anchor off for the rest of its window (hl: a count cleared
-            # outside the window; `hold` only has to outlast the longest window)
-            # The innovation test's spread is the model-trusting filter's steady state. For
-            # its first time constant an anchored stretch is the estimate converging onto
-            # the model (a current error the last windows left shows as innovations from
-            # the window's first ticks), so the test applies only once the stretch has
-            # settled (arl: anchored ticks still needed, reloaded on a tick not anchored);
-            # from then on a veto is the model failing, a landing, and it holds the anchor
-            # off to the window's end (hl, cleared outside the window).
+            # The veto, latched. A landing shows in the innovation as the foot meets the
+            # floor; the load it leaves does not (the model's DC is wrong under it). The
+            # test's spread is the model-trusting filter's steady state, and for its first
+            # time constant an anchored stretch is the estimate converging onto the model,
+            # so the test applies only once the stretch has settled (arl: anchored ticks
+            # still needed, reloaded on a tick not anchored). From then on a veto is the
+            # model failing, and it holds the anchor off to the window's end (hl: a count
+            # cleared outside the window; `hold` only has to outlast the longest window).
             arm = des.anchor_arm_ticks
             p.flag("win", [("gan", w_V)], doc="the lift voltage in the anchor window")
             p.flag("iok", [(f"inn{r}", float(lim[r])) for r in range(2)], veto="resync",

@@ -46,10 +46,9 @@ ANCHOR_LATCH_TICKS = 65535
 #: the anchoring veto applies (and latches) only after this many time constants of an
 #: anchored stretch (the model-trusting filter's slowest error mode); before, the
 #: innovation is the estimate converging onto the model: one, the error down to 1/e.
-#: Measured on the default robot
-#: (docs/design.md, "The veto, latched"): after 1 tick the rig's changed leakage locks the
-#: anchor out (23.7 % at 12 s), after 2-3 time constants the whole robot's 10 Hz sine keeps
-#: 7-14 %; after one both hold
+#: Measured on the default robot (docs/design.md, "The veto, latched"): after 1 tick the
+#: rig's changed leakage locks the anchor out (23.7 % at 12 s), after 2-3 time constants
+#: the whole robot's 10 Hz sine keeps 7-14 %; after one both hold
 ARM_TIME_CONSTANTS = 1.0
 
 
@@ -156,12 +155,16 @@ def recovery_time_constants_s(ident: Identification, recovery_process_noise_scal
     """Time constant (s) of the recovery filter's slowest error mode, per transmission:
     -h / ln(rho) with rho the spectral radius of (I - K H) A of the recovery gain."""
     h = ident.robot.period_s
-    out = []
-    for i, m in enumerate(ident.models):
-        e = design_estimator(m, *ident.leg_calibration(i), recovery_process_noise_scale)
-        rho = float(np.max(np.abs(np.linalg.eigvals((np.eye(e.A.shape[0]) - e.K @ e.H) @ e.A))))
-        out.append(-h / np.log(rho))
-    return np.array(out)
+    return np.array([h * error_time_constant_ticks(
+        design_estimator(m, *ident.leg_calibration(i), recovery_process_noise_scale))
+        for i, m in enumerate(ident.models)])
+
+
+def error_time_constant_ticks(e) -> float:
+    """Time constant, ticks, of estimator ``e``'s slowest error mode: -1 / ln(rho), rho
+    the spectral radius of (I - K H) A."""
+    rho = float(np.max(np.abs(np.linalg.eigvals((np.eye(e.A.shape[0]) - e.K @ e.H) @ e.A))))
+    return -1.0 / np.log(rho)
 
 
 def derived_recovery_s(ident: Identification, gate_V: float,
@@ -309,11 +312,8 @@ class Design:
         model-trusting filter's slowest error mode, after which a veto is the model
         failing (a landing), not the estimate still converging (docs/design.md, "The
         veto, latched")."""
-        taus = []
-        for e in self.recovery_estimators:
-            rho = float(np.max(np.abs(np.linalg.eigvals((np.eye(e.A.shape[0]) - e.K @ e.H) @ e.A))))
-            taus.append(-1.0 / np.log(rho))
-        return int(np.ceil(ARM_TIME_CONSTANTS * max(taus)))
+        tau = max(error_time_constant_ticks(e) for e in self.recovery_estimators)
+        return int(np.ceil(ARM_TIME_CONSTANTS * tau))
 
     def anchor_threshold_V(self, key: str) -> np.ndarray:
         """(4,): the lift voltage above which reference ``key`` anchors."""

@@ -300,6 +300,6 @@ def hard_stop_over_limit(doc: dict | None) -> list[str]:
     return out
 
 
-__all__ = ["WholeValidation", "hard_stop_over_limit", "validate_whole", "E_EST_TIP_BOUND", "E_CONT_BOUND", "LONG_RUN_S",
-           "LONG_RUN_E_EST_BOUND", "LONG_RUN_TIP_BOUND", "LONG_RUN_DRIFT_PP", "long_run_over_bound",
+__all__ = ["WholeValidation", "hard_stop_over_limit", "validate_whole", "E_EST_TIP_BOUND",
+           "E_CONT_BOUND", "LONG_RUN_S", "LONG_RUN_E_EST_BOUND", "LONG_RUN_TIP_BOUND", "LONG_RUN_DRIFT_PP", "long_run_over_bound",
            "CONTROLLER_SEEDS", "GROUND_SEED", "GROUND_METRICS"]
