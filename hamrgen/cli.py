@@ -33,10 +33,11 @@ EXIT_CODES_HELP = """exit status:
        (or a DAC output left its range)
   2    bad input (robot description, option, output folder), or no design
        can be made (the message says why); DIR is left as it was
-  3    verdict failed: a metric outside the paper's bounds, a judged
-       whole-robot experiment held past a hard stop for over 10 ms, or fixed
-       minus float over budget; DIR and its report are written, the failing
-       metrics printed (--allow-out-of-bounds: exit 0, printed as a warning)
+  3    verdict failed: a metric outside the paper's bounds (the running
+       robot's E_cont and E_track included), a whole-robot experiment held
+       past a hard stop for over 10 ms, or fixed minus float over budget;
+       DIR and its report are written, the failing metrics printed
+       (--allow-out-of-bounds: exit 0, printed as a warning)
   130  interrupted (Ctrl-C); DIR is left as it was"""
 
 #: Set by Ctrl-C. Native code (CasADi's function calls, IPOPT) catches the KeyboardInterrupt

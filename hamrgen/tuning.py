@@ -18,6 +18,9 @@ What is searched, what is derived (docs/design.md, "Tuning"):
   candidate. Every candidate runs the same experiments on the same noise seed, so the
   search is deterministic for a seed; candidates are evaluated in parallel on the
   machine's cores.
+* The process-noise choice is also run over a **drift window** (DRIFT_FRACTION of the
+  filter's slowest error mode, :func:`drift_window`), judged like a long run; a choice
+  whose estimate drifts gives way to the next best candidate that holds.
 * ``k_d`` is derived from k_p and the loop period (:func:`hamrgen.design.pipeline.resolve`).
 * ``innovation_gate_V`` is **derived** from the innovation statistics: ``GATE_MARGIN``
   times the largest innovation of any transmission over the chosen candidate's nominal
@@ -49,10 +52,13 @@ import numpy as np
 from hamrgen.codegen.firmware import generate
 from hamrgen.codegen.floatloop import FloatLoop
 from hamrgen.design.pipeline import (Design, DesignOptions, ReferenceSet, derived_k_d,
-                                     derived_recovery_s, design, resolve)
+                                     derived_recovery_s, design, error_time_constant_ticks,
+                                     resolve)
 from hamrgen.ident.identification import Identification
 from hamrgen.sil import faults
-from hamrgen.sil.experiments import BOUNDS, channel_pair, cycle_metric, run_experiments
+from hamrgen.plant.drives import MEASURE_CYCLES, SETTLE_CYCLES
+from hamrgen.sil.experiments import (BOUNDS, LONG_RUN_BOUNDS, channel_pair, cycle_metric,
+                                     run_experiments)
 
 PROCESS_NOISE_GRID = (1e6, 1e7, 1e8, 1e9, 1e10)
 #: k_p is searched at and below its nominal value only. Stiffer gains score better on the
@@ -79,6 +85,17 @@ SEED = 11
 #: Noise realisations per experiment: one 15-cycle trial's E_cont moves by a point or two
 #: between realisations, more than the candidates differ; the mean of several does not.
 REPLICAS = 4
+
+#: The drift window (issue 23). The search's metrics see a run's first second, and the
+#: estimate's position offset is its slowest error mode (16-22 s on the default robot): a
+#: process-noise scale whose estimate drifts scores as well there as one whose does not. So
+#: the search's choice also runs the estimator experiments in air and in contact at the
+#: slowest stride frequency for DRIFT_FRACTION of that mode's time constant (an offset the
+#: filter lets grow has reached 1 - e^(-1/4) = 22 % of where it goes), judged like a long
+#: run (LONG_RUN_BOUNDS) over their last 15 strides against their first; a choice that
+#: fails gives way to the next best candidate that passes.
+DRIFT_FRACTION = 0.25
+DRIFT_MAX_S = 30.0
 
 Progress = Callable[[str], None]
 
@@ -131,6 +148,35 @@ def evaluate(des: Design) -> dict:
     return {"objective": worst, "worst": where, "max_innovation_V": max_inn, "metrics": metrics}
 
 
+def drift_window(des: Design) -> dict:
+    """The estimator experiments of ``des`` (float loop, air and contact, one realisation)
+    at its slowest stride frequency over the drift window (DRIFT_FRACTION of the slowest
+    error mode's time constant of its filters): E_est over the first 15 strides after
+    settling and the last 15, swing / lift, and whether it holds LONG_RUN_BOUNDS."""
+    f = min(des.reference_set.freqs_Hz)
+    tau_s = max(error_time_constant_ticks(e) for e in des.estimators) * des.robot.period_s
+    seconds = min(max(DRIFT_FRACTION * tau_s, (SETTLE_CYCLES + 2 * MEASURE_CYCLES) / f), DRIFT_MAX_S)
+    last = int(np.floor(seconds * f)) - MEASURE_CYCLES      # the last window's first stride
+    runs = run_experiments(des, f, [(False, None), (True, None)], SEED, settle_cycles=last)
+    windows, worst, where = {}, 0.0, ""
+    for env, r in zip(("air", "contact"), runs):
+        first = channel_pair(cycle_metric(r.q_hat, r.q, r.q, r.t_s, f))
+        end = channel_pair(cycle_metric(r.q_hat, r.q, r.q, r.t_s, f, settle_cycles=last))
+        windows[env] = {"first": first, "last": end}
+        for side in ("swing", "lift"):
+            for ratio, text in ((end[side] / LONG_RUN_BOUNDS["E_est"],
+                                 f"E_est.{env}.{f:g}.{side} = {end[side]:.2f} % from "
+                                 f"{last / f:g} s"),
+                                ((end[side] - first[side]) / LONG_RUN_BOUNDS["drift_pp"],
+                                 f"E_est.{env}.{f:g}.{side} rose {end[side] - first[side]:+.2f} "
+                                 f"points by {last / f:g} s")):
+                if ratio > worst:
+                    worst, where = ratio, text
+    return {"freq_Hz": f, "seconds": round((last + MEASURE_CYCLES) / f, 2),
+            "error_time_constant_s": round(float(tau_s), 2), "from_s": round(last / f, 2),
+            "windows": windows, "objective": float(worst), "worst": where, "ok": bool(worst <= 1.0)}
+
+
 def _evaluate(args: tuple[Identification, DesignOptions, ReferenceSet, Design]) -> dict:
     ident, opts, refset, base = args
     return evaluate(design(ident, opts, refset, reuse=base))
@@ -177,10 +223,22 @@ def tune(ident: Identification, options: DesignOptions, reference_set: Reference
         return cands[best]
 
     chosen = nominal
+    drift: list[dict] = []
     if options.process_noise_scale is None:
-        chosen = search("process_noise_scale",
-                        [replace(chosen, process_noise_scale=v) for v in PROCESS_NOISE_GRID])
+        cands = [replace(chosen, process_noise_scale=v) for v in PROCESS_NOISE_GRID]
+        chosen = search("process_noise_scale", cands)
         sources["process_noise_scale"] = "search"
+        # the drift window: the choice first, then the others best first
+        score = lambda c: next(r["objective"] for e, r in evaluated if e == c)  # noqa: E731
+        for c in [chosen] + sorted((c for c in cands if c != chosen), key=score):
+            say(f"tuning: drift window of process_noise_scale = {c.process_noise_scale:g}")
+            d = drift_window(design(ident, c, reference_set, reuse=base))
+            drift.append({"process_noise_scale": c.process_noise_scale, **d})
+            if d["ok"]:
+                chosen = c
+                break
+        else:   # none holds: the search's choice stays, and the verdict's long run judges it
+            chosen = next(c for c in cands if c.process_noise_scale == drift[0]["process_noise_scale"])
     if options.k_p is None:
         period = ident.robot.period_s
 
@@ -224,7 +282,7 @@ def tune(ident: Identification, options: DesignOptions, reference_set: Reference
                                                    chosen.recovery_process_noise_scale)
         chosen = replace(chosen, recovery_s=rec_s)
         sources["recovery_s"] = "derived"
-    return chosen, {"sources": sources, "search": record,
+    return chosen, {"sources": sources, "search": record, "drift": drift,
                     "objective": "max over E_est, E_cont of metric / bound (worst leg)",
                     "chosen_objective": best["objective"] if best else None,
                     "chosen_worst": best["worst"] if best else None,

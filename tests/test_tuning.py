@@ -56,6 +56,49 @@ def test_the_search_is_deterministic_and_recorded(ident):
     assert a_opts.k_d == pytest.approx(derived_k_d(a_opts.k_p, ident.robot.period_s))
     best = min(r["objective"] for r in a["search"])
     assert best <= a["chosen_objective"] <= best / (1 - SEARCH_MARGIN)
+    # the choice's drift window (issue 23) holds, and is recorded the same both ways
+    assert [d["process_noise_scale"] for d in a["drift"]] == [a_opts.process_noise_scale]
+    assert a["drift"] == b["drift"] and a["drift"][0]["ok"]
+    assert a["drift"][0]["seconds"] >= 0.25 * a["drift"][0]["error_time_constant_s"] - 0.1
+
+
+def test_the_drift_window_sees_an_estimate_that_drifts(ident):
+    """Issue 23: the search's first-second metrics cannot tell an estimate that drifts over
+    seconds from one that holds; the drift window (a quarter of the filter's slowest error
+    mode) can. Without anchoring the estimate's offset walks away inside it; with it, it
+    holds."""
+    from hamrgen.tuning import drift_window
+    refs = ReferenceSet(gaits=("trot",), freqs_Hz=(10.0,))
+    held = drift_window(design(ident, DesignOptions(), refs))
+    drifts = drift_window(design(ident, DesignOptions(anchor_fraction=0.0), refs))
+    assert held["ok"] and held["freq_Hz"] == 10.0 and held["from_s"] >= 4.0
+    assert not drifts["ok"] and "rose" in drifts["worst"]
+    rise = max(w["last"][k] - w["first"][k] for w in drifts["windows"].values() for k in ("swing", "lift"))
+    assert rise > 5.0, drifts["windows"]
+
+
+def test_a_choice_whose_estimate_drifts_gives_way_to_the_next_best(ident, monkeypatch):
+    """The search's choice is run over the drift window; when it fails there, the next best
+    candidate that holds is taken (and both are recorded)."""
+    import hamrgen.tuning as tuning
+    grid = tuning.PROCESS_NOISE_GRID
+    scores = dict(zip(grid, (0.50, 0.40, 0.45, 0.60, 0.70)))       # 1e7 best, then 1e8
+
+    def fake_run(jobs, workers):
+        return [{"objective": scores.get(o.process_noise_scale, 0.5) * (1 if o.k_p >= 1e10 else 2),
+                 "worst": "E_est.air.30.swing = 1 %", "max_innovation_V": 10.0, "metrics": {}}
+                for _, o, _, _ in jobs]
+
+    def fake_drift(des):
+        ok = des.options.process_noise_scale != 1e7
+        return {"freq_Hz": 30.0, "seconds": 5.5, "error_time_constant_s": 22.0, "from_s": 4.0,
+                "windows": {}, "objective": 0.5 if ok else 3.0, "ok": ok,
+                "worst": "" if ok else "E_est.air.30.lift rose +6.00 points by 4 s"}
+    monkeypatch.setattr(tuning, "_run", fake_run)
+    monkeypatch.setattr(tuning, "drift_window", fake_drift)
+    opts, rec = tuning.tune(ident, DesignOptions(), REFS, workers=1)
+    assert opts.process_noise_scale == 1e8
+    assert [(d["process_noise_scale"], d["ok"]) for d in rec["drift"]] == [(1e7, False), (1e8, True)]
 
 
 def test_explicit_options_override_and_skip_the_search(ident):

@@ -27,6 +27,7 @@ from hamrgen.report.build import (BOUNDS, checks, design_limits, failed_metric_l
 from hamrgen.report.design import format_tables
 from hamrgen.report.robot import derived_comments
 from hamrgen.robot.load import load, parse
+from hamrgen.whole.validation import hard_stop_over_limit
 
 REPO = Path(__file__).resolve().parents[1]
 FREQS = ("10", "20", "30", "40", "50")
@@ -61,18 +62,21 @@ def failing_sil() -> dict:
 # ---------------------------------------------------------------------------- verdict
 
 
-def _whole(tip: float = 5.0, cont: float = 25.0, dac: bool = True) -> dict:
+def _whole(tip: float = 5.0, cont: float = 8.0, dac: bool = True, track: float | None = None) -> dict:
     """A whole-robot stage document of the shape `hamrgen.whole.validation` writes."""
     runs = [{"mode": "estimator", "freq_Hz": f, "E_est_leg_tip_max": tip} for f in (10.0, 30.0)]
-    runs += [{"mode": "closed-loop", "gait": "pronk", "freq_Hz": 10.0, "E_cont_max": cont}]
-    return {"runs": runs, "bounds": {"E_est_leg_tip": 15.0, "E_cont": 16.0}, "dac_in_range": dac,
-            "bit_exact": True}
+    seeds = [{"seed": s, "E_cont_max": cont - s, "E_cont_channel": "FR.lift",
+              "E_track_max": (cont if track is None else track) - s, "E_track_channel": "RL.swing"}
+             for s in (2, 0, 1)]
+    runs += [{"mode": "closed-loop", "gait": "pronk", "freq_Hz": 10.0, "E_cont_max": cont,
+              "E_track_max": cont if track is None else track, "seeds": seeds}]
+    return {"runs": runs, "bounds": {"E_est_leg_tip": 15.0, "E_cont": 16.0, "E_track": 16.0},
+            "dac_in_range": dac, "bit_exact": True}
 
 
-def test_the_whole_robots_estimator_is_part_of_the_verdict_and_its_e_cont_is_not():
-    """Leg-tip E_est of the full-robot estimator experiment and the DAC range are judged;
-    E_cont on the running robot is reported beside the verdict (issue 13)."""
-    assert checks(synthetic_sil(), _whole())["within_bounds"]          # E_cont 25 %: reported only
+def test_the_whole_robots_estimator_is_part_of_the_verdict():
+    """Leg-tip E_est of the full-robot estimator experiment and the DAC range are judged."""
+    assert checks(synthetic_sil(), _whole())["within_bounds"]
     c = checks(synthetic_sil(), _whole(tip=15.4))
     assert not c["within_bounds"]
     assert c["over_bounds"] == ["E_est_leg_tip.whole.10 = 15.40 % > 15 % (by 0.40 points)",
@@ -82,29 +86,67 @@ def test_the_whole_robots_estimator_is_part_of_the_verdict_and_its_e_cont_is_not
     assert checks(synthetic_sil(), None) == checks(synthetic_sil())    # no whole stage: the SIL's
 
 
-def test_a_hold_past_a_hard_stop_in_a_judged_whole_robot_experiment_fails_the_verdict():
-    """Issue 23: the estimator experiments and the long run are judged on their holds too
-    (a lift pressed on its stop for over 10 ms is no experiment of the estimate); the
-    verdict names the stroke as the limit met; the running robot's holds are reported."""
+def test_the_running_robots_e_cont_and_e_track_are_part_of_the_verdict():
+    """Issue 23: the running robot's E_cont and E_track (worst channel, worst seed) fail the
+    build past 16 %, each named with its channel and seed, and the verdict names the drive
+    where the reference's feed-forward already uses all of it, else a shortfall of the
+    controller (not a physical limit)."""
+    from hamrgen.report.build import limits_met
+    c = checks(synthetic_sil(), _whole(cont=25.0, track=15.9))
+    assert c["over_bounds"] == ["E_cont.whole.pronk.10Hz.lift = 25.00 % > 16 % "
+                                "(by 9.00 points; FR.lift, seed 0, the worst of 3)"]
+    assert verdict_exit_code(c) == 3
+    c = checks(synthetic_sil(), _whole(cont=12.0, track=16.5))      # the leg, not the estimate
+    assert c["over_bounds"] == ["E_track.whole.pronk.10Hz.swing = 16.50 % > 16 % "
+                                "(by 0.50 points; RL.swing, seed 0, the worst of 3)"]
+    c = checks(synthetic_sil(), _whole(cont=25.0))
+    drive = {"name": "drive used by the feed-forward (pronk-10Hz, FR.lift)", "value": 0.6,
+             "per_reference": {"pronk-10Hz": {"use": 0.6, "channel": "FR.swing", "by_actuator": {
+                 "swing": {"use": 0.6, "channel": "FR.swing"},
+                 "lift": {"use": 0.99, "channel": "FR.lift"}}}}}
+    hold = {"channel": "FR.lift", "start_s": 0.5, "held_s": 0.02, "seed": 1}
+    c["over_bounds"] += hard_stop_over_limit({"runs": [{**_whole()["runs"][2], "hard_stop": hold}]})
+    named = limits_met(c, [drive])      # per reference and kind: the lifts' drive is used up
+    assert named[0] == ("E_cont.whole.pronk.10Hz.lift, hard_stop.whole.pronk.10Hz: limited by "
+                        "the drive, the feed-forward of pronk-10Hz drives FR.lift to 99 % of the "
+                        "range about u_0: no drive is left to carry the body's load and the landing")
+    assert len(named) == 2 and named[1].startswith(
+        "E_track.whole.pronk.10Hz.swing: no physical limit met (the feed-forward of pronk-10Hz "
+        "uses 60 % of the drive range): a shortfall of the controller")
+    drive["per_reference"]["pronk-10Hz"]["by_actuator"]["lift"]["use"] = 0.7
+    named = limits_met(c, [drive])
+    assert len(named) == 2 and all("shortfall of the controller" in x for x in named)
+    # a document from before E_track was judged: E_cont alone
+    old = _whole(cont=12.0, track=30.0)
+    del old["bounds"]["E_track"]
+    assert checks(synthetic_sil(), old)["within_bounds"]
+
+
+def test_a_hold_past_a_hard_stop_in_a_whole_robot_experiment_fails_the_verdict():
+    """Issue 23: the estimator experiments, the long run and the running robot are judged on
+    their holds (a lift pressed on its stop for over 10 ms is no experiment of the estimate,
+    and no tracking); the estimator experiments' holds are named as the stroke's."""
     from hamrgen.report.build import limits_met
     hold = {"channel": "FL.lift", "start_s": 0.512, "held_s": 0.016, "ticks_past": 80}
     short = {**hold, "held_s": 0.0096}
     doc = _whole()
-    doc["runs"][2]["hard_stop"] = {**hold, "held_s": 0.035}            # running robot: reported
-    assert checks(synthetic_sil(), doc)["within_bounds"]
     doc["runs"][0]["hard_stop"] = short                                # within 10 ms: passes
     assert checks(synthetic_sil(), doc)["within_bounds"]
     doc["runs"][1]["hard_stop"] = hold
     doc["long_run"] = {"freq_Hz": 30.0, "windows": [], "hard_stop": hold}
+    doc["runs"][2]["hard_stop"] = {**hold, "held_s": 0.035, "seed": 1}
     c = checks(synthetic_sil(), doc)
     assert c["over_bounds"] == [
         "hard_stop.whole.estimator.30Hz = 16.0 ms > 10 ms (FL.lift held past its hard stop "
         "from t = 0.512 s)",
+        "hard_stop.whole.pronk.10Hz = 35.0 ms > 10 ms (FL.lift held past its hard stop "
+        "from t = 0.512 s, seed 1)",
         "hard_stop.whole.long_run.30Hz = 16.0 ms > 10 ms (FL.lift held past its hard stop "
         "from t = 0.512 s)"]
     assert verdict_exit_code(c) == 3
     named = limits_met(c, [{"name": "drive", "value": 0.5}])
-    assert len(named) == 2 and all("limited by the stroke" in x for x in named)
+    assert len(named) == 3 and sum("limited by the stroke" in x for x in named) == 2
+    assert any(x.startswith("hard_stop.whole.pronk.10Hz: no physical limit met") for x in named)
 
 
 def test_checks_name_each_failing_metric_with_its_margin():

@@ -353,8 +353,15 @@ def test_whole_validation_judges_the_worst_of_its_seeds(des):
     assert all(row[end]["bit_exact"] and row[end]["E_cont_max"] != row["nominal"]["E_cont_max"]
                for end in ("low", "high"))
     assert [r["ground"] for r in v.ground_runs] == ["hamr-ground-low", "hamr-ground-high"]
-    assert (v.document()["ticks"] == sum(r["ticks"] for r in v.runs) + lr["ticks"]
-            + sum(r["ticks"] for r in v.ground_runs) == 6 * est["ticks"] + 2500)
+    # the running robot over the long run (issue 23): its windows, each with its worst
+    # channel, twin-checked and counted
+    (lrr,) = v.document()["long_running"]
+    assert (lrr["gait"], lrr["freq_Hz"], lrr["bit_exact"]) == ("trot", 30.0, True)
+    assert [w["from_s"] for w in lrr["windows"]] == [0.2, 0.49]
+    assert all(w["E_cont_channel"].split(".")[1] in ("swing", "lift") and 0 < w["E_track_max"] < 100
+               for w in lrr["windows"])
+    assert (v.document()["ticks"] == sum(r["ticks"] for r in v.runs) + lr["ticks"] + lrr["ticks"]
+            + sum(r["ticks"] for r in v.ground_runs) == 6 * est["ticks"] + 2 * 2500)
     # report.md: the long run's table, and its last window beside the verdict
     from hamrgen.report.whole import whole_lines, whole_verdict_lines
     md = "\n".join(whole_lines(v.document()))
@@ -362,6 +369,28 @@ def test_whole_validation_judges_the_worst_of_its_seeds(des):
     assert "E_cont mean swing / lift" in md and "### Ground range" in md
     (verdict,) = whole_verdict_lines(v.document())
     assert "the long run's E_est from 0.49 s: actuator" in verdict and "leg tip" in verdict
+
+
+def test_the_stages_runs_on_two_threads_are_the_runs_one_after_the_other(des):
+    """The whole-robot stage spreads its runs over threads (their native loops release the
+    GIL): every run has its own plant, core instance and seed, so the results are the
+    sequential ones, in order; a failing item is raised."""
+    from hamrgen.whole.run import firmware
+    from hamrgen.whole.validation import parallel_map
+    fw = firmware(des)
+    specs = [RunSpec("trot", 30.0, seconds=0.3, seed=s) for s in (0, 1)] + [
+        RunSpec("pronk", 20.0, seconds=0.3, seed=0)]
+    one = lambda sp: run(des, sp, fw=fw, allow_hard_stop=True, check_twin=False)  # noqa: E731
+    seen = []
+    par = parallel_map(one, specs, 2, lambda k, x, r: seen.append((k, r.spec == x)))
+    seq = [one(sp) for sp in specs]
+    assert seen == [(1, True), (2, True), (3, True)]
+    for a, b in zip(par, seq):
+        assert a.spec == b.spec
+        for name in ("q_m", "q_hat_m", "fw_dac_counts", "body_pos_m"):
+            np.testing.assert_array_equal(a.trajectory[name], b.trajectory[name], err_msg=name)
+    with pytest.raises(ZeroDivisionError):
+        parallel_map(lambda x: 1 // x, [1, 0, 2], 2)
 
 
 def test_a_run_is_a_pure_function_a_worker_process_can_call(des):

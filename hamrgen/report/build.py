@@ -13,8 +13,8 @@ from hamrgen._version import __version__
 from hamrgen.plant.from_robot import robot_params
 from hamrgen.plant.drives import voltage_frequency_response
 from hamrgen.report.whole import leg_tip_over_bound, whole_lines, whole_verdict_lines
-from hamrgen.whole.validation import hard_stop_over_limit, long_run_over_bound
-from hamrgen.sil.experiments import BOUNDS
+from hamrgen.whole.validation import hard_stop_over_limit, long_run_over_bound, running_robot_over_bound
+from hamrgen.sil.experiments import BOUNDS, LONG_RUN_BOUNDS
 from hamrgen.tuning import REPLICAS as SEARCH_REPLICAS
 
 #: Fixed-minus-float budget per metric, percentage points.
@@ -38,10 +38,10 @@ def checks(sil: dict, whole: dict | None = None) -> dict:
     ``whole``: the whole-robot stage's document, when it ran. Its full-robot estimator
     experiment (leg-tip E_est against its bound, the paper's 6-15 %), its long run (the
     estimate over the last 15 strides of 30 s and its drift: ``long_run_over_bound``) and
-    its DAC range are part of the verdict, and so is a hold past a hard stop longer than
-    ``hamrgen run`` allows in any of those experiments; its E_cont on the running robot is reported
-    beside it, not part of it (issue 23: the default design does not meet 16 % there yet;
-    report.md says where).
+    its DAC range are part of the verdict, and so are the running robot's E_cont and
+    E_track (worst channel and seed, bound 16 %: issue 23) and a hold past a hard stop
+    longer than ``hamrgen run`` allows in any of those experiments. The ground range's
+    runs are reported beside it.
 
     ``over_bounds`` and ``over_budget`` name each failing metric and its margin, one line
     each (what ``hamrgen build`` prints when the verdict fails)."""
@@ -51,6 +51,7 @@ def checks(sil: dict, whole: dict | None = None) -> dict:
         over.append(f"E_est_leg_tip.whole.{f:g} = {val:.2f} % > {bound:g} % "
                     f"(by {val - bound:.2f} points)")
     over += long_run_over_bound(whole)
+    over += running_robot_over_bound(whole)
     over += hard_stop_over_limit(whole)
     for metric, envs in BOUNDS.items():
         for path, val in _leaves(sil["fixed"][metric]):
@@ -207,7 +208,14 @@ def limits_met(checks: dict, limits: list) -> list[str]:
                        "below the bound: a shortfall of the design")
     elif est_failed and sensing:
         out.append(f"E_est out of bounds: limited by the sensing, {sensing.get('text', '')}")
+    running: dict[tuple, list[str]] = {}   # one line per reference: its failing figures
     for line in failed:
+        run = re.match(r"(E_cont|E_track|hard_stop)\.whole\.(trot|pronk)\.([\d.]+)Hz", line)
+        if run:   # grouped by reference and the failing channel's kind of actuator
+            kind = re.search(r"\.(swing|lift)(?: =| held)", line)
+            running.setdefault((run.group(2), run.group(3), kind and kind.group(1)),
+                               []).append(line.split(" =")[0])
+            continue
         if line.startswith("hard_stop.whole."):
             # the estimator experiments run open loop (L = 0): the operator's sine and the
             # body's standing load, not a controller, put the lift on its stop
@@ -235,7 +243,30 @@ def limits_met(checks: dict, limits: list) -> list[str]:
                        f"{100 * ref['use']:.0f} % of the drive range): a shortfall of the design")
         elif sensing:
             out.append(f"{metric}: limited by the estimate it tracks, {sensing.get('text', '')}")
+    out += [_running_robot_limit(metrics, gait, freq, kind, per_ref)
+            for (gait, freq, kind), metrics in running.items()]
     return out
+
+
+def _running_robot_limit(metrics: list[str], gait: str, freq: str, kind: str | None,
+                         per_ref: dict) -> str:
+    """What a reference's failing running-robot figures ran into: the drive when the
+    feed-forward of that reference already uses the whole range on the failing channel's
+    kind of actuator (nothing is left to carry the load with), else no physical limit: the
+    controller falls short (issue 23: a controller shortfall is not a physical limit)."""
+    key = f"{gait}-{freq}Hz"
+    ref = per_ref.get(key)
+    if ref is not None and kind:
+        ref = (ref.get("by_actuator") or {}).get(kind, ref)
+    names = ", ".join(metrics)
+    if ref is not None and ref["use"] >= DRIVE_SATURATED:
+        return (f"{names}: limited by the drive, the feed-forward of {key} drives "
+                f"{ref['channel']} to {100 * ref['use']:.0f} % of the range about u_0: no drive is "
+                "left to carry the body's load and the landing")
+    use = f" (the feed-forward of {key} uses {100 * ref['use']:.0f} % of the drive range)" if ref else ""
+    return (f"{names}: no physical limit met{use}: a shortfall of the controller, which "
+            "sees only its own actuators' signals while the body loads the legs "
+            "(docs/design.md, \"What the learned term trades\")")
 
 
 def report_document(des, core, ident: dict, sil: dict, bench: dict, how: dict,
@@ -551,6 +582,24 @@ def tuning_lines(tuning: dict) -> list[str]:
                          f"({fc['worst']})")
             lines.append(f"| {r['searched']} | {r['process_noise_scale']:.3g} | {r['k_p']:.3g} | "
                          f"{r['objective']:.3f} | {worst} |")
+    drift = tuning.get("drift") or []
+    if drift:
+        d0 = drift[0]
+        lines += ["", f"Drift window (the search's metrics see a run's first second): the "
+                  f"estimator experiments in air and in contact at {d0['freq_Hz']:g} Hz for "
+                  f"{d0['seconds']:g} s, a quarter of the filter's slowest error mode "
+                  f"(tau = {d0['error_time_constant_s']:.1f} s), E_est over 15 strides after "
+                  f"settling and from {d0['from_s']:g} s, judged like a long run (<= "
+                  f"{LONG_RUN_BOUNDS['E_est']:g} %, at most {LONG_RUN_BOUNDS['drift_pp']:g} points "
+                  "above the first window); a choice that fails gives way to the next best:", "",
+                  "| process_noise_scale | air swing / lift %, first ; last | contact swing / lift %, "
+                  "first ; last | holds |", "|---|---|---|---|"]
+        for d in drift:
+            w = d["windows"]
+            cell = lambda e: (f"{w[e]['first']['swing']:.1f} / {w[e]['first']['lift']:.1f} ; "  # noqa: E731
+                              f"{w[e]['last']['swing']:.1f} / {w[e]['last']['lift']:.1f}")
+            lines.append(f"| {d['process_noise_scale']:.3g} | {cell('air')} | {cell('contact')} | "
+                         f"{'yes' if d['ok'] else 'no: ' + d['worst']} |")
     return lines
 
 

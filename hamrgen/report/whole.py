@@ -49,7 +49,9 @@ def whole_lines(doc: dict | None) -> list[str]:
         "|---" * (len(est) + 1) + "|",
         "| leg-tip E_est max % | " + " | ".join(f"{r['E_est_leg_tip_max']:.1f}" for r in est) + " |",
         "| actuator E_est max % | " + " | ".join(f"{r['E_est_max']:.1f}" for r in est) + " |",
-        "", f"Controller on the running robot (bound E_cont {b['E_cont']:g} %); the paper's "
+        "", f"Controller on the running robot (part of the verdict: E_cont"
+        f"{' and E_track' if 'E_track' in b else ''} <= {b['E_cont']:g} %, the worst channel and "
+        "seed, and no hold past a hard stop over 10 ms); the paper's "
         f"hardware ranges: trot {pr['trot']['v_mm_per_s'][0]}-{pr['trot']['v_mm_per_s'][1]} mm/s, "
         f"sigma {pr['trot']['sigma'][0]}-{pr['trot']['sigma'][1]}, epsilon "
         f"{pr['trot']['epsilon'][0]}-{pr['trot']['epsilon'][1]}; pronk "
@@ -60,11 +62,12 @@ def whole_lines(doc: dict | None) -> list[str]:
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in ctl:
         flag = " **(over)**" if r["E_cont_max"] > b["E_cont"] else ""
+        tflag = " **(over)**" if r["E_track_max"] > b.get("E_track", float("inf")) else ""
         lines.append(f"| {r['gait']} | {r['freq_Hz']:g} | {r['v_mm_per_s']:.0f} | {r['v_bl_per_s']:.2f} | "
                      f"{r['nu']:.2f} | {r['sigma']:.2f} | {r['epsilon']:.3f} | {r['cot']:.2f} | "
                      f"{r['stride_speed_cv']:.3f} | {r['heading_drift_deg_per_s']:+.1f} | "
                      f"{r['E_cont_max']:.1f}{flag}{_median(r)} | {_by_actuator(r)} | "
-                     f"{r['E_track_max']:.1f} | "
+                     f"{r['E_track_max']:.1f}{tflag} | "
                      f"{r['E_est_leg_tip_max']:.1f} |")
     seeds = len((ctl[0].get("seeds") or [None])) if ctl else 0
     if seeds > 1:
@@ -92,6 +95,20 @@ def whole_lines(doc: dict | None) -> list[str]:
                   "|---" * (len(w) + 1) + "|",
                   "| leg-tip E_est max % | " + " | ".join(f"{x['E_est_leg_tip_max']:.1f}" for x in w) + " |",
                   "| actuator E_est max % | " + " | ".join(f"{x['E_est_max']:.1f}" for x in w) + " |"]
+    longs = [r for r in doc.get("long_running") or [] if r.get("windows")]
+    if longs:
+        w = longs[0]["windows"]
+        lines += ["", f"The running robot over {longs[0]['seconds']:g} s (part of the verdict: over "
+                  f"the last window E_cont and E_track <= {b['E_cont']:g} %, worst channel): each "
+                  f"gait at {longs[0]['freq_Hz']:g} Hz, seed {longs[0]['seed']}, E_cont / E_track "
+                  "over 15 strides from each time. A gait, a learned term or an estimate that "
+                  "drifts does so over seconds.", "",
+                  "| gait | " + " | ".join(f"from {x['from_s']:g} s" for x in w) + " | v mm/s |",
+                  "|---" * (len(w) + 2) + "|"]
+        for r in longs:
+            lines.append(f"| {r['gait']} {r['freq_Hz']:g} Hz | " + " | ".join(
+                f"{x['E_cont_max']:.1f} / {x['E_track_max']:.1f}" for x in r["windows"])
+                + f" | {r['v_mm_per_s']:.0f} |")
     if ctl:
         law = ("LQR with integral action (`--k-i`)" if ctl[0].get("integral_action") else
                "LQR without integral action, the paper's law (`--k-i derived` adds it: "
@@ -103,7 +120,8 @@ def whole_lines(doc: dict | None) -> list[str]:
         lines.append("")
         lines.append(f"* {r['gait']} {r['freq_Hz']:g} Hz: {h['channel']} held past its hard stop "
                      f"for {1e3 * h['held_s']:.1f} ms from t = {h['start_s']:.3f} s (over the 10 ms "
-                     "a `hamrgen run` stops at; recorded here with --allow-hard-stop)")
+                     "a `hamrgen run` stops at; recorded here with --allow-hard-stop; part of "
+                     "the verdict)")
     lines += ["", "epsilon is the paper's definition, m g v over the sum of the 8 actuators' "
               "mean i^m V^m (motional current times amplifier-side voltage).",
               "", f"![whole robot]({FIGURE})"]
@@ -151,22 +169,32 @@ def ground_lines(g: dict | None) -> list[str]:
 
 
 def whole_verdict_lines(doc: dict | None) -> list[str]:
-    """The whole robot's lines in the Verdict: its leg-tip E_est is part of it (with the
-    other bounds above), its E_cont on the running robot reported beside it."""
+    """The whole robot's lines in the Verdict: its leg-tip E_est, its long run and the
+    running robot's E_cont and E_track are part of it (with the other bounds above)."""
     if not doc or not doc.get("runs"):
         return []
     b = doc["bounds"]
     ctl = [r for r in doc["runs"] if r["mode"] == "closed-loop"]
-    over = [f"{r['gait']} {r['freq_Hz']:g} Hz ({r['E_cont_max']:.1f} %)" for r in ctl
-            if r["E_cont_max"] > b["E_cont"]]
+    judged_track = "E_track" in b
+    bt = b.get("E_track", b["E_cont"])
+    over = [f"{r['gait']} {r['freq_Hz']:g} Hz ({r['E_cont_max']:.1f} / {r['E_track_max']:.1f} %)"
+            for r in ctl if r["E_cont_max"] > b["E_cont"] or (judged_track and r["E_track_max"] > bt)]
+    within = "part of the verdict" if judged_track else "reported, not part of the verdict"
     line = (f"* whole robot, bit-exact on every tick: **{doc['bit_exact']}**; leg-tip E_est "
             f"within {b['E_est_leg_tip']:g} % (part of the verdict): "
             f"**{not leg_tip_over_bound(doc)}** (worst "
-            f"{doc['E_est_leg_tip_max']:.1f} %); reported, not part of the verdict: E_cont "
-            f"within {b['E_cont']:g} % on the running robot {not over} (worst "
-            f"{doc['E_cont_max']:.1f} %)")
+            f"{doc['E_est_leg_tip_max']:.1f} %); the running robot's E_cont"
+            f"{' and E_track' if judged_track else ''} within {b['E_cont']:g} % ({within}): "
+            f"**{not over}** (worst {doc['E_cont_max']:.1f}"
+            + (f" / {max((r['E_track_max'] for r in ctl), default=0.0):.1f}" if judged_track else "")
+            + " %)")
     if over:
-        line += f"; over: {', '.join(over)}"
+        line += f"; over (E_cont / E_track, worst seed): {', '.join(over)}"
+    for r in doc.get("long_running") or []:
+        if len(r.get("windows") or []) > 1:
+            w = r["windows"][-1]
+            line += (f"; {r['gait']} {r['freq_Hz']:g} Hz from {w['from_s']:g} s: "
+                     f"{w['E_cont_max']:.1f} / {w['E_track_max']:.1f} %")
     lr = (doc.get("long_run") or {}).get("windows")
     if lr:
         line += (f"; the long run's E_est from {lr[-1]['from_s']:g} s: actuator "

@@ -35,6 +35,11 @@ STANCE_DEPTH_FRACTION = 0.10
 #: Acceptance bounds of the validation metrics (the paper's hardware figures), percent.
 BOUNDS = {"E_est": {"air": {"swing": 10.0, "lift": 10.0}, "contact": {"swing": 10.0, "lift": 16.0}},
           "E_cont": {"air": {"swing": 15.0, "lift": 15.0}, "contact": {"swing": 16.0, "lift": 16.0}}}
+#: Bounds of a long run (issue 23), percent and percentage points: over its last 15
+#: strides actuator E_est <= E_est (leg tip <= E_est_leg_tip on the whole robot), and at most
+#: drift_pp above its first window. The whole robot's long run is judged on them, and the
+#: tuning search's drift window (hamrgen.tuning) too.
+LONG_RUN_BOUNDS = {"E_est": 8.0, "E_est_leg_tip": 10.0, "drift_pp": 2.0}
 
 
 @dataclass

@@ -4,9 +4,10 @@ build's own firmware in charge of the running robot (:func:`hamrgen.whole.run.ru
 - estimator: every actuator a sine at the stride frequency, L = 0 (the firmware only
   estimates), the leg-tip estimate (l^x, l^z through the design's kinematics) judged
   against the truth: leg-tip E_est, bound 15 % (the paper reports 6-15 %);
-- controller: trot and pronk at every stride frequency of the design, the firmware
-  tracking its references while the robot runs: E_cont (bound 16 %) beside the
-  locomotion metrics nu, sigma, epsilon, COT and the speed;
+- controller: trot and pronk at every stride frequency of the design, three sensor-noise
+  realisations each, the firmware tracking its references while the robot runs: E_cont
+  and E_track (bound 16 %, worst channel and seed) and the holds past a hard stop judged
+  (issue 23), beside the locomotion metrics nu, sigma, epsilon, COT and the speed;
 - ground range (reported, not judged): the same closed-loop gaits at every stride frequency,
   seed 0, on the robot with its floor at each end of its plausible range
   (:mod:`hamrgen.robot.ground`), beside the nominal floor's seed-0 run.
@@ -17,6 +18,8 @@ Every run is checked against the Python twin tick by tick.
 from __future__ import annotations
 
 import math
+import queue
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,12 +28,17 @@ from typing import Callable
 from hamrgen.errors import UserError
 from hamrgen.plant.whole_robot import UnstableError
 from hamrgen.robot.ground import COLUMNS, ENDS, ground_range
+from hamrgen.sil.experiments import LONG_RUN_BOUNDS
 from hamrgen.whole.locomotion import window_cycle_metric
 from hamrgen.whole.run import (HARD_STOP_LIMIT_S, MEASURE_STRIDES, PAPER_RANGES, RunSpec, run,
                                twin_check)
 
 E_EST_TIP_BOUND = 15.0
 E_CONT_BOUND = 16.0
+#: the running robot's true tracking error (truth against the reference) is held to the
+#: same bound: an estimate that agrees with the reference while the leg does not is no
+#: tracking (issue 23)
+E_TRACK_BOUND = E_CONT_BOUND
 SEED = 0
 #: sensor-noise realisations of each controller run: the running robot's E_cont varies
 #: from one to the next (at 50 Hz by up to 10 points: the front feet land on some strides
@@ -42,9 +50,11 @@ CONTROLLER_SEEDS = (0, 1, 2)
 #: E_est <= LONG_RUN_E_EST_BOUND, leg-tip E_est <= LONG_RUN_TIP_BOUND, and the actuator
 #: E_est at most LONG_RUN_DRIFT_PP above its first window's
 LONG_RUN_S = 30.0     # its twin check replays one stream (~4,000 ticks/s): ~30 s in all
-LONG_RUN_E_EST_BOUND = 8.0
-LONG_RUN_TIP_BOUND = 10.0
-LONG_RUN_DRIFT_PP = 2.0
+LONG_RUN_E_EST_BOUND = LONG_RUN_BOUNDS["E_est"]
+LONG_RUN_TIP_BOUND = LONG_RUN_BOUNDS["E_est_leg_tip"]
+LONG_RUN_DRIFT_PP = LONG_RUN_BOUNDS["drift_pp"]
+#: threads the runs are spread over (the build's machine has two cores)
+WORKERS = 2
 #: the ground-range runs: one sensor-noise realisation at each end of the floor's range
 GROUND_SEED = 0
 #: the ground-range metrics reported per end (worst channel for E_cont and E_track)
@@ -58,12 +68,14 @@ class WholeValidation:
     long_run: dict | None = None      # the estimator experiment over LONG_RUN_S, by window
     ground: dict | None = None        # the ground range: the range and a row per gait, frequency
     ground_runs: tuple[dict, ...] = ()   # each ground-range run's check summary
+    long_running: tuple[dict, ...] = ()  # the running robot over LONG_RUN_S, per gait, by window
 
     @property
     def checked(self) -> tuple[dict, ...]:
         """Every twin-checked run's summary: the grouped runs, the long run, the ground-range
         runs."""
-        return self.runs + (() if self.long_run is None else (self.long_run,)) + self.ground_runs
+        return (self.runs + (() if self.long_run is None else (self.long_run,))
+                + self.long_running + self.ground_runs)
 
     @property
     def bit_exact(self) -> bool:
@@ -71,7 +83,7 @@ class WholeValidation:
 
     @property
     def dac_in_range(self) -> bool:
-        return all(r["dac_in_range"] for r in self.runs)
+        return all(r["dac_in_range"] for r in self.runs + self.long_running)
 
     def document(self) -> dict:
         est = [r for r in self.runs if r["mode"] == "estimator"]
@@ -80,14 +92,17 @@ class WholeValidation:
                 "bit_exact": self.bit_exact, "dac_in_range": self.dac_in_range,
                 "ticks": sum(r["ticks"] for r in self.checked),
                 "bounds": {"E_est_leg_tip": E_EST_TIP_BOUND, "E_cont": E_CONT_BOUND,
+                           "E_track": E_TRACK_BOUND,
                            "long_run": {"E_est": LONG_RUN_E_EST_BOUND,
                                         "E_est_leg_tip": LONG_RUN_TIP_BOUND,
                                         "drift_pp": LONG_RUN_DRIFT_PP}},
                 "E_est_leg_tip_max": max((r["E_est_leg_tip_max"] for r in est), default=None),
                 "E_cont_max": max((r["E_cont_max"] for r in ctl), default=None),
                 "within_bounds": (all(r["E_est_leg_tip_max"] <= E_EST_TIP_BOUND for r in est)
-                                  and all(r["E_cont_max"] <= E_CONT_BOUND for r in ctl)),
+                                  and all(r["E_cont_max"] <= E_CONT_BOUND
+                                          and r["E_track_max"] <= E_TRACK_BOUND for r in ctl)),
                 "paper_ranges": PAPER_RANGES, "long_run": self.long_run,
+                "long_running": list(self.long_running),
                 "ground_range": self.ground}
 
 
@@ -123,47 +138,119 @@ def validate_whole(des, core, lib: Path, freqs_Hz=None, gaits=None,
     t0 = time.perf_counter()
     freqs = tuple(freqs_Hz or des.reference_set.freqs_Hz)
     gaits = tuple(gaits or des.reference_set.gaits)
+    mid = sorted(freqs)[len(freqs) // 2]
+    # the long runs first: the pool then ends on short runs and both cores stay busy
+    long_specs = [] if not long_run_s else (
+        [RunSpec("sine", mid, seconds=long_run_s, seed=SEED)]
+        + [RunSpec(g, mid, seconds=long_run_s, seed=SEED) for g in gaits])
     specs = [RunSpec("sine", f, seed=SEED) for f in freqs]
     specs += [RunSpec(g, f, seed=s) for g in gaits for f in freqs for s in CONTROLLER_SEEDS]
-    long_spec = None
-    if long_run_s:
-        long_spec = RunSpec("sine", sorted(freqs)[len(freqs) // 2], seconds=long_run_s, seed=SEED)
-        specs.append(long_spec)
-    results = []
-    for i, spec in enumerate(specs):
+    rng = ground_range(des.robot) if ground and gaits else None
+    robots = {end: rng.robot_at(des.robot, end) for end in ENDS} if rng is not None else {}
+    gspecs = [(end, RunSpec(g, f, seed=GROUND_SEED)) for end in robots for g in gaits for f in freqs]
+    jobs = [(None, s) for s in long_specs + specs] + gspecs
+
+    def one(job):
+        end, spec = job
+        try:
+            return run(des, spec, robot=robots.get(end), fw=(core, lib), allow_hard_stop=True,
+                       check_twin=False)
+        except (UnstableError, UserError) as exc:
+            if end is None:
+                raise
+            return str(exc).splitlines()[0]     # a ground-range run that stopped: reported
+
+    long_done: list = []
+
+    def check(runs: list, what: str) -> None:
+        say(f"whole robot: twin check of every tick of the {what}")
+        for res, (bad, first) in zip(runs, twin_check(core, [r.stream[1] for r in runs])):
+            res.metrics.update(bit_exact=bad == 0, mismatched_ticks=bad, first_mismatch=first)
+
+    def done(i, job, res):
+        end, spec = job
         what = "estimator" if spec.gait == "sine" else spec.gait
         length = f", {spec.seconds:g} s" if spec.seconds else ""
-        say(f"whole robot: {what} at {spec.freq_Hz:g} Hz{length}, seed {spec.seed} "
-            f"({i + 1} of {len(specs)})")
-        res = run(des, spec, fw=(core, lib), allow_hard_stop=True, check_twin=False)
-        results.append(res)
-    rng = ground_range(des.robot) if ground and gaits else None
-    ground_res: dict[tuple, object] = {}    # (end, gait, freq) -> RunResult or the stop's text
-    if rng is not None:
-        gspecs = [(end, RunSpec(g, f, seed=GROUND_SEED)) for end in ENDS for g in gaits for f in freqs]
-        robots = {end: rng.robot_at(des.robot, end) for end in ENDS}
-        for i, (end, spec) in enumerate(gspecs):
-            say(f"whole robot: ground range, {end} end: {spec.gait} at {spec.freq_Hz:g} Hz "
-                f"({i + 1} of {len(gspecs)})")
-            try:
-                ground_res[(end, spec.gait, spec.freq_Hz)] = run(
-                    des, spec, robot=robots[end], fw=(core, lib), allow_hard_stop=True,
-                    check_twin=False)
-            except (UnstableError, UserError) as exc:   # the run stopped: reported as such
-                ground_res[(end, spec.gait, spec.freq_Hz)] = str(exc).splitlines()[0]
+        where = f"ground range, {end} end: " if end else ""
+        say(f"whole robot: {where}{what} at {spec.freq_Hz:g} Hz{length}, seed {spec.seed} "
+            f"({i} of {len(jobs)} done)")
+        if spec in long_specs and end is None:
+            long_done.append(res)
+            if len(long_done) == len(long_specs):
+                # the long runs' twin check (GIL-bound numpy) here, while the threads run
+                # the short ones (native loops, the GIL released): one batch, its cost
+                # per step
+                check(long_done, f"{len(long_done)} long runs, beside the short runs")
+
+    out = parallel_map(one, jobs, WORKERS, done)
+    n_long = len(long_specs)
+    long_res, results = out[:n_long], out[n_long:len(long_specs) + len(specs)]
+    ground_res = {(end, s.gait, s.freq_Hz): r for (end, s), r in zip(gspecs, out[n_long + len(specs):])}
     ran = [r for r in ground_res.values() if not isinstance(r, str)]
-    say(f"whole robot: twin check of every tick of the {len(results) + len(ran)} runs")
-    checked = twin_check(core, [r.stream[1] for r in results + ran])
-    for res, (bad, first) in zip(results + ran, checked):
-        res.metrics.update(bit_exact=bad == 0, mismatched_ticks=bad, first_mismatch=first)
-    long_doc = _long_run(results.pop()) if long_spec is not None else None
+    check(results + ran, f"{len(results) + len(ran)} other runs")
+    long_doc = _long_run(long_res[0]) if long_res else None
+    running_docs = tuple(_long_running(r) for r in long_res[1:])
     grouped = _grouped(results)
     ground_doc = None if rng is None else _ground(rng, grouped, ground_res)
     ground_runs = tuple({"gait": r.spec.gait, "freq_Hz": r.spec.freq_Hz, "ground": r.metrics["robot"],
                          "ticks": r.metrics["ticks"], "bit_exact": r.metrics["bit_exact"],
                          "first_mismatch": r.metrics["first_mismatch"]} for r in ran)
     return WholeValidation(tuple(grouped), time.perf_counter() - t0, long_doc, ground_doc,
-                           ground_runs)
+                           ground_runs, running_docs)
+
+
+def parallel_map(fn: Callable, items: list, workers: int,
+                 done: Callable[[int, object, object], None] | None = None) -> list:
+    """``[fn(x) for x in items]`` on ``workers`` threads, in order; ``done(k, x, fn(x))``
+    from the calling thread as the k-th item finishes. The runs' native loops (plant, MuJoCo and the
+    firmware in one C call) release the GIL, so two threads use two cores. Daemon threads:
+    a Ctrl-C stops the caller at once, and the process does not wait for a run in flight.
+    The first failure is raised (in item order) once it is seen; no new item starts."""
+    items = list(items)
+    if workers <= 1 or len(items) <= 1:
+        out = []
+        for k, x in enumerate(items):
+            out.append(fn(x))
+            if done:
+                done(k + 1, x, out[-1])
+        return out
+    todo: queue.Queue = queue.Queue()
+    for i, x in enumerate(items):
+        todo.put(i)
+    finished: queue.Queue = queue.Queue()
+    stop = threading.Event()
+    results: list = [None] * len(items)
+
+    def work() -> None:
+        while not stop.is_set():
+            try:
+                i = todo.get_nowait()
+            except queue.Empty:
+                return
+            try:
+                results[i] = (True, fn(items[i]))
+            except BaseException as exc:   # handed to the caller, raised there
+                results[i] = (False, exc)
+            finished.put(i)
+
+    for _ in range(min(workers, len(items))):
+        threading.Thread(target=work, daemon=True).start()
+    try:
+        for k in range(len(items)):
+            while True:
+                try:
+                    i = finished.get(timeout=0.2)   # short waits: a Ctrl-C lands promptly
+                    break
+                except queue.Empty:
+                    continue
+            ok, val = results[i]
+            if not ok:
+                raise val
+            if done:
+                done(k + 1, items[i], val)
+    finally:
+        stop.set()
+    return [r[1] for r in results]
 
 
 def _ground_cell(res) -> dict:
@@ -221,6 +308,36 @@ def _long_run(res) -> dict:
             "hard_stop": m["hard_stop"]}
 
 
+def _long_running(res) -> dict:
+    """The running robot over a long run: E_cont and E_track (worst channel, named) over the
+    paper's 15 strides from 0.2 s, from mid-run and at the run's end; windows that do not fit
+    the run are left out."""
+    tr, f = res.trajectory, res.spec.freq_Hz
+    t = tr["t_s"]
+    strides = int(MEASURE_STRIDES)
+    names = list(res.metrics["E_cont"])      # the channels, leg by leg (swing, lift)
+    last = math.floor(100 * (float(t[-1]) - strides / f - 2 * float(t[1] - t[0]))) / 100
+    windows = []
+    for start in sorted({0.2, math.floor(100 * float(t[-1]) / 2) / 100, last}):
+        if start < 0.2 or start + strides / f > t[-1]:
+            continue
+        w = {"from_s": start}
+        for metric, q in (("E_cont", tr["q_hat_m"]), ("E_track", tr["q_m"])):
+            e = window_cycle_metric(q, tr["q_ref_m"], tr["q_ref_m"], t, f, start, strides)
+            w[f"{metric}_max"] = round(float(e.max()), 2)
+            w[f"{metric}_channel"] = names[int(e.argmax())]
+        windows.append(w)
+    m = res.metrics
+    return {"gait": res.spec.gait, "freq_Hz": f, "seconds": res.spec.seconds, "seed": res.spec.seed,
+            "ticks": m["ticks"], "bit_exact": m["bit_exact"], "dac_in_range": m["dac_in_range"],
+            "first_mismatch": m["first_mismatch"], "windows": windows,
+            "v_mm_per_s": round(m["locomotion"]["v_mm_per_s"], 1), "hard_stop": m["hard_stop"]}
+
+
+def _worst_channel(per_channel: dict) -> str:
+    return max(per_channel, key=per_channel.get)
+
+
 def _grouped(results) -> list[dict]:
     """One summary per (gait, frequency): the first seed's run, with every seed's E_cont,
     E_track and speed beside it; E_cont_max / E_track_max become the worst over the seeds,
@@ -234,7 +351,9 @@ def _grouped(results) -> list[dict]:
         if "E_cont" in rs[0].metrics:   # a controller run: judged on the worst seed
             row["seeds"] = [{"seed": r.spec.seed, "E_cont_max": r.metrics["E_cont_max"],
                              "E_cont_by_actuator": r.metrics["E_cont_by_actuator"],
+                             "E_cont_channel": _worst_channel(r.metrics["E_cont"]),
                              "E_track_max": r.metrics["E_track_max"],
+                             "E_track_channel": _worst_channel(r.metrics["E_track"]),
                              "v_mm_per_s": r.metrics["locomotion"]["v_mm_per_s"]} for r in rs]
             e = sorted(x["E_cont_max"] for x in row["seeds"])
             row["E_cont_max"], row["E_cont_median"] = e[-1], e[len(e) // 2]
@@ -278,28 +397,80 @@ def long_run_over_bound(doc: dict | None) -> list[str]:
 
 
 def hard_stop_over_limit(doc: dict | None) -> list[str]:
-    """One line per judged whole-robot experiment (the estimator experiments, the long run)
-    that held an actuator past its hard stop for longer than the HARD_STOP_LIMIT_S a
-    ``hamrgen run`` refuses: a leg pressed on its stop is no experiment of the estimate.
-    The running robot's holds are reported beside the verdict, with its E_cont (issue 23)."""
+    """One line per whole-robot experiment that held an actuator past its hard stop for
+    longer than the HARD_STOP_LIMIT_S a ``hamrgen run`` refuses: the estimator experiments
+    and the long run (a leg pressed on its stop is no experiment of the estimate) and the
+    running robot (every controller seed: a leg on its stop is not tracking; issue 23)."""
     if not doc:
         return []
-    runs = [r for r in doc.get("runs") or [] if r.get("mode") == "estimator"]
+    runs = [r for r in doc.get("runs") or [] if r.get("mode") in ("estimator", "closed-loop")]
     lr = doc.get("long_run")
     if lr:
-        runs.append({**lr, "long": True})
+        runs.append({**lr, "mode": "estimator", "long": True})
+    runs += [{**r, "mode": "closed-loop", "long": True} for r in doc.get("long_running") or []]
     out = []
     for r in runs:
         h = r.get("hard_stop")
         if not h or h["held_s"] <= HARD_STOP_LIMIT_S + 1e-12:
             continue
-        what = f"long_run.{r['freq_Hz']:g}Hz" if r.get("long") else f"estimator.{r['freq_Hz']:g}Hz"
+        if r["mode"] == "closed-loop":
+            what = f"{r['gait']}.{r['freq_Hz']:g}Hz" + (".long_run" if r.get("long") else "")
+        elif r.get("long"):
+            what = f"long_run.{r['freq_Hz']:g}Hz"
+        else:
+            what = f"estimator.{r['freq_Hz']:g}Hz"
+        seed = f", seed {h.get('seed', r.get('seed'))}" if r["mode"] == "closed-loop" else ""
         out.append(f"hard_stop.whole.{what} = {1e3 * h['held_s']:.1f} ms > "
                    f"{1e3 * HARD_STOP_LIMIT_S:g} ms ({h['channel']} held past its hard stop "
-                   f"from t = {h['start_s']:.3f} s)")
+                   f"from t = {h['start_s']:.3f} s{seed})")
     return out
 
 
-__all__ = ["WholeValidation", "hard_stop_over_limit", "validate_whole", "E_EST_TIP_BOUND",
+def running_robot_over_bound(doc: dict | None) -> list[str]:
+    """One line per running-robot figure beyond its bound (issue 23: the paper's hardware
+    bound, E_cont <= 16 % on the ground, for the trot and the pronk at every stride
+    frequency): per gait and frequency the worst channel's E_cont (the estimate against the
+    reference, the paper's figure) and E_track (the truth against it), each the worst over
+    the controller seeds, named with its channel and seed. A document from before
+    ``E_track`` was judged (no ``bounds.E_track``) judges E_cont alone. The long running
+    runs (``long_running``: each gait at the middle stride frequency over LONG_RUN_S) are
+    judged on the same bounds over their last 15 strides: a gait or estimate that drifts
+    shows there."""
+    if not doc:
+        return []
+    b = doc.get("bounds") or {}
+    bounds = {"E_cont": b.get("E_cont", E_CONT_BOUND)}
+    if "E_track" in b:
+        bounds["E_track"] = b["E_track"]
+    out = []
+    for r in doc.get("runs") or []:
+        if r.get("mode") != "closed-loop":
+            continue
+        for metric, bound in bounds.items():
+            val = r.get(f"{metric}_max")
+            if val is None or val <= bound:
+                continue
+            seeds = r.get("seeds") or []
+            worst = max(seeds, key=lambda x: x.get(f"{metric}_max", 0.0), default={})
+            channel = worst.get(f"{metric}_channel")
+            at = f".{channel.split('.')[-1]}" if channel else ""
+            who = (f"; {channel}, seed {worst['seed']}, the worst of {len(seeds)}" if channel else "")
+            out.append(f"{metric}.whole.{r['gait']}.{r['freq_Hz']:g}Hz{at} = {val:.2f} % > "
+                       f"{bound:g} % (by {val - bound:.2f} points{who})")
+    for r in doc.get("long_running") or []:     # the window that sees drift: the run's last
+        w = (r.get("windows") or [None])[-1]
+        if not w or len(r["windows"]) < 2:
+            continue
+        for metric, bound in bounds.items():
+            val, channel = w[f"{metric}_max"], w[f"{metric}_channel"]
+            if val > bound:
+                out.append(f"{metric}.whole.{r['gait']}.{r['freq_Hz']:g}Hz.from_{w['from_s']:g}s."
+                           f"{channel.split('.')[-1]} = {val:.2f} % > {bound:g} % (by "
+                           f"{val - bound:.2f} points; {channel}, seed {r['seed']}, the last 15 "
+                           f"strides of {r['seconds']:g} s)")
+    return out
+
+
+__all__ = ["WholeValidation", "hard_stop_over_limit", "running_robot_over_bound", "E_TRACK_BOUND", "validate_whole", "E_EST_TIP_BOUND",
            "E_CONT_BOUND", "LONG_RUN_S", "LONG_RUN_E_EST_BOUND", "LONG_RUN_TIP_BOUND", "LONG_RUN_DRIFT_PP", "long_run_over_bound",
            "CONTROLLER_SEEDS", "GROUND_SEED", "GROUND_METRICS"]
