@@ -13,8 +13,11 @@ Signals of transmission ``t`` (``a`` = 0 swing, 1 lift; ``i`` = state index):
 * per tick: ``vm``, ``v`` (volts), ``vlp`` (dielectric low-pass of V), ``d``, ``dd``,
   ``cb`` (cubic of V about u_0), ``dvlp``, ``dcb``, ``f_mv``, ``f_pv``, ``f_vv`` (voltage
   differences), ``ua`` (process input), ``xp`` (prediction), ``inn`` (innovation), ``gok``
-  (gate open), ``ing`` (gated innovation), ``rec`` (recovery ticks left, carried as
-  ``rec_p``), ``xn`` (update: the nominal or, while recovering, the recovery gain),
+  (gate open), ``inc`` (innovation clipped to the gate), ``gcz`` (gate closed), ``gcl``
+  (closed ticks left before a closure is a fault, carried as ``gcl_p``), ``lng`` / ``lnd`` /
+  ``flt`` / ``gus`` (closed too long / a landing / a fault / the innovation used;
+  hamrgen.design.landing), ``ing`` (gated innovation), ``rec`` (recovery ticks left,
+  carried as ``rec_p``), ``xn`` (update: the nominal or, while recovering, the recovery gain),
   ``e`` (reference error), ``cmd`` (DAC counts).
 
 Bounds: ADC counts lie in [0, 2^bits - 1] and table values are known, so every signal
@@ -37,6 +40,11 @@ from hamrgen.errors import CodegenError
 HEADROOM = 1.02  # bounds grow by 2 % for the rounding the analysis does not model
 #: the integrators' limit in their integers, the same on every leg (one C constant)
 Z_LIMIT = 1 << 28
+#: the innovation gate in the clipped innovation's integers, the same on every leg: fine
+#: enough that the clipped innovation's LSB is below the innovation's own (a 30 V gate:
+#: 7.2 uV against 7.5 uV on the default robot), and its rounding is fed back (carry), so the
+#: filter's slow mode does not integrate it
+GATE_LIMIT = 1 << 22
 
 
 @dataclass
@@ -455,11 +463,40 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     p.add("resync", 1.0, "1", "ticks were missed: no correction this tick", scale=1.0)
     p.flag("gok0", [(f"inn{q}", gate_V) for q in range(2)], veto="resync",
            doc="innovation within the gate")
+    landing = des.landing_ticks if np.isfinite(gate_V) else 0
+    if landing:
+        # Landings (hamrgen.design.landing): the floor stopping a leg that the in-air model
+        # says is moving closes the gate for a few ticks, by no more than a dead stop at
+        # the fastest reference velocity gives; a faulty sensor keeps it closed, or closes
+        # it by more. A closed tick within `landing` ticks of the closure's start and with
+        # both innovations within landing_innovation_V is a landing: the update takes the
+        # innovation clipped to the gate (the velocity the leg lost is real, and the
+        # position is only integrated from it) and no recovery follows. Any other closed
+        # tick is a fault: the measurement is dropped and the recovery gain runs after it.
+        # The clipped innovation's scale puts the gate at GATE_LIMIT on every leg (one
+        # clamp constant in the shared routine; its rounding fed back); |ing| <= gate_V as
+        # before, so the bounds stand.
+        for r in range(2):
+            p.add(f"inc{r}", gate_V, "V", "innovation clipped to the gate", scale=gate_V / GATE_LIMIT)
+            p.lin(f"inc{r}", [(1.0, f"inn{r}")], clamp=(-GATE_LIMIT, GATE_LIMIT),
+                  carry=True, real_clamp=(-gate_V, gate_V))
+        peak = des.landing_innovation_V[leg_index]
+        p.flag("gcz", [("gok0", 0.5)], doc="the gate closed this tick (or ticks were missed)")
+        p.count("gcl0", "gcz", "gcl_p0", landing + 1, "closed ticks left before a closure is a fault")
+        p.flag("lng", [("gcl0", 0.5)], doc="closed for longer than a landing")
+        p.flag("lnd", [("lng", 0.5)] + [(f"inn{r}", float(peak[r])) for r in range(2)],
+               doc="no longer and no larger than a landing")
+        p.flag("flt", [("gok0", 0.5), ("lnd", 0.5)], doc="closed, and not a landing: a fault")
+        p.flag("gus", [("flt", 0.5)], veto="resync",
+               doc="the (clipped) innovation corrects the estimate: no fault, no missed ticks")
+        src, use = "inc", "gus"
+    else:
+        src, use = "inn", "gok0"
     for r in range(2):
-        p.signals[f"ing{r}"] = Signal(f"ing{r}", p.signals[f"inn{r}"].scale, p.signals[f"inn{r}"].bound,
-                                      "V", "gated innovation")
-        p.pick(f"ing{r}", "gok0", f"inn{r}", None)
-    p.count("rec0", "gok0", "rec_p0", des.recovery_ticks, "recovery ticks left")
+        p.signals[f"ing{r}"] = Signal(f"ing{r}", p.signals[f"{src}{r}"].scale,
+                                      p.signals[f"{src}{r}"].bound, "V", "gated innovation")
+        p.pick(f"ing{r}", use, f"{src}{r}", None)
+    p.count("rec0", use, "rec_p0", des.recovery_ticks, "recovery ticks left")
     trust = "rec_p0"
     if des.anchoring:
         # Anchoring (hamrgen.design.anchor): the leg in the air, where the model holds. The
@@ -585,6 +622,7 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     p.carried = (*((f"{st}{a}", f"{src}{a}") for a in range(2)
                    for st, src in (("vm_p", "vm"), ("v_p", "v"), ("vlp_p", "vlp"), ("cb_p", "cb"))),
                  *((f"x{i}", f"xn{i}") for i in range(6)), ("rec_p0", "rec0"),
+                 *((("gcl_p0", "gcl0"),) if "gcl0" in p.signals else ()),
                  *((("hl_p0", "hl0"), ("anc_p0", "anc"), ("arl_p0", "arl0"))
                    if "hl0" in p.signals else ()),
                  *((f"zi_p{a}", f"zi{a}") for a in range(2) if ctl.integral),

@@ -434,6 +434,7 @@ def render(core: Core, des: Design, sources: tuple[SourceSet, ...] = FOLDER_SOUR
            "integral": any("zi0" in q.signals for q in core.programs),
            "anchor": core.ath_idle is not None, "ath_idle": core.ath_idle or [],
            "anchor_hold": any("hl0" in q.signals for q in core.programs),
+           "landing": any("gcl0" in q.signals for q in core.programs),
            "learn": core.learn is not None,
            "learn_tags": [LEARN_TAGS[a] for a in (core.learn or {}).get("actuators", [])],
            "learn_h": (core.learn or {}).get("H", 0), "learn_k": 2 * (core.learn or {}).get("H", 0) + 1,

@@ -23,6 +23,7 @@ import numpy as np
 from hamrgen.design.controller import Controller, design_controller
 from hamrgen.design.estimator import Estimator, design_estimator
 from hamrgen.design.anchor import idle_threshold_V, innovation_limit_V, reference_threshold_V
+from hamrgen.design.landing import landing_innovation_V, landing_ticks
 from hamrgen.design.learning import (LEARNED, LearningPlan, body_time_constant_s, checked_loops, dc_gain_m_per_V,
                                      leak_m_per_V, plan_reference)
 from hamrgen.design.feedforward import Feedforward, periodic_feedforward
@@ -78,6 +79,10 @@ class DesignOptions:
     # a veto latched to the end of its anchor window (a contact shows in the innovation
     # where it begins, not while it lasts); False: the veto acts on its own tick only
     anchor_latch: bool = True
+    # Landings and the gate (hamrgen.design.landing): a closure no longer than a landing
+    # can cause uses the innovation clipped to the gate and no recovery gain; False: every
+    # gated tick drops its measurement and starts the recovery (the earlier rule)
+    landing_clip: bool = True
     # A stride-phase learning feed-forward on the running robot (hamrgen.design.learning,
     # docs/design.md): "off", "lift" (the lift actuators, which carry the body) or "both";
     # learned harmonics up to ``learn_cut_Hz`` and only those that converge on every
@@ -314,6 +319,20 @@ class Design:
         veto, latched")."""
         tau = max(error_time_constant_ticks(e) for e in self.recovery_estimators)
         return int(np.ceil(ARM_TIME_CONSTANTS * tau))
+
+    @cached_property
+    def landing_ticks(self) -> int:
+        """The longest gate closure treated as a landing (0: none; hamrgen.design.landing):
+        derived from the filters, the references and the gate."""
+        if not self.options.landing_clip:
+            return 0
+        return landing_ticks(self.estimators, list(self.references.values()),
+                             self.options.innovation_gate_V)
+
+    @cached_property
+    def landing_innovation_V(self) -> np.ndarray:
+        """(4, 2): the largest innovation a landing can cause, per leg and channel."""
+        return landing_innovation_V(self.estimators, list(self.references.values()))
 
     def anchor_threshold_V(self, key: str) -> np.ndarray:
         """(4,): the lift voltage above which reference ``key`` anchors."""

@@ -300,7 +300,10 @@ def report_document(des, core, ident: dict, sil: dict, bench: dict, how: dict,
         "whole_robot": _without_key(bench.get("whole")),
         "identification": ident,
         "tuning": {**des.tuning, "resolved": dataclasses.asdict(des.options),
-                   "anchor": anchor_document(des), "learning": learning_document(des)},
+                   "anchor": anchor_document(des), "learning": learning_document(des),
+                   "landing": (getattr(des, "landing_ticks", None)
+                               if getattr(getattr(des, "options", None), "landing_clip", False)
+                               else None)},
         "checks": checks(sil, bench.get("whole")),
     }
     if limits:
@@ -540,6 +543,14 @@ def tuning_lines(tuning: dict) -> list[str]:
                   f"takes that long to bring the largest error the gate lets through "
                   f"({rec['largest_error_V']:.3g} V) down to one ADC LSB "
                   f"({rec['adc_lsb_V']:.3g} V): tau ln(gate / LSB)."]
+    land = tuning.get("landing")
+    if land is not None:
+        lines += ["", (f"Landings (docs/design.md, \"Landings and the gate\"): a dead stop at the "
+                       f"fastest reference velocity closes the gate for {land} tick(s); a closure "
+                       f"that long uses the innovation clipped to the gate and no recovery, a "
+                       f"longer one is a fault." if land else
+                       "Landings: no reference is fast enough for a landing to close the gate; "
+                       "every gated tick is a fault (the measurement dropped, the recovery after).")]
     anc = tuning.get("anchor")
     if anc:
         refs = anc["reference_lift_above_u0_V"]
