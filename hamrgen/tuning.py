@@ -226,11 +226,11 @@ def tune(ident: Identification, options: DesignOptions, reference_set: Reference
     drift: list[dict] = []
     if options.process_noise_scale is None:
         cands = [replace(chosen, process_noise_scale=v) for v in PROCESS_NOISE_GRID]
-        chosen = search("process_noise_scale", cands)
+        searched = search("process_noise_scale", cands)
         sources["process_noise_scale"] = "search"
         # the drift window: the choice first, then the others best first
         score = lambda c: next(r["objective"] for e, r in evaluated if e == c)  # noqa: E731
-        for c in [chosen] + sorted((c for c in cands if c != chosen), key=score):
+        for c in [searched] + sorted((c for c in cands if c != searched), key=score):
             say(f"tuning: drift window of process_noise_scale = {c.process_noise_scale:g}")
             d = drift_window(design(ident, c, reference_set, reuse=base))
             drift.append({"process_noise_scale": c.process_noise_scale, **d})
@@ -238,7 +238,7 @@ def tune(ident: Identification, options: DesignOptions, reference_set: Reference
                 chosen = c
                 break
         else:   # none holds: the search's choice stays, and the verdict's long run judges it
-            chosen = next(c for c in cands if c.process_noise_scale == drift[0]["process_noise_scale"])
+            chosen = searched
     if options.k_p is None:
         period = ident.robot.period_s
 

@@ -29,54 +29,55 @@ import numpy as np
 HORIZON_TICKS = 64
 
 
-def closure_ticks(est, step: np.ndarray, gate_V: float) -> int:
-    """Ticks on which the innovation of estimator ``est`` exceeds ``gate_V`` on either
-    channel after the truth jumps by ``step`` (6,) in its state (no noise, the truth
-    following the model afterwards): e- = A e, innovation H e-, e = (I - K H) e-."""
+def _innovations(est, step: np.ndarray) -> np.ndarray:
+    """(HORIZON_TICKS, 2): |innovation| of estimator ``est`` on each channel, tick by tick,
+    after the truth jumps by ``step`` (6,) in its state (no noise, the truth following the
+    model afterwards): e- = A e, innovation H e-, e = (I - K H) e-."""
     e = np.asarray(step, float)
     update = np.eye(len(e)) - est.K @ est.H
-    n = 0
-    for _ in range(HORIZON_TICKS):
+    out = np.empty((HORIZON_TICKS, est.H.shape[0]))
+    for k in range(HORIZON_TICKS):
         prior = est.A @ e
-        n += int(np.max(np.abs(est.H @ prior)) > gate_V)
+        out[k] = np.abs(est.H @ prior)
         e = update @ prior
-    return n
+    return out
+
+
+def closure_ticks(est, step: np.ndarray, gate_V: float) -> int:
+    """Ticks on which the innovation of ``est`` exceeds ``gate_V`` on either channel after
+    the truth jumps by ``step``."""
+    return int((_innovations(est, step).max(axis=1) > gate_V).sum())
+
+
+def _dead_stops(estimators, references):
+    """Per leg, the innovations of each actuator stopped dead at the fastest velocity any
+    reference asks for (x_ref columns 1 and 3, the velocity states of the swing and the
+    lift); nothing without references."""
+    v = [np.abs(np.asarray(r.x_ref)[..., c]).max() for r in references for c in (1, 3)]
+    if not v:
+        return
+    v_max = float(max(v))
+    for leg, est in enumerate(estimators):
+        for idx in (1, 3):
+            step = np.zeros(est.A.shape[0])
+            step[idx] = v_max
+            yield leg, est, step
 
 
 def landing_ticks(estimators, references, gate_V: float) -> int:
     """The longest gate closure a landing can cause (ticks, >= 0): a dead stop of either
-    actuator at the fastest reference velocity (x_ref columns 1 and 3), worst over the
-    legs' filters."""
+    actuator at the fastest reference velocity, worst over the legs' filters."""
     if not np.isfinite(gate_V):
         return 0
-    v = [np.abs(np.asarray(r.x_ref)[..., c]).max() for r in references for c in (1, 3)]
-    if not v:
-        return 0
-    v_max = float(max(v))
-    worst = 0
-    for est in estimators:
-        for idx in (1, 3):          # the velocity states of the swing and the lift
-            step = np.zeros(est.A.shape[0])
-            step[idx] = v_max
-            worst = max(worst, closure_ticks(est, step, gate_V))
-    return worst
+    return max((closure_ticks(est, step, gate_V)
+                for _, est, step in _dead_stops(estimators, references)), default=0)
 
 
 def landing_innovation_V(estimators, references) -> np.ndarray:
     """(legs, 2): the largest innovation a landing can cause on each channel: the dead stop
     of either actuator at the fastest reference velocity, through each leg's nominal filter.
     A closure beyond it is no landing."""
-    v = [np.abs(np.asarray(r.x_ref)[..., c]).max() for r in references for c in (1, 3)]
-    v_max = float(max(v)) if v else 0.0
     out = np.zeros((len(estimators), 2))
-    for leg, est in enumerate(estimators):
-        for idx in (1, 3):
-            e = np.zeros(est.A.shape[0])
-            e[idx] = v_max
-            update = np.eye(len(e)) - est.K @ est.H
-            for _ in range(HORIZON_TICKS):
-                prior = est.A @ e
-                out[leg] = np.maximum(out[leg], np.abs(est.H @ prior))
-                e = update @ prior
+    for leg, est, step in _dead_stops(estimators, references):
+        out[leg] = np.maximum(out[leg], _innovations(est, step).max(axis=0))
     return out
-

@@ -25,6 +25,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
+
 from hamrgen.errors import UserError
 from hamrgen.plant.whole_robot import UnstableError
 from hamrgen.robot.ground import COLUMNS, ENDS, ground_range
@@ -282,6 +284,15 @@ def _ground(rng, grouped: list[dict], ground_res: dict) -> dict:
             "seed": GROUND_SEED, "judged": False, "rows": rows}
 
 
+def _window_starts(t: np.ndarray, f: float) -> list[float]:
+    """A long run's windows of the paper's 15 strides: from 0.2 s (the short runs'
+    settling), from mid-run and at the run's end; those that do not fit are left out."""
+    strides = int(MEASURE_STRIDES)
+    last = math.floor(100 * (float(t[-1]) - strides / f - 2 * float(t[1] - t[0]))) / 100
+    return [s for s in sorted({0.2, math.floor(100 * float(t[-1]) / 2) / 100, last})
+            if s >= 0.2 and s + strides / f <= t[-1]]
+
+
 def _long_run(res) -> dict:
     """Actuator and leg-tip E_est over the paper's 15 strides from 0.2 s (the short runs'
     settling), from mid-run and at the run's end (worst channel); windows that do not fit
@@ -290,11 +301,8 @@ def _long_run(res) -> dict:
     t = tr["t_s"]
     strides = int(MEASURE_STRIDES)
     tip, tip_hat = (tr[k].reshape(len(t), -1) for k in ("leg_xz_m", "leg_xz_hat_m"))
-    last = math.floor(100 * (float(t[-1]) - strides / f - 2 * float(t[1] - t[0]))) / 100
     windows = []
-    for start in sorted({0.2, math.floor(100 * float(t[-1]) / 2) / 100, last}):
-        if start < 0.2 or start + strides / f > t[-1]:
-            continue
+    for start in _window_starts(t, f):
         windows.append({
             "from_s": start,
             "E_est_max": round(float(window_cycle_metric(tr["q_hat_m"], tr["q_m"], tr["q_m"], t, f,
@@ -316,11 +324,8 @@ def _long_running(res) -> dict:
     t = tr["t_s"]
     strides = int(MEASURE_STRIDES)
     names = list(res.metrics["E_cont"])      # the channels, leg by leg (swing, lift)
-    last = math.floor(100 * (float(t[-1]) - strides / f - 2 * float(t[1] - t[0]))) / 100
     windows = []
-    for start in sorted({0.2, math.floor(100 * float(t[-1]) / 2) / 100, last}):
-        if start < 0.2 or start + strides / f > t[-1]:
-            continue
+    for start in _window_starts(t, f):
         w = {"from_s": start}
         for metric, q in (("E_cont", tr["q_hat_m"]), ("E_track", tr["q_m"])):
             e = window_cycle_metric(q, tr["q_ref_m"], tr["q_ref_m"], t, f, start, strides)
