@@ -24,6 +24,7 @@ from hamrgen.design.controller import Controller, design_controller
 from hamrgen.design.estimator import Estimator, design_estimator
 from hamrgen.design.anchor import idle_threshold_V, innovation_limit_V, reference_threshold_V
 from hamrgen.design.landing import landing_innovation_V, landing_ticks
+from hamrgen.design.stance import stance_load_V
 from hamrgen.design.learning import (LEARNED, LearningPlan, body_time_constant_s, checked_loops, dc_gain_m_per_V,
                                      leak_m_per_V, plan_reference)
 from hamrgen.design.feedforward import Feedforward, periodic_feedforward
@@ -466,8 +467,16 @@ def estimation_floor(des: Design) -> dict:
 def drive_limit(des: Design) -> dict | None:
     """How much of the drive range about u_0 the feed-forward uses, worst reference and
     actuator (near 1 the references ask for what the actuators can barely give), and per
-    reference its worst actuator (``per_reference``: key -> {use, channel})."""
+    reference its worst actuator (``per_reference``: key -> {use, channel, by_actuator}).
+
+    Where the description has a body, each trot and pronk actuator kind's entry also holds
+    ``with_weight``: the share of the range its feed-forward would take with the body's
+    weight carried in stance at the reference (the command less :func:`stance_load_V`;
+    docs/design.md, "The body's weight on the stance legs"). Above 1 the drive cannot hold
+    the running robot's legs on that reference at all; below it, it can, and a
+    running-robot shortfall is the controller's."""
     head = des.board.headroom_V
+    weighted = _with_weight_use(des)
     rows = [(float(np.abs(ff.cmd_V[:, a] - des.u0_V).max()) / head, key, f"{leg}.{act}")
             for key, ffs in des.feedforward.items() for leg, ff in zip(des.robot.legs, ffs)
             for a, act in enumerate(("swing", "lift"))]
@@ -480,10 +489,34 @@ def drive_limit(des: Design) -> dict | None:
             entry["use"], entry["channel"] = use, channel
         # per actuator kind too: a failing swing metric is judged on the swing's drive
         act = channel.split(".")[1]
-        if use > entry["by_actuator"].get(act, {}).get("use", -1.0):
-            entry["by_actuator"][act] = {"use": use, "channel": channel}
+        kind = entry["by_actuator"].setdefault(act, {"use": -1.0, "channel": None})
+        if use > kind["use"]:
+            kind["use"], kind["channel"] = use, channel
+        w = weighted.get((key, channel))
+        if w is not None and w > kind.get("with_weight", -1.0):
+            kind["with_weight"], kind["with_weight_channel"] = w, channel
     use, key, channel = max(rows)
     return {"name": f"drive used by the feed-forward ({key}, {channel})", "value": use,
             "unit": "of the range about u_0", "headroom_V": head, "per_reference": per_ref,
             "text": f"the feed-forward of {key} drives {channel} to {100 * use:.0f} % of the "
                     f"{head:g} V available about u_0"}
+
+
+def _with_weight_use(des: Design) -> dict[tuple[str, str], float]:
+    """(reference key, channel) -> the share of the drive range about u_0 its feed-forward
+    would take with the body's weight carried in stance; empty without a body, and no
+    entry for the sine (no stance)."""
+    if not des.robot.data.get("body"):
+        return {}
+    head = des.board.headroom_V
+    out = {}
+    for key, ffs in des.feedforward.items():
+        ref = des.references[key]
+        if ref.spec.gait not in ("trot", "pronk"):
+            continue
+        loads = stance_load_V(des.robot, des.identification, ref, ffs[0].cmd_V.shape[0])
+        for leg, ff, load in zip(des.robot.legs, ffs, loads):
+            for a, act in enumerate(("swing", "lift")):
+                out[(key, f"{leg}.{act}")] = float(np.abs(ff.cmd_V[:, a] - load[:, a]
+                                                          - des.u0_V).max()) / head
+    return out

@@ -128,6 +128,10 @@ class Kinematics:
     def forward(self, q: np.ndarray) -> np.ndarray:
         return np.asarray(self._f(np.asarray(q, float))).ravel()
 
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """(2, 2): d(l^x, l^z) / d(q_swing, q_lift) at deflections ``q``."""
+        return np.asarray(self._j(np.asarray(q, float)))
+
     def forward_many(self, q: np.ndarray) -> np.ndarray:
         """(n, 2) deflections -> (n, 2) leg tips, one vectorised evaluation."""
         q = np.asarray(q, float)
@@ -137,7 +141,7 @@ class Kinematics:
         q = np.zeros(2) if q0 is None else np.asarray(q0, float).copy()
         for _ in range(100):
             r = self.forward(q) - target
-            step = np.linalg.solve(np.asarray(self._j(q)), r)
+            step = np.linalg.solve(self.jacobian(q), r)
             # damped Newton: at most 20 um per iteration keeps it on the physical branch
             step *= min(1.0, 20e-6 / max(np.max(np.abs(step)), 1e-30))
             q -= step

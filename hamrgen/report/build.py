@@ -248,22 +248,40 @@ def limits_met(checks: dict, limits: list) -> list[str]:
     return out
 
 
+def _share(x: float) -> str:
+    """A share of the drive range in percent: whole percents, one decimal within a percent
+    of the whole range (so 1.004 does not print as the 100 % it exceeds)."""
+    return f"{100 * x:.1f} %" if 0.99 <= x <= 1.01 else f"{100 * x:.0f} %"
+
+
 def _running_robot_limit(metrics: list[str], gait: str, freq: str, kind: str | None,
                          per_ref: dict) -> str:
     """What a reference's failing running-robot figures ran into: the drive when the
     feed-forward of that reference already uses the whole range on the failing channel's
-    kind of actuator (nothing is left to carry the load with), else no physical limit: the
+    kind of actuator (nothing is left to carry the load with), or when carrying the body's
+    weight in stance at the reference would take more than the range (``with_weight``,
+    docs/design.md "The body's weight on the stance legs"); else no physical limit: the
     controller falls short (issue 23: a controller shortfall is not a physical limit)."""
     key = f"{gait}-{freq}Hz"
     ref = per_ref.get(key)
     if ref is not None and kind:
         ref = (ref.get("by_actuator") or {}).get(kind, ref)
     names = ", ".join(metrics)
+    weight = ref.get("with_weight") if ref is not None else None
+    carried = (f"; carrying the body's weight in stance at the reference would take "
+               f"{_share(weight)} ({ref['with_weight_channel']})") if weight is not None else ""
     if ref is not None and ref["use"] >= DRIVE_SATURATED:
         return (f"{names}: limited by the drive, the feed-forward of {key} drives "
-                f"{ref['channel']} to {100 * ref['use']:.0f} % of the range about u_0: no drive is "
-                "left to carry the body's load and the landing")
-    use = f" (the feed-forward of {key} uses {100 * ref['use']:.0f} % of the drive range)" if ref else ""
+                f"{ref['channel']} to {100 * ref['use']:.0f} % of the range about u_0{carried}: "
+                "no drive is left to carry the body's load and the landing")
+    if weight is not None and weight > 1.0:
+        return (f"{names}: limited by the drive, carrying the body's weight in stance at the "
+                f"reference {key} would take {ref['with_weight_channel']} to "
+                f"{_share(weight)} of the range about u_0 (the feed-forward alone: "
+                f"{100 * ref['use']:.0f} %)")
+    use = (f" (the feed-forward of {key} uses {100 * ref['use']:.0f} % of the drive range"
+           + (f", {_share(weight)} with the body's weight carried in stance" if weight is not None else "")
+           + ")") if ref else ""
     return (f"{names}: no physical limit met{use}: a shortfall of the controller, which "
             "sees only its own actuators' signals while the body loads the legs "
             "(docs/design.md, \"What the learned term trades\")")
