@@ -33,19 +33,20 @@ def _with(des, **options):
 def test_leakage_change_after_calibration_keeps_the_rig_estimate(des):
     """The rig's estimator experiment in air at 30 Hz on a plant whose leakage changed
     after calibration: E_est over 15 strides from 19 s <= 8 % with anchoring, and within
-    2 points of the first window; the filter of before walks away (16 % from 5 % on this
-    checked-in design; 105 % on the default build's, docs/design.md)."""
+    2 points of the first window; the filter of before walks away (17.7 % from 5.5 % by 8 s
+    on this checked-in design, so 8 s shows it at less than half the cost; 105 % at 19 s on
+    the default build's, docs/design.md)."""
     f = 30.0
     leak = {"swing_leak_ohm": LEAK_OHM, "lift_leak_ohm": LEAK_OHM}
     out = {}
-    for name, d in (("anchored", des), ("before", _with(des, anchor_fraction=0.0))):
-        r, = ex.run_experiments(d, f, [(False, None)], seed=11, settle_cycles=int(19 * f),
+    for name, d, secs in (("anchored", des, 19.0), ("before", _with(des, anchor_fraction=0.0), 8.0)):
+        r, = ex.run_experiments(d, f, [(False, None)], seed=11, settle_cycles=int(secs * f),
                                 plant_overrides=leak)
         out[name] = [float(window_cycle_metric(r.q_hat, r.q, r.q, r.t_s, f, s0, 15).max())
-                     for s0 in (0.2, 19.0)]
+                     for s0 in (0.2, secs)]
     assert des.anchoring and out["anchored"][1] <= 8.0, out
     assert out["anchored"][1] - out["anchored"][0] <= 2.0, out   # it holds, not only fits
-    assert out["before"][1] > 8.0, out        # without anchoring it fails (15.9 % measured)
+    assert out["before"][1] > 8.0, out        # without anchoring it fails (17.7 % measured)
 
 
 def _flag_run(core, v_lift_counts: int, vm_jump_counts: int, ath, ticks: int = 60,

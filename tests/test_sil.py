@@ -197,13 +197,18 @@ def test_build_bad_input_leaves_the_folder_as_it_was(tmp_path, write_robot, hamr
         assert not out2.exists()
 
 
-def test_a_different_robot_builds_and_validates_on_one_reference(tmp_path):
+def test_a_different_robot_builds_and_validates_on_one_reference(tmp_path, monkeypatch):
     """The default run's version of the slow test below: the whole build (identify,
-    design, codegen, compile, SIL, bench, PIL, report) of the variant robot, no code change,
-    on one reference with the gains given (the tuning search is covered by
+    design, codegen, compile, SIL, bench, PIL, whole robot, report) of the variant robot, no
+    code change, on one reference with the gains given (the tuning search is covered by
     tests/test_tuning.py) and 2 SIL replicas; a second build reuses every stage, and a
-    corrupt design.json in the build folder is a clear error that leaves it unchanged."""
+    corrupt design.json in the build folder is a clear error that leaves it unchanged. The
+    whole robot's long runs last 3 s here instead of 30 (their windows and verdict are
+    tests/test_whole_run.py's; at 30 s they were half of this test's time)."""
+    import functools
     from hamrgen import stages
+    monkeypatch.setattr(stages.whole_validation, "validate_whole", functools.partial(
+        stages.whole_validation.validate_whole, long_run_s=3.0))
     from hamrgen.design.pipeline import NOMINAL_GATE_V, NOMINAL_PROCESS_NOISE_SCALE, nominal_k_p
     refs = ReferenceSet(gaits=("trot",), freqs_Hz=(30.0,))
     opts = DesignOptions(k_p=nominal_k_p(refs), process_noise_scale=NOMINAL_PROCESS_NOISE_SCALE,
