@@ -131,6 +131,49 @@ def test_the_whole_robot_report_carries_the_ground_range_table():
     assert "### Ground range" not in whole_lines(whole)
 
 
+def test_the_ground_ranges_ends_are_part_of_the_verdict():
+    """Issue 23: the running robot's bounds hold at the floor's plausible ends too. Each end
+    that is over a bound fails the verdict with its channel, seed and end; a run that went
+    unstable fails as stopped; a hold past a hard stop fails like the nominal floor's; and
+    the figures carry the reference, so the verdict's limits group them with it."""
+    from hamrgen.report.build import limits_met
+    from hamrgen.whole.validation import hard_stop_over_limit, running_robot_over_bound
+    g = _ground_doc()
+    g["judged"] = True
+    g["rows"][0]["low"].update(E_cont_channel="RL.lift", E_track_channel="RR.lift")
+    g["rows"][0]["high"].update(E_cont_channel="FL.lift", E_track_channel="FL.lift",
+                                hard_stop={"channel": "FL.lift", "start_s": 0.8,
+                                           "held_s": 0.012})
+    g["rows"][1]["high"].update(E_cont_channel="FR.lift", E_track_channel="FR.lift")
+    doc = {"runs": [], "bounds": {"E_cont": 16.0, "E_track": 16.0}, "ground_range": g}
+    lines = running_robot_over_bound(doc)
+    assert lines == [
+        "E_cont.whole.trot.30Hz.ground_low.lift = 26.54 % > 16 % (by 10.54 points; RL.lift, "
+        "seed 0, the floor's low end)",
+        "E_track.whole.trot.30Hz.ground_low.lift = 25.84 % > 16 % (by 9.84 points; RR.lift, "
+        "seed 0, the floor's low end)",
+        "E_cont.whole.trot.30Hz.ground_high.lift = 34.61 % > 16 % (by 18.61 points; FL.lift, "
+        "seed 0, the floor's high end)",
+        "E_track.whole.trot.30Hz.ground_high.lift = 33.97 % > 16 % (by 17.97 points; FL.lift, "
+        "seed 0, the floor's high end)",
+        "E_cont.whole.pronk.50Hz.ground_low = stopped (seed 0, the floor's low end: t = 0.31 s: "
+        "the chassis went through the floor)",
+        "E_cont.whole.pronk.50Hz.ground_high.lift = 35.10 % > 16 % (by 19.10 points; FR.lift, "
+        "seed 0, the floor's high end)",
+        "E_track.whole.pronk.50Hz.ground_high.lift = 35.91 % > 16 % (by 19.91 points; FR.lift, "
+        "seed 0, the floor's high end)"]
+    assert hard_stop_over_limit(doc) == [
+        "hard_stop.whole.trot.30Hz.ground_high = 12.0 ms > 10 ms (FL.lift held past its hard "
+        "stop from t = 0.800 s, seed 0)"]
+    c = {"over_bounds": lines}
+    named = limits_met(c, [])
+    assert len(named) == 3 and all("a shortfall of the controller" in x for x in named)
+    assert named[0].startswith("E_cont.whole.trot.30Hz.ground_low.lift, E_track.whole.trot.30Hz.")
+    assert "Part of the verdict" in "\n".join(ground_lines(g))
+    g["judged"] = False                             # a whole.json from before: reported only
+    assert running_robot_over_bound(doc) == [] and hard_stop_over_limit(doc) == []
+
+
 def test_the_whole_stage_is_reused_only_for_the_same_ground_range(tmp_path, monkeypatch,
                                                                   hamr_text):
     """stages.py's up-to-date check: the whole stage's key holds the range, so a description

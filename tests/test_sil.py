@@ -221,6 +221,9 @@ def test_a_different_robot_builds_and_validates_on_one_reference(tmp_path, monke
 
     doc = run()
     assert doc["robot"] == "hamr-variant" and doc["bit_exact"] is True
+    from importlib import metadata                  # what moves the figures is recorded
+    assert doc["versions"]["mujoco"] == metadata.version("mujoco")
+    assert f"mujoco {doc['versions']['mujoco']}" in (out / "report.md").read_text()
     assert doc["sil"]["dac_in_range"] is True and doc["sil"]["mismatched_ticks"] == 0
     assert doc["sil"]["replicas"] == 2 and doc["ticks_simulated"] > 10000
     assert doc["firmware"]["references"] == ["trot-30Hz"] and doc["pil"]

@@ -344,10 +344,12 @@ def test_whole_validation_judges_the_worst_of_its_seeds(des):
     assert [w["from_s"] for w in lr["windows"]] == [0.2, 0.49]
     assert 0 < lr["windows"][0]["E_est_leg_tip_max"] < 100
     # the ground range: trot 30 Hz, seed 0, on both ends of the floor's range, twin-checked
-    # and counted with the rest; the nominal column is the controller run's seed 0
+    # and counted with the rest, judged (issue 23) with each end's worst channel; the nominal
+    # column is the controller run's seed 0
     g = v.document()["ground_range"]
     (row,) = g["rows"]
-    assert (row["gait"], row["freq_Hz"], g["seed"], g["judged"]) == ("trot", 30.0, 0, False)
+    assert (row["gait"], row["freq_Hz"], g["seed"], g["judged"]) == ("trot", 30.0, 0, True)
+    assert all(row[end]["E_cont_channel"].endswith((".swing", ".lift")) for end in ("low", "high"))
     assert row["nominal"]["E_cont_max"] == seeds[0]["E_cont_max"]
     assert row["nominal"]["v_mm_per_s"] == round(seeds[0]["v_mm_per_s"], 1)
     assert all(row[end]["bit_exact"] and row[end]["E_cont_max"] != row["nominal"]["E_cont_max"]

@@ -140,7 +140,7 @@ def _ground_cell(cells: list[dict], key: str, fmt: str) -> str:
 
 def ground_lines(g: dict | None) -> list[str]:
     """report.md's "Ground range" table: the closed-loop gaits at the floor's plausible
-    ends beside the nominal floor (reported, not part of the verdict)."""
+    ends beside the nominal floor (part of the verdict where the document says ``judged``)."""
     if not g or not g.get("rows"):
         return []
     keys = g["range"]["keys"]
@@ -149,7 +149,10 @@ def ground_lines(g: dict | None) -> list[str]:
         for k, v in keys.items()) for col in g["columns"])
     held = ", ".join(f"`{k}`" for k in g["range"].get("held", {})) or "nothing"
     lines = ["", "### Ground range", "",
-             f"Reported, not part of the verdict: the closed-loop gaits (seed {g['seed']}) on the "
+             ("Part of the verdict (E_cont and E_track <= 16 %, the worst channel, and no hold "
+              "past a hard stop over 10 ms, as on the nominal floor; a run that went unstable "
+              "fails): " if g.get("judged") else "Reported, not part of the verdict: ")
+             + f"the closed-loop gaits (seed {g['seed']}) on the "
              f"robot with its floor at each end of its plausible range (`[arena]`, "
              f"docs/robot-format.md: friction sourced, stiffness and damping estimates), beside "
              f"the nominal floor's seed-{g['seed']} run. {ends}; held at the nominal: {held}. "

@@ -260,10 +260,14 @@ def _ground_cell(res) -> dict:
     if isinstance(res, str):
         return {"stopped": res}
     m = res.metrics
+    hold = m["hard_stop"]
     return {"v_mm_per_s": round(m["locomotion"]["v_mm_per_s"], 1),
             "E_cont_max": m["E_cont_max"], "E_track_max": m["E_track_max"],
+            "E_cont_channel": _worst_channel(m["E_cont"]),
+            "E_track_channel": _worst_channel(m["E_track"]),
             "sigma": round(m["locomotion"]["sigma"], 3), "bit_exact": m["bit_exact"],
-            "hard_stop_s": None if not m["hard_stop"] else round(m["hard_stop"]["held_s"], 4)}
+            "hard_stop_s": None if not hold else round(hold["held_s"], 4),
+            **({"hard_stop": hold} if hold else {})}
 
 
 def _ground(rng, grouped: list[dict], ground_res: dict) -> dict:
@@ -281,7 +285,7 @@ def _ground(rng, grouped: list[dict], ground_res: dict) -> dict:
         rows.append({"gait": row["gait"], "freq_Hz": row["freq_Hz"], "seed": GROUND_SEED,
                      "low": cells["low"], "nominal": nominal, "high": cells["high"]})
     return {"range": rng.document(), "columns": list(COLUMNS), "metrics": list(GROUND_METRICS),
-            "seed": GROUND_SEED, "judged": False, "rows": rows}
+            "seed": GROUND_SEED, "judged": True, "rows": rows}
 
 
 def _window_starts(t: np.ndarray, f: float) -> list[float]:
@@ -405,7 +409,8 @@ def hard_stop_over_limit(doc: dict | None) -> list[str]:
     """One line per whole-robot experiment that held an actuator past its hard stop for
     longer than the HARD_STOP_LIMIT_S a ``hamrgen run`` refuses: the estimator experiments
     and the long run (a leg pressed on its stop is no experiment of the estimate) and the
-    running robot (every controller seed: a leg on its stop is not tracking; issue 23)."""
+    running robot (every controller seed, and the ground range's ends: a leg on its stop is
+    not tracking; issue 23)."""
     if not doc:
         return []
     runs = [r for r in doc.get("runs") or [] if r.get("mode") in ("estimator", "closed-loop")]
@@ -413,13 +418,16 @@ def hard_stop_over_limit(doc: dict | None) -> list[str]:
     if lr:
         runs.append({**lr, "mode": "estimator", "long": True})
     runs += [{**r, "mode": "closed-loop", "long": True} for r in doc.get("long_running") or []]
+    runs += [{**cell, "mode": "closed-loop", "gait": row["gait"], "freq_Hz": row["freq_Hz"],
+              "seed": row["seed"], "end": end} for row, end, cell in _ground_ends(doc)]
     out = []
     for r in runs:
         h = r.get("hard_stop")
         if not h or h["held_s"] <= HARD_STOP_LIMIT_S + 1e-12:
             continue
         if r["mode"] == "closed-loop":
-            what = f"{r['gait']}.{r['freq_Hz']:g}Hz" + (".long_run" if r.get("long") else "")
+            what = (f"{r['gait']}.{r['freq_Hz']:g}Hz" + (".long_run" if r.get("long") else "")
+                    + (f".ground_{r['end']}" if r.get("end") else ""))
         elif r.get("long"):
             what = f"long_run.{r['freq_Hz']:g}Hz"
         else:
@@ -440,7 +448,9 @@ def running_robot_over_bound(doc: dict | None) -> list[str]:
     ``E_track`` was judged (no ``bounds.E_track``) judges E_cont alone. The long running
     runs (``long_running``: each gait at the middle stride frequency over LONG_RUN_S) are
     judged on the same bounds over their last 15 strides: a gait or estimate that drifts
-    shows there."""
+    shows there. So are the ground range's runs (``ground_range``, seed 0: the floor at
+    each end of its plausible range, issue 23's acceptance); one that stopped (the body
+    went unstable) fails as ``stopped``."""
     if not doc:
         return []
     b = doc.get("bounds") or {}
@@ -473,7 +483,30 @@ def running_robot_over_bound(doc: dict | None) -> list[str]:
                            f"{channel.split('.')[-1]} = {val:.2f} % > {bound:g} % (by "
                            f"{val - bound:.2f} points; {channel}, seed {r['seed']}, the last 15 "
                            f"strides of {r['seconds']:g} s)")
+    for row, end, cell in _ground_ends(doc):     # the same bounds on the floor's plausible ends
+        where = f"{row['gait']}.{row['freq_Hz']:g}Hz.ground_{end}"
+        if "stopped" in cell:
+            out.append(f"E_cont.whole.{where} = stopped (seed {row['seed']}, the floor's {end} "
+                       f"end: {cell['stopped']})")
+            continue
+        for metric, bound in bounds.items():
+            val, channel = cell.get(f"{metric}_max"), cell.get(f"{metric}_channel")
+            if val is None or val <= bound:
+                continue
+            at = f".{channel.split('.')[-1]}" if channel else ""
+            who = f"{channel}, " if channel else ""
+            out.append(f"{metric}.whole.{where}{at} = {val:.2f} % > {bound:g} % (by "
+                       f"{val - bound:.2f} points; {who}seed {row['seed']}, the floor's {end} end)")
     return out
+
+
+def _ground_ends(doc: dict) -> list[tuple[dict, str, dict]]:
+    """(row, end, cell) of every judged ground-range run (documents from before the range
+    was judged, ``judged`` False, give none)."""
+    g = doc.get("ground_range") or {}
+    if not g.get("judged"):
+        return []
+    return [(row, end, row[end]) for row in g.get("rows") or [] for end in ENDS if end in row]
 
 
 __all__ = ["WholeValidation", "hard_stop_over_limit", "running_robot_over_bound", "E_TRACK_BOUND", "validate_whole", "E_EST_TIP_BOUND",
