@@ -20,7 +20,6 @@ Run: PYTHONPATH=. python benchmarks/stance_load.py --design build/hamr/design.js
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 from concurrent.futures import ProcessPoolExecutor
@@ -29,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
+from pronk_bound_evidence import only  # noqa: E402  (the one-reference design)
 from running_robot_learning import judge  # noqa: E402  (the same windows and split)
 
 from hamrgen.checks.fuzz import load_design  # noqa: E402
@@ -41,24 +41,26 @@ ALL = ",".join(f"{g}-{f}Hz" for g in ("trot", "pronk") for f in (10, 20, 30, 40,
 LAWS = ("paper", "weight")
 
 
-def only(des, key: str, law: str):
-    """``des`` with the one reference ``key``; ``law`` "weight": its feed-forward re-solved
-    against the stance load (the same identified model, drive limits and reference)."""
-    ref = des.references[key]
-    ffs = des.feedforward[key]
+def with_law(des, key: str, law: str):
+    """``des`` with the one reference ``key`` (``pronk_bound_evidence.only``); ``law``
+    "weight": its feed-forward re-solved against the stance load (the same identified
+    model, drive limits and reference)."""
+    d1 = only(des, key)
     if law == "weight":
-        n = ffs[0].cmd_V.shape[0]
+        ref = d1.references[key]
+        n = d1.feedforward[key][0].cmd_V.shape[0]
         loads = stance_load_V(des.robot, des.identification, ref, n)
-        ffs = [periodic_feedforward(ffm, ref.stride_ticks(i, n), des.board.v_min_V,
-                                    des.board.v_max_V, load_V=loads[i])
-               for i, ffm in enumerate(des.ff_models)]
-    return dataclasses.replace(des, references={key: ref}, feedforward={key: ffs})
+        d1.feedforward[key] = [periodic_feedforward(ffm, ref.stride_ticks(i, n),
+                                                    des.board.v_min_V, des.board.v_max_V,
+                                                    load_V=loads[i])
+                               for i, ffm in enumerate(des.ff_models)]
+    return d1
 
 
 def one(job: tuple) -> dict:
     path, key, law, seed, seconds = job
     des = load_design(path)
-    d1 = only(des, key, law)
+    d1 = with_law(des, key, law)
     spec = d1.references[key].spec
     r = run(d1, RunSpec(spec.gait, spec.freq_Hz, seconds=seconds, seed=seed),
             allow_hard_stop=True, check_twin=False)

@@ -87,7 +87,7 @@ def stance_load_V(robot, ident: Identification, ref: Reference, n: int) -> list[
     for i, leg in enumerate(robot.legs):
         kin = Kinematics(robot, leg)
         x = ref.stride_ticks(i, n)
-        jac = np.array([np.asarray(kin.jacobian(x[k, [0, 2]])) for k in range(n)])
+        jac = np.array([kin.jacobian(x[k, [0, 2]]) for k in range(n)])
         alpha = np.array([c.alpha_m_per_s_per_A for c in ident.leg_calibration(i)])
         # J^T (0, F): the vertical force's generalised force on (swing, lift)
         out.append(jac[:, 1, :] * forces[i][:, None] * alpha)
