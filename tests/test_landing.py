@@ -6,11 +6,11 @@ channel still stays out entirely is tests/test_sil.py's fault test."""
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
 
-from hamrgen.codegen.plan import GATE_LIMIT
 from hamrgen.design.landing import closure_ticks, landing_ticks
 from hamrgen.design.pipeline import DesignOptions, ReferenceSet, design
 from hamrgen.whole.locomotion import window_cycle_metric
@@ -44,14 +44,20 @@ def test_the_landing_closure_is_derived_from_the_filter_and_the_references(pronk
     assert off.landing_ticks == 0
 
 
-def test_the_clipped_innovation_shares_one_clamp_constant(pronk50):
+def test_the_clipped_innovation_is_a_plain_clamp_in_its_own_scale(pronk50):
+    """No rescaling (the rescaled clip with its fed-back rounding cost ~10 % of the tick):
+    the innovation's own integers, limited to each leg's gate."""
     from hamrgen.codegen.render import build_core
     core = build_core(pronk50)
+    gate = pronk50.options.innovation_gate_V
     for prog in core.programs:
         st = next(s for s in prog.stmts if s.target == "inc1")
-        assert st.clamp == (-GATE_LIMIT, GATE_LIMIT)
-        assert st.real_clamp == pytest.approx((-pronk50.options.innovation_gate_V,
-                                               pronk50.options.innovation_gate_V))
+        inn = prog.signals["inn1"]
+        assert st.kind == "mac" and not st.pairs and st.operands == ("inn1", None)
+        assert not st.carry and st.shift == 0
+        assert prog.signals["inc1"].scale == inn.scale
+        assert st.limit == math.floor(gate / inn.scale)
+        assert st.real_limit == pytest.approx(gate, rel=1e-6) and st.real_limit <= gate
 
 
 def test_the_whole_robots_pronk_at_50_hz_keeps_its_estimate_through_its_landings(pronk50):

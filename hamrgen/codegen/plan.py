@@ -38,13 +38,6 @@ from hamrgen.design.learning import DECIMATION
 from hamrgen.errors import CodegenError
 
 HEADROOM = 1.02  # bounds grow by 2 % for the rounding the analysis does not model
-#: the integrators' limit in their integers, the same on every leg (one C constant)
-Z_LIMIT = 1 << 28
-#: the innovation gate in the clipped innovation's integers, the same on every leg: fine
-#: enough that the clipped innovation's LSB is below the innovation's own (a 30 V gate:
-#: 7.2 uV against 7.5 uV on the default robot), and its rounding is fed back (carry), so the
-#: filter's slow mode does not integrate it
-GATE_LIMIT = 1 << 22
 
 
 @dataclass
@@ -279,6 +272,17 @@ class Program:
                                real_limit=bound, fit_up=fit_up))
 
 
+    def clip(self, target: str, src: str, limit: float, doc: str = "") -> None:
+        """Append ``target = src`` limited to +-``limit`` (real units, per leg): a ``mac``
+        with no products, in ``src``'s own scale, so no rescaling and no rounding."""
+        s = self.signals[src]
+        self.signals[target] = Signal(target, s.scale, min(s.bound, limit), s.unit, doc)
+        lim = int(min(math.floor(limit / s.scale), s.int_bound))
+        self.stmts.append(Stmt(target, [], 0, kind="mac", operands=(src, None), acc_bound=0,
+                               natural=0, pairs=(), limit=lim, real_limit=lim * s.scale,
+                               fit_up=False))
+
+
 def l1_gain(M: np.ndarray, G: np.ndarray, exact_steps: int = 4096, tol: float = 1e-12) -> np.ndarray:
     """An upper bound on sum_k |M^k G| (elementwise).
 
@@ -473,13 +477,11 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
         # innovation clipped to the gate (the velocity the leg lost is real, and the
         # position is only integrated from it) and no recovery follows. Any other closed
         # tick is a fault: the measurement is dropped and the recovery gain runs after it.
-        # The clipped innovation's scale puts the gate at GATE_LIMIT on every leg (one
-        # clamp constant in the shared routine; its rounding fed back); |ing| <= gate_V as
-        # before, so the bounds stand.
+        # The clip is in the innovation's own scale with each leg's gate as its limit (a
+        # per-leg coefficient): no rescaling, so no rounding to feed back; |ing| <= gate_V
+        # as before, so the bounds stand.
         for r in range(2):
-            p.add(f"inc{r}", gate_V, "V", "innovation clipped to the gate", scale=gate_V / GATE_LIMIT)
-            p.lin(f"inc{r}", [(1.0, f"inn{r}")], clamp=(-GATE_LIMIT, GATE_LIMIT),
-                  carry=True, real_clamp=(-gate_V, gate_V))
+            p.clip(f"inc{r}", f"inn{r}", gate_V, "innovation clipped to the gate")
         peak = des.landing_innovation_V[leg_index]
         p.flag("gcz", [("gok0", 0.5)], doc="the gate closed this tick (or ticks were missed)")
         p.count("gcl0", "gcz", "gcl_p0", landing + 1, "closed ticks left before a closure is a fault")
@@ -565,26 +567,35 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     # does not, so a loop enabled after any time starts without a wound-up integral
     p.add("run", 1.0, "1", "the loop drives the actuators: else the integrator is reset", scale=1.0)
     zb = np.zeros(2)
+    ints = ctl.integrated
     if ctl.integral:
-        for a in range(2):
+        for a in ints:
             # Integral action's limit: the integrated error whose drive reaches the whole
             # headroom about u_0 on its own (beyond, the drive is saturated anyway and a
-            # larger integral would only wind up). The scale puts that limit at the same
-            # integer Z_LIMIT on every leg, so the shared routine clamps with one constant.
+            # larger integral would only wind up), and at most what keeps the sum of the
+            # integral and one tick's error in a 32-bit word in the error's own integers.
+            # In that scale the integration is exact (no rounding, so nothing to feed
+            # back) and a plain 32-bit addition; the limit is a per-leg clip.
             zmax = board.headroom_V / float(np.abs(ctl.Li[:, a]).max())
             es = p.signals[f"e{2 * a}"]
-            zs = zmax / Z_LIMIT
-            p.add(f"zt{a}", zmax + es.bound, "m", "integrated position error, tentative", scale=zs)
-            p.add(f"zi{a}", zmax, "m", "integrated position error", scale=zs)
-            p.signals[f"zi_p{a}"] = Signal(f"zi_p{a}", zs, p.signals[f"zi{a}"].bound, "m",
+            zlim = min(zmax, (INT32_MAX - 1 - es.int_bound) * es.scale)
+            if zlim <= 0:
+                raise CodegenError(f"signal {p.leg}.e{2 * a}: the position error's bound leaves "
+                                   "no room for its integral in a 32-bit word")
+            z_int = int(math.floor(zlim / es.scale))
+            zlim = z_int * es.scale
+            p.signals[f"zi_p{a}"] = Signal(f"zi_p{a}", es.scale, zlim, "m",
                                            "integrated error (previous tick)")
+            p.signals[f"zt{a}"] = Signal(f"zt{a}", es.scale, zlim + es.int_bound * es.scale, "m",
+                                         "integrated position error, before its limit")
             # Anti-windup (conditional integration): while the last tick's command sat on a
             # drive rail the error is not integrated (more integral could not move the drive)
             p.signals[f"ez{a}"] = Signal(f"ez{a}", es.scale, es.bound, "m", "error integrated this tick")
             p.pick(f"ez{a}", f"free_p{a}", f"e{2 * a}", None)
-            p.lin(f"zt{a}", [(1.0, f"zi_p{a}"), (1.0, f"ez{a}")], clamp=(-Z_LIMIT, Z_LIMIT),
-                  carry=True, real_clamp=(-zmax, zmax))
-            p.pick(f"zi{a}", "run", f"zt{a}", None)
+            p.lin(f"zt{a}", [(1.0, f"zi_p{a}"), (1.0, f"ez{a}")])
+            p.clip(f"zc{a}", f"zt{a}", zlim, "integrated position error, limited")
+            p.signals[f"zi{a}"] = Signal(f"zi{a}", es.scale, zlim, "m", "integrated position error")
+            p.pick(f"zi{a}", "run", f"zc{a}", None)
             zb[a] = p.signals[f"zi{a}"].bound
     learned = des.learned_actuators
     du_max = board.headroom_V
@@ -596,11 +607,11 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
                      + (du_max if a in learned else 0.0))
         p.add(f"cmd{a}", cmd_bound, "V", "DAC command", scale=dac_lsb)
         p.lin(f"cmd{a}", [(1.0, f"uf{a}")] + [(ctl.L[a, i], f"e{i}") for i in range(4)]
-              + ([(ctl.Li[a, b], f"zi{b}") for b in range(2)] if ctl.integral else [])
+              + [(ctl.Li[a, b], f"zi{b}") for b in ints]
               + ([(1.0, f"du{a}")] if a in learned else []),
               clamp=(lo, hi), real_clamp=(board.v_min_V, board.v_max_V))
     # the actuators whose rail state the next tick needs: the integrators' and the learned
-    free = tuple(range(2)) if ctl.integral else learned
+    free = tuple(sorted(set(ints) | set(learned)))
     if free:
         for a in free:
             # free: the command is strictly inside the drive limits, |2 cmd - (lo + hi)| <=
@@ -625,7 +636,7 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
                  *((("gcl_p0", "gcl0"),) if "gcl0" in p.signals else ()),
                  *((("hl_p0", "hl0"), ("anc_p0", "anc"), ("arl_p0", "arl0"))
                    if "hl0" in p.signals else ()),
-                 *((f"zi_p{a}", f"zi{a}") for a in range(2) if ctl.integral),
+                 *((f"zi_p{a}", f"zi{a}") for a in ints),
                  *((f"free_p{a}", f"free{a}") for a in free))
     p.first_tick = {f"{src}{a}": tuple(f"{st}{a}" for st in sts) for a in range(2)
                     for src, sts in (("vm", ("vm_p",)), ("v", ("v_p", "vlp_p")), ("cb", ("cb_p",)))}

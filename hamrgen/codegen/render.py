@@ -431,7 +431,7 @@ def render(core: Core, des: Design, sources: tuple[SourceSet, ...] = FOLDER_SOUR
            "telemetry_bytes": TELEMETRY_BYTES,
            # the robot's shape (robot/shape.py), the one definition of the counts
            "n_channels": N_CHANNELS, "n_legs": N_LEGS,
-           "integral": any("zi0" in q.signals for q in core.programs),
+           "integral": any(f"zi{a}" in q.signals for q in core.programs for a in range(2)),
            "anchor": core.ath_idle is not None, "ath_idle": core.ath_idle or [],
            "anchor_hold": any("hl0" in q.signals for q in core.programs),
            "landing": any("gcl0" in q.signals for q in core.programs),

@@ -37,12 +37,18 @@ class Controller:
     R: np.ndarray
     v_min_V: float
     v_max_V: float
-    #: (2, 2) gain on the integrated position error z, V per m (zeros: no integral action)
+    #: (2, 2) gain on the integrated position error z, V per m (zeros: no integral action;
+    #: a zero column: that actuator's error is not integrated)
     Li: np.ndarray = field(default_factory=lambda: np.zeros((2, 2)))
 
     @property
     def integral(self) -> bool:
         return bool(np.any(self.Li != 0))
+
+    @property
+    def integrated(self) -> tuple[int, ...]:
+        """The actuators whose position error is integrated (0 swing, 1 lift)."""
+        return tuple(a for a in range(2) if np.any(self.Li[:, a] != 0))
 
     def law(self, u_f: np.ndarray, x_ref: np.ndarray, x_hat: np.ndarray,
             z: np.ndarray | None = None) -> np.ndarray:
@@ -55,23 +61,29 @@ class Controller:
 
 
 def design_controller(model: TransmissionModel, k_p: float, k_d: float, k_u: float,
-                      v_min_V: float, v_max_V: float, k_i: float = 0.0) -> Controller:
-    """LQR gains of one transmission; ``k_i`` > 0 adds integral action (weight on z^2)."""
+                      v_min_V: float, v_max_V: float, k_i: float = 0.0,
+                      integrated: tuple[int, ...] = (0, 1)) -> Controller:
+    """LQR gains of one transmission; ``k_i`` > 0 adds integral action (weight on z^2) on the
+    actuators ``integrated`` (0 swing, 1 lift); the others' columns of L_i are zero."""
     where = f"controller of transmission {model.leg}"
     for name, val in (("k_p", k_p), ("k_d", k_d), ("k_u", k_u)):
         if not (np.isfinite(val) and val > 0):
             raise DesignError(f"{where}: weight {name} must be a positive finite number, got {val}")
     if not (np.isfinite(k_i) and k_i >= 0):
         raise DesignError(f"{where}: weight k_i must be a finite number >= 0, got {k_i}")
+    if not integrated or any(a not in (0, 1) for a in integrated) or len(set(integrated)) != len(integrated):
+        raise DesignError(f"{where}: integrated actuators {integrated}: give (1,) or (0, 1)")
     R = k_u * np.eye(2)
+    n_z = len(integrated)
     if k_i > 0:
-        A = np.zeros((6, 6))
+        A = np.zeros((4 + n_z, 4 + n_z))
         A[:4, :4] = model.A
-        A[4, 0] = A[5, 2] = -1.0     # z integrates q^r - q: the state's part is -q
-        A[4, 4] = A[5, 5] = 1.0
-        B = np.zeros((6, 2))
+        for j, a in enumerate(integrated):
+            A[4 + j, 2 * a] = -1.0   # z integrates q^r - q: the state's part is -q
+            A[4 + j, 4 + j] = 1.0
+        B = np.zeros((4 + n_z, 2))
         B[:4] = model.B
-        Q = np.diag([k_p, k_d, k_p, k_d, k_i, k_i])
+        Q = np.diag([k_p, k_d, k_p, k_d] + [k_i] * n_z)
     else:
         A, B, Q = model.A, model.B, np.diag([k_p, k_d, k_p, k_d])
     try:
@@ -84,5 +96,7 @@ def design_controller(model: TransmissionModel, k_p: float, k_d: float, k_u: flo
     K = np.asarray(K)
     # u = -K [x; z] about the reference: the error x^r - x enters with +K_x, and z (which
     # integrates q^r - q, the negative of the augmented state's -q) with -K_z
-    Li = -K[:, 4:] if k_i > 0 else np.zeros((2, 2))
+    Li = np.zeros((2, 2))
+    if k_i > 0:
+        Li[:, list(integrated)] = -K[:, 4:]
     return Controller(model.leg, K[:, :4], np.asarray(S), Q, R, v_min_V, v_max_V, Li)
