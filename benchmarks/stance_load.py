@@ -60,7 +60,12 @@ def with_law(des, key: str, law: str):
 def one(job: tuple) -> dict:
     path, key, law, seed, seconds = job
     des = load_design(path)
-    d1 = with_law(des, key, law)
+    return judged_run(with_law(des, key, law), key, law, seed, seconds)
+
+
+def judged_run(d1, key: str, law: str, seed: int, seconds: float) -> dict:
+    """One closed-loop run of ``d1``'s reference ``key`` on the whole robot, judged."""
+    des = d1
     spec = d1.references[key].spec
     r = run(d1, RunSpec(spec.gait, spec.freq_Hz, seconds=seconds, seed=seed),
             allow_hard_stop=True, check_twin=False)
@@ -81,18 +86,31 @@ def main() -> None:
     refs, seeds = args.refs.split(","), [int(s) for s in args.seeds.split(",")]
     jobs = [(args.design, key, law, seed, args.seconds)
             for law in LAWS for key in refs for seed in seeds]
+    rows = run_jobs(one, jobs, args.jobs)
+    print_table(rows, refs, LAWS, args.seeds, args.seconds)
+    if args.out:
+        Path(args.out).write_text(json.dumps(rows, indent=1))
+
+
+def run_jobs(fn, jobs: list, n_jobs: int) -> list[dict]:
+    """``fn`` over ``jobs`` on ``n_jobs`` processes, each row echoed to stderr as it ends."""
     rows = []
-    with ProcessPoolExecutor(args.jobs) as ex:
-        for row in ex.map(one, jobs):
+    with ProcessPoolExecutor(n_jobs) as ex:
+        for row in ex.map(fn, jobs):
             rows.append(row)
             print(json.dumps(row), file=sys.stderr, flush=True)
-    print(f"worst channel, worst of seeds {args.seeds}, %: E_track first ; last, E_cont "
-          f"first ; last (15 strides from 0.2 s ; the last 15 of {args.seconds:g} s); "
+    return rows
+
+
+def print_table(rows: list[dict], refs: list[str], laws, seeds: str, seconds: float) -> None:
+    """Per reference and law: the worst over the seeds (heave and speed: the median)."""
+    print(f"worst channel, worst of seeds {seeds}, %: E_track first ; last, E_cont "
+          f"first ; last (15 strides from 0.2 s ; the last 15 of {seconds:g} s); "
           "hard-stop hold ms (worst); non-repeating heave um and v mm/s (median, last window)\n")
     print("| reference | law | E_track | E_cont | hold ms | heave um | v mm/s |")
     print("|---|---|---|---|---|---|---|")
     for key in refs:
-        for law in LAWS:
+        for law in laws:
             sel = [r for r in rows if r["ref"] == key and r["law"] == law]
             w = {k: max(r[k] for r in sel) for k in ("E_track_first", "E_track_last",
                                                      "E_cont_first", "E_cont_last",
@@ -103,8 +121,6 @@ def main() -> None:
                   f"{w['E_cont_first']:.1f} ; {w['E_cont_last']:.1f} | "
                   f"{w['hard_stop_held_ms']:.1f} | {med['heave_non_repeating_um_last']:.0f} | "
                   f"{med['v_mm_per_s_last']:.0f} |")
-    if args.out:
-        Path(args.out).write_text(json.dumps(rows, indent=1))
 
 
 if __name__ == "__main__":

@@ -49,11 +49,24 @@ def built(des, tmp_path_factory):
 def built_i(des, tmp_path_factory):
     """The same design with integral action (k_i derived): the integrators, their reset
     and anti-windup in the tick."""
-    des_i = design(des.identification, replace(des.options, k_i=None), des.reference_set, reuse=des)
+    des_i = design(des.identification, replace(des.options, k_i=None, integral="both"),
+                   des.reference_set, reuse=des)
     out = tmp_path_factory.mktemp("fw_i") / "firmware"
     core = build_core(des_i)
     assert "zi0" in core.programs[0].signals
     write(core, des_i, out)
+    return core, out, build_host(out)
+
+
+@pytest.fixture(scope="module")
+def built_l(des, tmp_path_factory):
+    """Integral action on the lifts alone (the option's default): no swing integrator."""
+    des_l = design(des.identification, replace(des.options, k_i=None), des.reference_set, reuse=des)
+    out = tmp_path_factory.mktemp("fw_l") / "firmware"
+    core = build_core(des_l)
+    sig = core.programs[0].signals
+    assert "zi1" in sig and "zi0" not in sig and "free_p1" in sig and "free_p0" not in sig
+    write(core, des_l, out)
     return core, out, build_host(out)
 
 
@@ -67,7 +80,7 @@ def test_generated_c_is_integer_only_and_headed(built):
             assert bad not in code, (name, bad)
 
 
-@pytest.mark.parametrize("which", ["built", "built_i"])
+@pytest.mark.parametrize("which", ["built", "built_i", "built_l"])
 def test_twin_and_compiled_c_agree_on_every_tick(which, request):
     """>= 1e5 ticks of random, rail/alternating and realistic inputs, with command changes
     (enable and disable: the integrators' reset), on the proportional and the integral core."""

@@ -101,14 +101,18 @@ def _augmented(m):
 
 @pytest.fixture(scope="module")
 def des_i(des):
-    """The same design with integral action (k_i derived): the gains only."""
-    return design(des.identification, replace(des.options, k_i=None), des.reference_set,
-                  reuse=des)
+    """The same design with integral action (k_i derived) on both actuators: the gains only."""
+    return design(des.identification, replace(des.options, k_i=None, integral="both"),
+                  des.reference_set, reuse=des)
 
 
 def test_lqr_gain_solves_the_control_riccati_equation(des, des_i):
-    m, c = des.models[0], des.controllers[0]
-    assert not c.integral and des.options.k_i == 0.0     # the default: the paper's law
+    m = des.models[0]
+    # the default integrates the lifts (k_i derived); k_i = 0 is the paper's law
+    assert des.controllers[0].integrated == (1,) and des.tuning["sources"]["k_i"] == "derived"
+    o = des.options
+    c = design_controller(m, o.k_p, o.k_d, o.k_u, 0.0, 225.0, k_i=0.0)
+    assert not c.integral
     A, B, S = m.A, m.B, c.S
     G = np.linalg.solve(c.R + B.T @ S @ B, B.T @ S @ A)
     residual = A.T @ S @ A - S - A.T @ S @ B @ G + c.Q
@@ -158,7 +162,8 @@ def test_integral_action_removes_a_constant_load_offset(des, des_i):
     """On the identified model with a constant force on the actuators (a stance load, as
     volts at the input), the proportional law leaves a steady position error, the law with
     integral action none."""
-    m, c, plain = des.models[0], des_i.controllers[0], des.controllers[0]
+    m, c, o = des.models[0], des_i.controllers[0], des.options
+    plain = design_controller(m, o.k_p, o.k_d, o.k_u, 0.0, 225.0, k_i=0.0)
     load_V = np.array([-20.0, 30.0])
 
     def steady_error(ctl, ticks=4000):
@@ -172,6 +177,40 @@ def test_integral_action_removes_a_constant_load_offset(des, des_i):
 
     assert steady_error(plain).min() > 1e-6            # micrometres off
     assert steady_error(c).max() < 1e-3 * steady_error(plain).min()
+
+
+def test_integral_action_on_the_lifts_alone_is_its_own_riccati_solution(des, des_i):
+    """The default of ``integral``: the lifts (which carry the body) integrate, the swings
+    do not. (L, -L_i[:, 1]) is the gain of the model augmented by the lift's integrated
+    error alone; a constant load leaves the swing's offset and removes the lift's."""
+    assert DesignOptions().integral == "lift"
+    with pytest.raises(DesignError, match="integral"):
+        DesignOptions(integral="swing")
+    m, o = des.models[0], des_i.options
+    c = design_controller(m, o.k_p, o.k_d, o.k_u, 0.0, 225.0, k_i=o.k_i, integrated=(1,))
+    assert c.integrated == (1,) and np.all(c.Li[:, 0] == 0) and c.S.shape == (5, 5)
+    A, B = _augmented(m)
+    A, B = A[[0, 1, 2, 3, 5]][:, [0, 1, 2, 3, 5]], B[[0, 1, 2, 3, 5]]
+    G = np.linalg.solve(c.R + B.T @ c.S @ B, B.T @ c.S @ A)
+    residual = A.T @ c.S @ A - c.S - A.T @ c.S @ B @ G + c.Q
+    assert np.abs(residual).max() < 1e-8 * np.abs(c.S).max()
+    assert np.allclose(c.L, G[:, :4]) and np.allclose(c.Li[:, 1], -G[:, 4])
+    load_V = np.array([-20.0, 30.0])
+    off = []
+    for ctl in (design_controller(m, o.k_p, o.k_d, o.k_u, 0.0, 225.0, k_i=0.0), c):
+        x, z = np.zeros(4), np.zeros(2)
+        for _ in range(4000):
+            e = -x
+            z = z + e[[0, 2]]
+            x = m.A @ x + m.B @ (e @ ctl.L.T + z @ ctl.Li.T + load_V)
+        off.append(np.abs(x[[0, 2]]))
+    assert off[1][1] < 1e-3 * off[0][1]                      # the lift: no steady error
+    assert off[1][0] > 0.3 * off[0][0] > 0                  # the swing: still off
+    lift = design(des.identification, replace(des.options, k_i=o.k_i), des.reference_set,
+                  reuse=des)
+    assert all(ct.integrated == (1,) for ct in lift.controllers)
+    with pytest.raises(DesignError, match="integrated"):
+        design_controller(m, o.k_p, o.k_d, o.k_u, 0.0, 225.0, k_i=o.k_i, integrated=(2,))
 
 
 def test_design_errors_name_the_transmission_and_cause(des):

@@ -167,8 +167,8 @@ def core_i():
     """The checked-in design with integral action (k_i derived; the gains only)."""
     from hamrgen.design.pipeline import design
     d = load_design()
-    return build_core(design(d.identification, replace(d.options, k_i=None), d.reference_set,
-                             reuse=d))
+    return build_core(design(d.identification, replace(d.options, k_i=None, integral="both"),
+                             d.reference_set, reuse=d))
 
 
 def test_stacked_twin_equals_the_per_leg_twin_with_integral_action(core_i):

@@ -151,7 +151,8 @@ def load(path: str | Path) -> tuple[Design, dict]:
                                   "hash: the file was edited or corrupted")
         ident_opts, requested, refset = _split_options(doc["options"])
         tuning = dict(doc.get("tuning", {}))
-        options = (DesignOptions(**{"k_i": 0.0, **tuning.pop("resolved")}) if "resolved" in tuning
+        resolved = tuning.pop("resolved", None)
+        options = (DesignOptions(**{"k_i": 0.0, **resolved}) if resolved is not None
                    else requested)
         cal = tuple(_build(ChannelCalibration, c) for c in doc["calibration"])
         models = tuple(_build(TransmissionModel, m, ("A", "B", "W")) for m in doc["models"])
@@ -159,6 +160,10 @@ def load(path: str | Path) -> tuple[Design, dict]:
         # designs written before integral action have no Li: they are the k_i = 0 design
         ctls = tuple(_build(Controller, {"Li": np.zeros((2, 2)), **c}, ("L", "S", "Q", "R", "Li"))
                      for c in doc["controllers"])
+        if "integral" not in (resolved or {}) and any(
+                c.integrated == (0, 1) for c in ctls):
+            # written before the option: integral action then integrated both actuators
+            options = dataclasses.replace(options, integral="both")
         ffms = tuple(_build(FeedforwardModel, f, ("A", "B", "Gamma", "lag_a", "lag_b")) for f in doc["ff_models"])
         des = Design(Identification(robot, ident_opts, cal, models, ffms), options, refset, ests,
                      ctls, requested=requested, tuning=tuning)

@@ -59,15 +59,14 @@ class DesignOptions:
     """Gains and estimator tuning. ``None``: chosen for the robot (docs/design.md,
     "Tuning"): searched against the float loop's validation metrics
     (:func:`hamrgen.tuning.tune`), or derived from the robot's own data. A number
-    overrides. ``k_i`` is the exception: it defaults to 0 (no integral action) and
-    ``None`` asks for it, derived."""
+    overrides; ``k_i = 0`` is the paper's law (no integral action)."""
 
     k_p: float | None = None   # LQR weight on position error, 1/m^2 (searched)
     k_d: float | None = None   # LQR weight on velocity error, (s/m)^2 (derived from k_p)
     k_u: float = 1.0           # LQR weight on drive, 1/V^2: the unit the others are scaled to
-    k_i: float | None = 0.0    # LQR weight on the integrated position error, 1/m^2: 0, no
-                               # integral action (the paper's law); None: derived (opt-in,
-                               # docs/design.md "Integral action")
+    k_i: float | None = None   # LQR weight on the integrated position error, 1/m^2
+                               # (derived: docs/design.md "Integral action"); 0: none, the
+                               # paper's law
     process_noise_scale: float | None = None  # multiplier of W^p (searched)
     innovation_gate_V: float | None = None    # innovations beyond skip the update (derived)
     recovery_process_noise_scale: float = 1.0  # after a gated tick: the identified W^p itself
@@ -90,11 +89,18 @@ class DesignOptions:
     # checked loop (in air and in contact)
     learning: str = "off"
     learn_cut_Hz: float = 100.0
+    # Which actuators integral action (k_i > 0) integrates: "lift" (the lifts, which carry
+    # the body's weight in stance: half the integrators, the same running robot) or "both"
+    # (docs/design.md, "Integral action")
+    integral: str = "lift"
 
     def __post_init__(self) -> None:
         if self.learning not in ("off", *LEARNED):
             raise DesignError(f"design option learning = {self.learning!r}: give 'off', "
                               f"{', '.join(repr(k) for k in LEARNED)}")
+        if self.integral not in INTEGRATED:
+            raise DesignError(f"design option integral = {self.integral!r}: give "
+                              f"{', '.join(repr(k) for k in INTEGRATED)}")
         if not (np.isfinite(self.learn_cut_Hz) and self.learn_cut_Hz >= 0):
             raise DesignError(f"design option learn_cut_Hz = {self.learn_cut_Hz!r}: must be >= 0 Hz")
 
@@ -102,6 +108,10 @@ class DesignOptions:
     def resolved(self) -> bool:
         return None not in (self.k_p, self.k_d, self.k_i, self.process_noise_scale,
                             self.innovation_gate_V, self.recovery_s)
+
+
+#: integral action's actuators by option value (0 swing, 1 lift)
+INTEGRATED = {"lift": (1,), "both": (0, 1)}
 
 
 #: Starting values where nothing searched or derived them (docs/design.md, "Tuning"):
@@ -419,7 +429,8 @@ def design(identification: Identification, options: DesignOptions = DesignOption
         ests = tuple(design_estimator(m, *ident.leg_calibration(i), options.process_noise_scale)
                      for i, m in enumerate(ident.models))
         ctls = tuple(design_controller(m, options.k_p, options.k_d, options.k_u, board.v_min_V,
-                                       board.v_max_V, options.k_i) for m in ident.models)
+                                       board.v_max_V, options.k_i, INTEGRATED[options.integral])
+                     for m in ident.models)
     out = Design(ident, options, reference_set, ests, ctls, requested=requested, tuning=tuning)
     if reuse is not None and reuse.reference_set == reference_set:
         out.references.update(reuse.references)

@@ -110,9 +110,11 @@ def whole_lines(doc: dict | None) -> list[str]:
                 f"{x['E_cont_max']:.1f} / {x['E_track_max']:.1f}" for x in r["windows"])
                 + f" | {r['v_mm_per_s']:.0f} |")
     if ctl:
-        law = ("LQR with integral action (`--k-i`)" if ctl[0].get("integral_action") else
-               "LQR without integral action, the paper's law (`--k-i derived` adds it: "
-               "docs/design.md, \"Integral action\")")
+        which = " and ".join(ctl[0].get("integrated") or ["swing", "lift"])
+        law = (f"LQR with integral action on the {which} actuators (`--k-i 0` leaves it out: "
+               "the paper's law; docs/design.md, \"Integral action\")"
+               if ctl[0].get("integral_action") else
+               "LQR without integral action, the paper's law (`--k-i 0`)")
         lines += ["", f"Control law: {law}."]
     held = [r for r in doc["runs"] if (r.get("hard_stop") or {}).get("over_limit")]
     for r in held:

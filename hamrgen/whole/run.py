@@ -406,6 +406,7 @@ def run(des: Design, spec: RunSpec, robot: Robot | None = None, closed: dict | N
         "energy_ledger": energy,
         "firmware": {"design_sha256": core.design_hash, "references": len(core.refs),
                      "integral_action": bool(fw_des.controllers[0].integral),
+                     "integrated": [("swing", "lift")[a] for a in fw_des.controllers[0].integrated],
                      "own_reference": fw_des is not des, "path": str(lib.parent)},
         **extra})
     return RunResult(spec, traj, metrics, time.perf_counter() - t_start,

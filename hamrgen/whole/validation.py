@@ -118,6 +118,7 @@ def _summary(res) -> dict:
            "E_est_max": m["E_est_max"], "strides": m["strides_measured"],
            "seconds": round(res.seconds, 1), "hard_stop": m["hard_stop"],
            "integral_action": m["firmware"]["integral_action"],
+           "integrated": m["firmware"].get("integrated", []),
            **{k: loc[k] for k in ("v_mm_per_s", "v_bl_per_s", "nu", "sigma", "epsilon", "cot",
                                   "heading_drift_deg_per_s", "stride_speed_cv", "power_W",
                                   "step_length_m")}}
