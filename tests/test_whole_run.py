@@ -431,3 +431,25 @@ def test_the_energy_ledger_closes_on_the_running_robot(des, gait, freq, tmp_path
     assert led["imbalance_J"] == pytest.approx(
         led["actuator_work_J"] + led["leg_drive_work_J"] - sinks - stores,
         abs=1e-4 * led["actuator_work_J"])       # RUN.json keeps 6 significant digits
+
+
+def test_integral_action_on_the_lifts_brings_the_trot_within_its_bound(des):
+    """Issue 23, item 2, a test of the mechanism: the running robot's trot at 10 Hz (seed 0,
+    the build's window) under the paper's law leaves the lifts about 19 % off (the body's
+    weight sags them); with the default's integral action on the lifts the same
+    identification, gains and reference track within the 16 % bound (12 % measured)."""
+    from dataclasses import replace
+
+    from hamrgen.design.pipeline import ReferenceSet, design
+    refs = ReferenceSet(gaits=("trot",), freqs_Hz=(10.0,))
+    lift = design(des.identification, replace(des.options, k_i=None, integral="lift"), refs,
+                  reuse=des)
+    paper = design(des.identification, replace(lift.options, k_i=0.0), refs, reuse=lift)
+    got = {}
+    for name, d in (("paper", paper), ("lift", lift)):
+        r = run(d, RunSpec("trot", 10.0, seed=0), allow_hard_stop=True, check_twin=False)
+        got[name] = (r.metrics["E_cont_max"], r.metrics["E_track_max"],
+                     r.metrics["firmware"]["integrated"])
+    assert got["paper"][2] == [] and got["lift"][2] == ["lift"], got
+    assert min(got["paper"][:2]) > 16.0, got
+    assert max(got["lift"][:2]) <= 16.0, got
