@@ -213,6 +213,20 @@ def test_integral_action_on_the_lifts_alone_is_its_own_riccati_solution(des, des
         design_controller(m, o.k_p, o.k_d, o.k_u, 0.0, 225.0, k_i=o.k_i, integrated=(2,))
 
 
+def test_a_design_written_before_the_integral_option_keeps_what_its_gains_integrate(des_i, tmp_path):
+    """Files from before ``integral`` have no such option: integral action then
+    integrated both actuators, and the loaded design says so (its gains are what runs)."""
+    path = tmp_path / "old.json"
+    artifact.save(des_i, path)
+    doc = json.loads(path.read_text())
+    for opts in (doc["options"], doc["tuning"]["resolved"]):
+        del opts["integral"]
+    path.write_text(json.dumps(doc))
+    back, _ = artifact.load(path)
+    assert back.options.integral == "both"
+    assert all(c.integrated == (0, 1) for c in back.controllers)
+
+
 def test_design_errors_name_the_transmission_and_cause(des):
     m, cs, cl = des.models[1], des.calibration[2], des.calibration[3]
     with pytest.raises(DesignError, match="FR.*k_u"):
