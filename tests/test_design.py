@@ -107,12 +107,8 @@ def des_i(des):
 
 
 def test_lqr_gain_solves_the_control_riccati_equation(des, des_i):
-    m = des.models[0]
-    # the default integrates the lifts (k_i derived); k_i = 0 is the paper's law
-    assert des.controllers[0].integrated == (1,) and des.tuning["sources"]["k_i"] == "derived"
-    o = des.options
-    c = design_controller(m, o.k_p, o.k_d, o.k_u, 0.0, 225.0, k_i=0.0)
-    assert not c.integral
+    m, c = des.models[0], des.controllers[0]
+    assert not c.integral and des.options.k_i == 0.0     # the default: the paper's law
     A, B, S = m.A, m.B, c.S
     G = np.linalg.solve(c.R + B.T @ S @ B, B.T @ S @ A)
     residual = A.T @ S @ A - S - A.T @ S @ B @ G + c.Q

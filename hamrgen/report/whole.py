@@ -114,7 +114,8 @@ def whole_lines(doc: dict | None) -> list[str]:
         law = (f"LQR with integral action on the {which} actuators (`--k-i 0` leaves it out: "
                "the paper's law; docs/design.md, \"Integral action\")"
                if ctl[0].get("integral_action") else
-               "LQR without integral action, the paper's law (`--k-i 0`)")
+               "LQR without integral action, the paper's law (`--k-i derived` adds it on "
+               "the lifts: docs/design.md, \"Integral action\")")
         lines += ["", f"Control law: {law}."]
     held = [r for r in doc["runs"] if (r.get("hard_stop") or {}).get("over_limit")]
     for r in held:
