@@ -3,7 +3,10 @@ variant, worst E_est and E_cont of the SIL (fixed-point C in the loop), the verd
 physical limit named for a failure, and the build time.
 
 Run: python benchmarks/robot_variants.py [--only NAME ...] [--out DIR] [--json FILE]
-(each build takes 2-3 minutes on 2 cores: the whole family about an hour).
+         [--k-i derived]
+(each build takes 5-6 minutes on 2 cores: the whole family about two hours). ``--k-i
+derived`` builds every variant with integral action on the lifts (docs/design.md,
+"Integral action"), as ``hamrgen build --k-i derived`` does.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from hamrgen.api import build
+from hamrgen.api import DesignOptions, build
 from hamrgen.report.build import limits_met
 from hamrgen.robot.load import embedded_text, parse
 from hamrgen.robot.variants import Variant, apply, family
@@ -26,12 +29,12 @@ def worst(tree: dict) -> float:
     return float(tree)
 
 
-def build_variant(v: Variant | None, root: Path) -> dict:
+def build_variant(v: Variant | None, root: Path, options: DesignOptions = DesignOptions()) -> dict:
     text = embedded_text("hamr") if v is None else apply(embedded_text("hamr"), v)
     name = "default" if v is None else v.name
     robot = parse(text, f"variant {name}")
     t0 = time.perf_counter()
-    res = build(robot, root / name, progress=None)
+    res = build(robot, root / name, options, progress=None)
     seconds = time.perf_counter() - t0
     doc = res.report
     return {"variant": name, "change": "none" if v is None else v.description,
@@ -59,6 +62,8 @@ def main() -> None:
     ap.add_argument("--only", action="append", help="variant name (repeat); 'default' too")
     ap.add_argument("--out", default=None, help="folder for the builds (default: temporary)")
     ap.add_argument("--json", default=None, help="also write the rows as JSON")
+    ap.add_argument("--k-i", default=None, choices=("derived",),
+                    help="integral action on the lifts (default: none, the paper's law)")
     args = ap.parse_args()
     variants: list[Variant | None] = [None, *family()]
     if args.only:
@@ -67,7 +72,7 @@ def main() -> None:
         root = Path(args.out) if args.out else Path(tmp)
         rows = []
         for v in variants:
-            rows.append(build_variant(v, root))
+            rows.append(build_variant(v, root, DesignOptions(k_i=None) if args.k_i else DesignOptions()))
             print(table(rows[-1:]).splitlines()[-1], flush=True)
     print()
     print(table(rows))
