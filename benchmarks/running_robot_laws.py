@@ -3,12 +3,9 @@ paper's law (k_i = 0) against integral action on both actuators and on the lifts
 (docs/design.md, "Integral action"), each re-derived from the same identification,
 references and feed-forward (``hamrgen.design.pipeline.design(..., reuse=)``).
 
-Per law, reference and seed: the compiled firmware in the whole robot's native loop
-(``hamrgen.whole.run.run``, no twin check), judged like
-``benchmarks/running_robot_learning.py``: the worst channel's E_track and E_cont over 15
-strides from 0.2 s and over the last 15 strides, the longest hold on a hard stop, and the
-body's heave that does not repeat from stride to stride and its speed over the last
-window. Prints the worst over the seeds (heave and speed: the median).
+Per law, reference and seed: one run of the compiled firmware on the whole robot, judged
+and tabled as ``benchmarks/stance_load.py`` does (its ``judged_run`` and
+``print_table``).
 
 Run: PYTHONPATH=. python benchmarks/running_robot_laws.py --design build/hamr/design.json
          [--laws paper,both,lift] [--refs trot-10Hz,...] [--seeds 0,1,2] [--seconds 30]

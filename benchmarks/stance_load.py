@@ -65,13 +65,12 @@ def one(job: tuple) -> dict:
 
 def judged_run(d1, key: str, law: str, seed: int, seconds: float) -> dict:
     """One closed-loop run of ``d1``'s reference ``key`` on the whole robot, judged."""
-    des = d1
     spec = d1.references[key].spec
     r = run(d1, RunSpec(spec.gait, spec.freq_Hz, seconds=seconds, seed=seed),
             allow_hard_stop=True, check_twin=False)
-    hs = WholeRobotPlant(des.robot).hard_stop_m
+    hs = WholeRobotPlant(d1.robot).hard_stop_m
     return {"ref": key, "law": law, "seed": seed,
-            **judge(r.trajectory, spec.freq_Hz, hs, 1.0 / des.robot.loop_hz)}
+            **judge(r.trajectory, spec.freq_Hz, hs, 1.0 / d1.robot.loop_hz)}
 
 
 def main() -> None:

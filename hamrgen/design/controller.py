@@ -72,7 +72,8 @@ def design_controller(model: TransmissionModel, k_p: float, k_d: float, k_u: flo
     if not (np.isfinite(k_i) and k_i >= 0):
         raise DesignError(f"{where}: weight k_i must be a finite number >= 0, got {k_i}")
     if not integrated or any(a not in (0, 1) for a in integrated) or len(set(integrated)) != len(integrated):
-        raise DesignError(f"{where}: integrated actuators {integrated}: give (1,) or (0, 1)")
+        raise DesignError(f"{where}: integrated actuators {integrated}: give distinct "
+                          "actuators among 0 (swing) and 1 (lift), e.g. (1,) or (0, 1)")
     R = k_u * np.eye(2)
     n_z = len(integrated)
     if k_i > 0:
