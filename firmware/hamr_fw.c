@@ -29,6 +29,11 @@ int hamr_fw_command(uint8_t ref, uint8_t enable)
     return hamr_ctrl_command(&hamr_fw_ctrl, ref, enable);
 }
 
+void hamr_fw_integral(uint8_t enable)
+{
+    hamr_ctrl_integral(&hamr_fw_ctrl, enable);
+}
+
 int hamr_fw_telemetry(hamr_telemetry_t *t)
 {
     return hamr_ctrl_telemetry(&hamr_fw_ctrl, t);

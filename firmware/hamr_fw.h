@@ -3,8 +3,9 @@
  * (read ADCs, step the core, write DACs) and the main loop's access to the one core.
  *
  * Contexts: hamr_fw_tick() is the tick (the timer interrupt at the loop rate, or a loop
- * around hal_wait_tick()); hamr_fw_command() and hamr_fw_telemetry() are for the main loop
- * (anything the tick preempts). See the generated <prefix>_ctrl.h for the protocol.
+ * around hal_wait_tick()); hamr_fw_command(), hamr_fw_integral() and hamr_fw_telemetry()
+ * are for the main loop (anything the tick preempts). See the generated <prefix>_ctrl.h
+ * for the protocol.
  */
 #ifndef HAMR_FW_H
 #define HAMR_FW_H
@@ -24,6 +25,10 @@ void hamr_fw_tick(void);
  *  @param[in] ref reference index  @param[in] enable 0: u_0, else drive
  *  @return 0, or -1 if ref is out of range. Context: main (single writer). */
 int hamr_fw_command(uint8_t ref, uint8_t enable);
+/** @brief Integral action on (non-zero, the default) or off (see hamr_ctrl_integral): off
+ *  on a rig whose floor does not give way, on for the robot.
+ *  @param[in] enable 0: the integrators held at zero, else they run. Context: main. */
+void hamr_fw_integral(uint8_t enable);
 /** @brief A consistent telemetry snapshot (see hamr_ctrl_telemetry).
  *  @param[out] t the record  @return 0, or -1 if the tick preempted every attempt.
  *  Context: main. */

@@ -34,7 +34,9 @@ STRICT = "-std=c99 -Wall -Wextra -Wconversion -Wsign-conversion -Wshadow -pedant
 
 @pytest.fixture(scope="module")
 def des(default_ident):
-    return design(default_ident, DesignOptions(), ReferenceSet(freqs_Hz=(20.0, 50.0), gaits=("trot", "pronk")))
+    """The paper's law (k_i = 0); built_i and built_l add integral action."""
+    return design(default_ident, DesignOptions(k_i=0.0),
+                  ReferenceSet(freqs_Hz=(20.0, 50.0), gaits=("trot", "pronk")))
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +85,8 @@ def test_generated_c_is_integer_only_and_headed(built):
 @pytest.mark.parametrize("which", ["built", "built_i", "built_l"])
 def test_twin_and_compiled_c_agree_on_every_tick(which, request):
     """>= 1e5 ticks of random, rail/alternating and realistic inputs, with command changes
-    (enable and disable: the integrators' reset), on the proportional and the integral core."""
+    (enable and disable: the integrators' reset; integral action off and on), on the
+    proportional and the integral cores."""
     core, out, lib = request.getfixturevalue(which)
     n, ticks = 64, 1600
     host, twin = HostCore(lib, n), CoreTwin(core, n)
@@ -95,6 +98,9 @@ def test_twin_and_compiled_c_agree_on_every_tick(which, request):
         if k % 400 == 205:   # an overrun reported by the HAL
             host.missed(3)
             twin.missed(3)
+        if k % 400 in (105, 255):   # integral action off (a rig's floor), then on again
+            host.integral(k % 400 == 255)
+            twin.integral(k % 400 == 255)
         if k % 400 == 305:   # nothing, and the largest report (wraps the phase)
             host.missed(0)
             twin.missed(0)
@@ -109,6 +115,34 @@ def test_twin_and_compiled_c_agree_on_every_tick(which, request):
     assert host.command(len(core.refs), True) == -1 and twin.command(len(core.refs), True) == -1
     tel = as_records(host.telemetry())
     assert np.all(tel["clamped"] > 0) and np.all(tel["tick"] == ticks)
+
+
+def test_integral_action_off_holds_the_integrators_at_zero_in_the_c_too(built_l):
+    """<prefix>_ctrl_integral(c, 0), as the rig's firmware calls it on its fixed floor: the
+    lift integrators stay at zero while it is off and run again once it is on, and the C
+    gives the twin's DAC counts on every tick, so the C honours the call too (an integrator
+    the C kept running would move its drive away from the twin's within ticks)."""
+    core, _, lib = built_l
+    n = 8
+    host, twin = HostCore(lib, n), CoreTwin(core, n)
+    rng = np.random.default_rng(3)
+    for c in (host, twin):
+        c.integral(False, which=list(range(n // 2)))
+        assert c.command(0, True) == 0
+    seen_on, seen_off = 0, 0
+    for k in range(1200):
+        if k == 800:   # on again for every instance
+            host.integral(True)
+            twin.integral(True)
+        vm, v = adc_counts(rng, k, n)
+        a, b = host.step(vm, v), twin.step(vm, v)
+        assert np.array_equal(a, b), k
+        zi = twin.signal("zi_p1")
+        if k < 800:
+            assert np.all(zi[:n // 2] == 0), k
+        seen_off += int(np.any(zi[n // 2:] != 0))
+        seen_on += int(k > 850 and np.any(zi[:n // 2] != 0))
+    assert seen_off > 0 and seen_on > 0
 
 
 def test_fixed_point_estimate_tracks_float_within_half_a_percent(des, built):

@@ -116,6 +116,13 @@ def test_skeleton_boots_without_debugger_and_obeys_the_link(setup, target, board
         t = next(x for x in q.frames[n:] if isinstance(x, link.Telemetry) and x.missed)
         assert t.missed == 7 and t.period == t.ticks + 7
 
+        # integral action off over the link (a rig's fixed floor): acknowledged
+        n = len(q.frames)
+        q.send(link.integral_frame(False))
+        q.read_until(lambda f: any(isinstance(x, link.Ack) for x in f[n:]))
+        ack = next(x for x in q.frames[n:] if isinstance(x, link.Ack))
+        assert ack.ok and ack.of_type == link.INTEGRAL
+
 
 @pytest.mark.parametrize("idle", ["busy", "wfi"])
 def test_a_disable_over_the_uart_reaches_u0_within_2ms_of_its_frame(setup, idle):

@@ -7,10 +7,11 @@
  * Semihosting is for this harness only; the drop-in skeleton (skel_main.c) has none.
  *
  * Input "pil_in.bin" (or argv[1]): records of PIL_REC bytes, one per tick:
- *   uint8 op, uint8 ref, uint8 enable, uint8 unused, uint16 vm[HAMR_N_CHANNELS],
+ *   uint8 op, uint8 ref, uint8 enable, uint8 integral, uint16 vm[HAMR_N_CHANNELS],
  *   uint16 v[HAMR_N_CHANNELS] (little endian)
  *   op 0: step; 1: a missed tick (not stepped; the next step is told with
- *   hamr_ctrl_missed, as hamr_fw.c does); 2: hamr_ctrl_command(ref, enable), then step;
+ *   hamr_ctrl_missed, as hamr_fw.c does); 2: hamr_ctrl_integral(integral == 0: on, else
+ *   off) and hamr_ctrl_command(ref, enable), then step;
  *   3: start of a new stream (hamr_ctrl_init; no step).
  * Output "pil_out.bin" (or argv[2]): a header of 4 uint32 (magic 0x4C495048 "HPIL",
  * record bytes, telemetry bytes, SysTick counts of an empty measurement), then per stepped
@@ -30,7 +31,7 @@
    generated hamr_ctrl.h that maps them onto <prefix>_ (so any prefix builds). */
 #include "hamr_ctrl.h"
 
-/* an input record: op, ref, enable, unused, then the ADC counts of V^m and of V */
+/* an input record: op, ref, enable, integral, then the ADC counts of V^m and of V */
 #define PIL_VM 4u
 #define PIL_V (PIL_VM + (2u * HAMR_N_CHANNELS))
 #define PIL_REC (PIL_V + (2u * HAMR_N_CHANNELS))
@@ -77,6 +78,10 @@ static int pil_record(hamr_ctrl_t *ctrl, const unsigned char *r, unsigned char *
     uint32_t t1;
     uint32_t c;
     int rc = 1;
+    if (r[0] == 2u) {
+        /* the command's integral byte: 0 on, else off (a rig's fixed floor) */
+        hamr_ctrl_integral(ctrl, (uint8_t)((r[3] == 0u) ? 1u : 0u));
+    }
     if (r[0] > 3u) {
         (void)fprintf(stderr, "pil: bad op %u in record %lu\n", (unsigned)r[0], ticks);
         rc = -1;

@@ -6,7 +6,7 @@
  * by hamr_link.c (COBS + CRC-16). No semihosting, no C library start-up, no heap.
  *
  * The core is reached only through hamr_fw.h (hamr_fw_tick, hamr_fw_command,
- * hamr_fw_telemetry), so this file builds unchanged for a core of any symbol prefix (the
+ * hamr_fw_integral, hamr_fw_telemetry), so this file builds unchanged for a core of any symbol prefix (the
  * generated hamr_ctrl.h maps the names).
  *
  * Contexts: SysTick_Handler (priority 0) runs the tick and, every SKEL_TELEMETRY_DIV ticks,
@@ -42,6 +42,7 @@
  *     0x02 stall:     uint16 n (1..999): the next tick's interrupt overruns so that n
  *                     ticks are missed (test of hal_missed_ticks; a diagnostic, remove
  *                     it from a flight build)
+ *     0x03 integral:  uint8 enable (0: integral action off, a rig's fixed floor; else on)
  */
 #include <stdint.h>
 #include <string.h>
@@ -253,6 +254,13 @@ static void handle(const uint8_t *p, uint32_t n, uint32_t frame_period)
                 stall_periods = t;
                 queue_ack(p[0], 0u, ticks_run, frame_period);
             }
+        }
+    } else if (p[0] == 0x03u) {
+        if (n != 2u) {
+            queue_ack(p[0], 2u, ticks_run, frame_period);
+        } else {
+            hamr_fw_integral(p[1]);   /* one byte store: safe against the tick */
+            queue_ack(p[0], 0u, ticks_run, frame_period);
         }
     } else {
         queue_ack(p[0], 3u, ticks_run, frame_period);

@@ -2,8 +2,9 @@
  *
  * stdin: records of REPLAY_REC bytes, one per tick: uint8 op (0 step, 1 dropped tick:
  * the next step is told with hamr_ctrl_missed, as hamr_fw.c does; 2 command then step),
- * uint8 ref, uint8 enable, uint8 unused, uint16 vm[HAMR_N_CHANNELS], uint16
- * v[HAMR_N_CHANNELS] (little endian; cortex_m/pil_main.c's records). stdout: uint16
+ * uint8 ref, uint8 enable, uint8 integral (op 2: 0 on, else off), uint16
+ * vm[HAMR_N_CHANNELS], uint16 v[HAMR_N_CHANNELS] (little endian; cortex_m/pil_main.c's
+ * records). stdout: uint16
  * dac[HAMR_N_CHANNELS] per stepped tick. Exit 0, or 1 on a bad record. */
 #include <stdio.h>
 #include "hamr_ctrl.h"
@@ -31,6 +32,7 @@ int main(void)
             ++missed;
         } else {
             if (missed != 0u) { hamr_ctrl_missed(&ctrl, missed); missed = 0u; }
+            if (rec[0] == 2u) { hamr_ctrl_integral(&ctrl, (uint8_t)((rec[3] == 0u) ? 1u : 0u)); }
             if ((rec[0] == 2u) && (hamr_ctrl_command(&ctrl, rec[1], rec[2]) != 0)) {
                 rc = 1;
             } else {

@@ -57,7 +57,8 @@ def load_design(path: Path = TEST_DESIGN):
 
 def encode_ops(ops: Iterable[tuple]) -> bytes:
     """Fuzz input of a sequence of operations (firmware/host/fuzz/fuzz_core.c's format):
-    ``("step", vm[8], v[8])``, ``("command", ref, enable)``, ``("missed", n)``, ``("telemetry",)``."""
+    ``("step", vm[8], v[8])``, ``("command", ref, enable)``, ``("missed", n)``, ``("telemetry",)``
+    and ``("integral", on)`` (integral action on or off, then a telemetry read)."""
     out = bytearray()
     for op in ops:
         kind = op[0]
@@ -70,6 +71,8 @@ def encode_ops(ops: Iterable[tuple]) -> bytes:
             out += bytes([OP_MISSED]) + struct.pack("<I", op[1] & 0xFFFFFFFF)
         elif kind == "telemetry":
             out += bytes([OP_TELEMETRY])
+        elif kind == "integral":   # bit 2 of the telemetry opcode: integral action off
+            out += bytes([OP_TELEMETRY | (0 if op[1] else 4)])
         else:
             raise ValueError(f"unknown fuzz operation {kind!r}")
     return bytes(out)
@@ -79,7 +82,8 @@ def closed_loop_seed(des, core, lib: Path, ticks: int = 300, gait: str = "trot",
                      freq_Hz: float = 30.0, telemetry_every: int = 25, seed: int = 5) -> bytes:
     """A realistic seed: the ADC counts a closed-loop ``gait`` at ``freq_Hz`` (in air) feeds
     the core from init, as recorded by the SIL (compiled core ``lib`` in the loop), with
-    the enabling command first and a telemetry read every ``telemetry_every`` ticks."""
+    the enabling command first, a telemetry read every ``telemetry_every`` ticks and
+    integral action off for the third quarter."""
     plant = make_plant(des, [Trial(freq_Hz, False, gait)], seed)
     host = HostCore(lib, 1)
     ref = ref_index(core, gait, freq_Hz)
@@ -91,6 +95,8 @@ def closed_loop_seed(des, core, lib: Path, ticks: int = 300, gait: str = "trot",
         ops.append(("step", seg.vm_counts[k, 0], seg.v_counts[k, 0]))
         if (k + 1) % telemetry_every == 0:
             ops.append(("telemetry",))
+        if k + 1 in (ticks // 2, 3 * ticks // 4):   # integral action off, then on again
+            ops.append(("integral", k + 1 != ticks // 2))
     return encode_ops(ops)
 
 

@@ -191,7 +191,7 @@ class FloatLoop:
             s[f"xr{i}"] = xr[..., i]
         s["resync"] = (np.zeros((self.batch, N_LEGS)) if resync is None else
                        np.repeat(np.asarray(resync, float).reshape(-1, 1), N_LEGS, axis=1))
-        # run: the loop drives the actuators (else its integrators are held at 0)
+        # run: the integrators run (driving, integral action on; else they are held at 0)
         s["run"] = (np.ones((self.batch, N_LEGS)) if run is None else
                     np.repeat(np.asarray(run, float).reshape(-1, 1), N_LEGS, axis=1))
         fb = None if feedback is True else np.reshape(np.asarray(feedback, float), (-1, 1))
@@ -246,6 +246,10 @@ class FloatCore:
     def command(self, ref: int, enable: bool, which=slice(None)) -> int:
         return self.seq.command(ref, enable, which)
 
+    def integral(self, on: bool, which=slice(None)) -> None:
+        """As ``<prefix>_ctrl_integral``: integral action on, or off (a rig's fixed floor)."""
+        self.seq.set_integral(on, which)
+
     def step(self, vm_counts: np.ndarray, v_counts: np.ndarray) -> np.ndarray:
         seq = self.seq
         seq.advance()
@@ -263,7 +267,7 @@ class FloatCore:
             for name in self.learn.weights:   # a new reference starts from zero weights
                 self.loop.sig[name] = np.where(changed[:, None], 0.0, self.loop.sig[name])
         dac = self.loop.step(vm_counts, v_counts, xr, uf, feedback=True, resync=seq.resync,
-                             run=seq.enabled, anchor_V=self.anchor_V, extra=extra)
+                             run=seq.run, anchor_V=self.anchor_V, extra=extra)
         self.ticks = self.ticks + 1
         return np.where(seq.enabled[:, None], dac, self.u0_counts).astype(np.int32)
 

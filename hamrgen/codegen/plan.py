@@ -563,9 +563,12 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
               p.signals[f"x{i}"].unit, scale=xs)
         p.lin(f"e{i}", [(1.0, f"xr{i}"), (-1.0, f"xn{i}")])
     eb = np.array([p.signals[f"e{i}"].bound for i in range(4)])
-    # run: the core drives this transmission (enabled); the integrator is held at 0 while it
-    # does not, so a loop enabled after any time starts without a wound-up integral
-    p.add("run", 1.0, "1", "the loop drives the actuators: else the integrator is reset", scale=1.0)
+    # run: the integrators run: the core drives this transmission (enabled) and integral
+    # action is on (<prefix>_ctrl_integral: off against a floor that does not give way, a
+    # rig's). Else the integrator is held at 0, so a loop enabled or switched back on after
+    # any time starts without a wound-up integral
+    p.add("run", 1.0, "1", "the integrators run (enabled, integral action on): else they are reset",
+          scale=1.0)
     zb = np.zeros(2)
     ints = ctl.integrated
     if ctl.integral:

@@ -115,7 +115,7 @@ def table_points(des: Design) -> int:
     return max(DESIGN_POINTS, 1 << (ticks - 1).bit_length())
 #: How the routine's arguments hold the IR's inputs (carried state lives in ``t->``).
 INPUT_C = {"resync": "resync{}", "vm_raw": "in_vm[{}]", "v_raw": "in_v[{}]",
-           "xr": "xr[{}]", "uf": "uf[{}]", "run": "enabled{}", "ath": "ath{}"}
+           "xr": "xr[{}]", "uf": "uf[{}]", "run": "integ{}", "ath": "ath{}"}
 
 
 def _source_dir(name: str) -> Path:
@@ -432,6 +432,9 @@ def render(core: Core, des: Design, sources: tuple[SourceSet, ...] = FOLDER_SOUR
            # the robot's shape (robot/shape.py), the one definition of the counts
            "n_channels": N_CHANNELS, "n_legs": N_LEGS,
            "integral": any(f"zi{a}" in q.signals for q in core.programs for a in range(2)),
+           "integrated": " and ".join(
+               n for a, n in enumerate(("swings", "lifts"))
+               if any(f"zi{a}" in q.signals for q in core.programs)),
            "anchor": core.ath_idle is not None, "ath_idle": core.ath_idle or [],
            "anchor_hold": any("hl0" in q.signals for q in core.programs),
            "landing": any("gcl0" in q.signals for q in core.programs),

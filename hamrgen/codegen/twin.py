@@ -476,6 +476,7 @@ class Sequencer:
         self.cmd_seq = np.zeros(n, np.int64)        # sequence of the word last taken
         self.missed_pending = np.zeros(n, np.uint64)  # missed_in - missed_seen, mod 2^32
         self.resync = np.zeros(n, bool)             # this tick was preceded by missed ticks
+        self.integral = np.ones(n, bool)            # integral action on (<prefix>_ctrl_integral)
 
     def command(self, ref: int, enable: bool, which=slice(None)) -> int:
         if not 0 <= ref < self.n_refs:
@@ -490,6 +491,15 @@ class Sequencer:
             self.next_stops[which] = (self.next_stops[which] + 1) & 0x7F
         self.next_seq[which] = (self.next_seq[which] + 1 + carry) & 0xFFFF
         return 0
+
+    def set_integral(self, on: bool, which=slice(None)) -> None:
+        """``<prefix>_ctrl_integral``: integral action on, or off (a rig's fixed floor)."""
+        self.integral[which] = bool(on)
+
+    @property
+    def run(self) -> np.ndarray:
+        """(n,) the integrators run this tick: driving, with integral action on."""
+        return self.enabled & self.integral
 
     def advance(self) -> None:
         """The start of a tick: take the missed ticks reported since the last one, advance
@@ -684,6 +694,10 @@ class CoreTwin:
     def command(self, ref: int, enable: bool, which=slice(None)) -> int:
         return self.seq.command(ref, enable, which)
 
+    def integral(self, on: bool, which=slice(None)) -> None:
+        """Mirror of ``<prefix>_ctrl_integral``."""
+        self.seq.set_integral(on, which)
+
     def signal(self, name: str) -> np.ndarray:
         """Signal ``name`` of the last tick (or a carried state), (n, legs) int32."""
         if self.per_leg:
@@ -719,7 +733,7 @@ class CoreTwin:
         if self.extra is not None:
             extra = np.stack([self.extra[name] for name in self.legs.extra_names], axis=2)
         out = self.legs.step(vm_c.reshape(n, L, 2), v_c.reshape(n, L, 2), self.xr, uf, seq.resync,
-                             seq.enabled, ath, extra)
+                             seq.run, ath, extra)
         self.gate_open = (self.legs.S[:, self.legs.rows[self.gate_flag]] != 0).T.astype(np.uint8)
         self.ticks = (self.ticks + np.uint64(1)) & np.uint64(2 ** 32 - 1)
         return np.where(seq.enabled[:, None], out.reshape(n, 2 * L),
@@ -736,7 +750,7 @@ class CoreTwin:
             ath = np.where(seq.enabled, self.ath_table[seq.ref, leg], self.ath_idle[leg])
             extra = None if self.extra is None else {k: v[:, leg] for k, v in self.extra.items()}
             out = t.step(vm_c[:, 2 * leg:2 * leg + 2], v_c[:, 2 * leg:2 * leg + 2], xr, uf,
-                         seq.resync, seq.enabled, ath, extra)
+                         seq.resync, seq.run, ath, extra)
             self.gate_open[:, leg] = (t.sig[self.gate_flag] != 0)
             dac[:, 2 * leg:2 * leg + 2] = np.where(seq.enabled[:, None], out,
                                                     self.core.u0_counts)

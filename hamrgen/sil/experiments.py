@@ -130,12 +130,15 @@ def run_experiments(design: Design, freq_Hz: float, conditions: list[tuple[bool,
     q_hat = np.empty((n, B, N_CHANNELS))
     dac = np.empty((n, B, N_CHANNELS), np.int32)
     fb_arg = bool(fb[0]) if np.all(fb == fb[0]) else fb
+    # integral action as the rig's firmware sets it (Trial.integral): off against the
+    # rig's surface, a floor that does not give way
+    run = np.array([not c for c, _ in conditions])
     # the learned term (a design that learns): on the controller trials with feedback
     learning = (PhaseLearning(design, [f"{g}-{freq_Hz:g}Hz" if g is not None and feedback else None
                                        for _, g in conditions]) if design.learning else None)
     for k in range(n):
         q[k] = plant.truth().q_m
-        d = loop.step(s.vm_counts, s.v_counts, x_ref[k], u_f[k], feedback=fb_arg,
+        d = loop.step(s.vm_counts, s.v_counts, x_ref[k], u_f[k], feedback=fb_arg, run=run,
                       anchor_V=anchor if design.anchoring else None,
                       extra=None if learning is None else learning.inputs(k, t[k]))
         q_hat[k] = loop.x_hat[:, :, [0, 2]].reshape(B, N_CHANNELS)

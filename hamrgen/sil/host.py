@@ -36,6 +36,7 @@ class _Fns:
         self.telemetry = fn("ctrl_telemetry", ctypes.c_int, vp, vp)
         self.init = fn("ctrl_init", None, vp)
         self.missed = fn("ctrl_missed", None, vp, u32)
+        self.integral = fn("ctrl_integral", None, vp, u8)
 
 
 class HostCore:
@@ -72,6 +73,12 @@ class HostCore:
         for i in (range(self.n) if which is None else np.atleast_1d(which)):
             rc = self.fns.command(ctypes.c_void_p(self.ptr(int(i))), ref, int(bool(enable)))
         return rc
+
+    def integral(self, on: bool, which=None) -> None:
+        """``<prefix>_ctrl_integral`` on the instances ``which`` (default all): integral
+        action on, or off (a rig's fixed floor)."""
+        for i in (range(self.n) if which is None else np.atleast_1d(which)):
+            self.fns.integral(ctypes.c_void_p(self.ptr(int(i))), int(bool(on)))
 
     def missed(self, n_ticks: int, which=None) -> None:
         """``<prefix>_ctrl_missed`` on the instances ``which`` (default all)."""
@@ -131,12 +138,17 @@ class HostFirmware:
         self.lib.hal_host_set_missed.argtypes = [ctypes.c_uint32]
         self.lib.hamr_fw_command.argtypes = [ctypes.c_uint8, ctypes.c_uint8]
         self.lib.hamr_fw_command.restype = ctypes.c_int
+        self.lib.hamr_fw_integral.argtypes = [ctypes.c_uint8]
+        self.lib.hamr_fw_integral.restype = None
         self.lib.hamr_fw_telemetry.argtypes = [ctypes.c_void_p]
         self.lib.hamr_fw_telemetry.restype = ctypes.c_int
         self.lib.hamr_fw_init()
 
     def command(self, ref: int, enable: bool) -> int:
         return int(self.lib.hamr_fw_command(ref, int(bool(enable))))
+
+    def integral(self, on: bool) -> None:
+        self.lib.hamr_fw_integral(int(bool(on)))
 
     def tick(self, vm: np.ndarray, v: np.ndarray, missed: int = 0) -> np.ndarray:
         """One ``hamr_fw_tick``: the HAL reports ``missed`` ticks and serves the ADC

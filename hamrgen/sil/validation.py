@@ -45,6 +45,14 @@ class Trial:
     gait: str | None
 
     @property
+    def integral(self) -> bool:
+        """Integral action on (``<prefix>_ctrl_integral``): off against the rig's surface,
+        a floor that does not give way (integrating the leg's stance error there only
+        presses it harder into the floor: docs/design.md, "Integral action on the robot,
+        not on the rig"); on in the air, as on the robot, whose body rises."""
+        return not self.contact
+
+    @property
     def label(self) -> str:
         return f"{self.gait or 'estimator'} {self.freq_Hz:g} Hz {'contact' if self.contact else 'air'}"
 
@@ -136,6 +144,7 @@ def open_loop_drive(plant: RobotPlant, trials: list[Trial], n: int, u0_V: float)
 def _command_all(loop, core, trials: list[Trial]) -> None:
     for b, t in enumerate(trials):
         if t.gait is not None:
+            loop.integral(t.integral, which=[b])
             loop.command(ref_index(core, t.gait, t.freq_Hz), True, which=[b])
 
 

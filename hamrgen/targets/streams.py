@@ -18,8 +18,9 @@ import numpy as np
 from hamrgen.codegen.twin import CoreTwin
 from hamrgen.robot.shape import N_CHANNELS
 
-#: one input record (pil_main.c's PIL_*): op, ref, enable, unused, then the ADC counts of
-#: V^m and of V (uint16, little endian)
+#: one input record (pil_main.c's PIL_*): op, ref, enable, integral (OP_COMMAND: 0 on,
+#: 1 off, <prefix>_ctrl_integral before the command), then the ADC counts of V^m and of V
+#: (uint16, little endian)
 REC_VM = 4
 REC_V = REC_VM + 2 * N_CHANNELS
 REC_BYTES = REC_V + 2 * N_CHANNELS
@@ -30,7 +31,8 @@ OP_STEP, OP_MISSED, OP_COMMAND, OP_RESET = 0, 1, 2, 3
 class Stream:
     """One recorded input stream: per tick ``ops`` (OP_STEP, OP_MISSED, OP_COMMAND), the
     ADC counts read ``vm``, ``v`` (n, 8) and, per stepped tick, the DAC counts the SIL
-    run's firmware wrote ``sil_dac`` (steps, 8); ``ref``/``enable`` of OP_COMMAND."""
+    run's firmware wrote ``sil_dac`` (steps, 8); ``ref``/``enable`` of OP_COMMAND, and
+    ``integral``: integral action on (set with the command; off on a rig's fixed floor)."""
 
     name: str
     kind: str                  # "nominal", "fault" or "adversarial"
@@ -46,6 +48,7 @@ class Stream:
     #: per stepped tick the telemetry record the twin gives (steps, T) bytes, compared with
     #: the host replay's like sil_dac (an adversarial stream; None: not known)
     twin_tel: np.ndarray | None = None
+    integral: bool = True
 
     def prefix(self, n: int) -> "Stream":
         """Its first ``n`` ticks (the same ticks: the state is carried from the start)."""
@@ -67,13 +70,14 @@ class Stream:
         rec[1:, 0] = self.ops
         rec[1:, 1] = self.ref
         rec[1:, 2] = self.enable
+        rec[1:, 3] = 0 if self.integral else 1
         rec[1:, REC_VM:REC_V] = np.ascontiguousarray(self.vm, "<u2").view(np.uint8).reshape(n, -1)
         rec[1:, REC_V:REC_BYTES] = np.ascontiguousarray(self.v, "<u2").view(np.uint8).reshape(n, -1)
         return rec.tobytes()
 
 
 def twin_output(core, ops: np.ndarray, vm: np.ndarray, v: np.ndarray, ref: int, enable: int,
-                twin: CoreTwin | None = None) -> tuple[np.ndarray, np.ndarray]:
+                twin: CoreTwin | None = None, integral: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """DAC counts (steps, 8) and telemetry records (steps, T) bytes of the Python twin on a
     stream's records, as pil_main.c plays them from init: a missed tick is counted and
     reported before the next step, a command applies before its step."""
@@ -85,6 +89,7 @@ def twin_output(core, ops: np.ndarray, vm: np.ndarray, v: np.ndarray, ref: int, 
             pending += 1
             continue
         if op == OP_COMMAND:
+            twin.integral(integral)
             twin.command(ref, bool(enable))
         if pending:
             twin.missed(pending)

@@ -12,7 +12,8 @@
  *   0 step       uint16 vm[N_CH], v[N_CH]    any 16-bit counts, ADC range or not
  *   1 command    uint8 ref, uint8 enable     any bytes (ref >= N_REFS must be refused)
  *   2 missed     uint32 n                    any n, 0 and 2^32-1 included
- *   3 telemetry  (none)
+ *   3 telemetry  (none); the opcode byte's bit 2 also sets integral action: off while
+ *                it is set, on while clear (<prefix>_ctrl_integral before the read)
  * hamrgen/checks/fuzz.py (encode_ops) writes this format; corpus/ holds the seeds.
  *
  * Besides the sanitizers, after every operation the harness holds the core to its
@@ -73,6 +74,7 @@ typedef FZ(_telemetry_t) telemetry_t;
 #define FUZZ_STEP(c, vm, v, dac) FZ(_ctrl_step)(c, vm, v, dac)
 #define FUZZ_COMMAND(c, ref, en) FZ(_ctrl_command)(c, ref, en)
 #define FUZZ_MISSED(c, n) FZ(_ctrl_missed)(c, n)
+#define FUZZ_INTEGRAL(c, on) FZ(_ctrl_integral)(c, on)
 #define FUZZ_TELEMETRY(c, t) FZ(_ctrl_telemetry)(c, t)
 /* What telemetry must satisfy after any sequence (the active reference exists, the
    enable is a flag), and where it carries the tick counter and the clamped count. */
@@ -176,7 +178,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             if (size - i < 4u) { break; }
             FUZZ_MISSED(core, u32le(data + i));
             i += 4;
-        } else {                              /* telemetry */
+        } else {                              /* integral action, telemetry */
+            FUZZ_INTEGRAL(core, (uint8_t)(((data[at] >> 2) & 1u) ^ 1u));
             check_telemetry(at, steps, over);
         }
     }

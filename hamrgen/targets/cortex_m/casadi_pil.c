@@ -15,7 +15,8 @@
  *   uint8 flags, uint8 unused[3], uint16 vm[HAMR_N_CHANNELS], uint16 v[HAMR_N_CHANNELS],
  *   float64 ref[CPIL_N_REF]
  *   (little endian); flags bit 0: first tick after a reset (the state from tick_init),
- *   bit 1: enabled (else the DAC gets u_0), bit 2: resync (ticks were missed before it).
+ *   bit 1: enabled (else the DAC gets u_0), bit 2: resync (ticks were missed before it),
+ *   bit 3: the integrators run (enabled, with integral action on).
  * Output "pil_out.bin" (or argv[2]): pil_main.c's format with no telemetry: 4 uint32
  * (magic 0x4C495048, record bytes CPIL_OUT_REC, telemetry bytes 0, SysTick counts of an
  * empty measurement), then per tick uint16 dac[HAMR_N_CHANNELS] and uint32 SysTick
@@ -54,6 +55,7 @@
 #define CPIL_FIRST 1u
 #define CPIL_ENABLED 2u
 #define CPIL_RESYNC 4u
+#define CPIL_INTEGRATE 8u   /* the integrators run: enabled, integral action on */
 #define CPIL_MAX(a, b) (((a) > (b)) ? (a) : (b))
 #define CPIL_SZ_W CPIL_MAX(CPIL_MAX(tick_SZ_W, tick_init_SZ_W), 1)
 #define CPIL_SZ_IW CPIL_MAX(CPIL_MAX(tick_SZ_IW, tick_init_SZ_IW), 1)
@@ -117,7 +119,7 @@ static int cpil_record(const unsigned char *r, unsigned char *o, unsigned long t
     uint32_t t1;
     uint32_t c;
     int rc = 0;
-    if (flags > 7u) {
+    if (flags > 15u) {
         (void)fprintf(stderr, "cpil: bad flags %u in record %lu\n", flags, ticks);
         rc = -1;
     } else {
@@ -131,7 +133,7 @@ static int cpil_record(const unsigned char *r, unsigned char *o, unsigned long t
             ref[c] = (casadi_real)d;
         }
         flag_in[0] = ((flags & CPIL_RESYNC) != 0u) ? (casadi_real)1 : (casadi_real)0;
-        flag_in[1] = ((flags & CPIL_ENABLED) != 0u) ? (casadi_real)1 : (casadi_real)0;
+        flag_in[1] = ((flags & CPIL_INTEGRATE) != 0u) ? (casadi_real)1 : (casadi_real)0;
         if ((flags & CPIL_FIRST) != 0u) {
             for (c = 0u; c < HAMR_N_CHANNELS; ++c) {
                 vm[c] = (casadi_real)vm16[c];

@@ -56,7 +56,7 @@ HARNESS = Path(__file__).with_name("casadi_pil.c")
 PRECISIONS = ("float", "double")
 TARGETS = ("cortex-m3", "cortex-m4")
 OPT = "-O2"
-FIRST, ENABLED, RESYNC = 1, 2, 4          # flags of an input record (casadi_pil.c)
+FIRST, ENABLED, RESYNC, INTEGRATE = 1, 2, 4, 8   # flags of an input record (casadi_pil.c)
 #: the host double build against the float core: ticks may differ by a rounding tie (a
 #: DAC command within ~1e-12 of a half count), one count, on at most this fraction of ticks
 HOST_MAX_DIFF_COUNTS = 1
@@ -124,6 +124,7 @@ def reference_inputs(des, core, streams: list[Stream]) -> Inputs:
     dac = np.zeros((n, N_CHANNELS), np.int32)
     for k in range(length):
         for b in np.flatnonzero(command[k]):
+            fc.integral(streams[b].integral, which=[b])
             if fc.command(streams[b].ref, bool(streams[b].enable), which=[b]) != 0:
                 raise UserError(f"CasADi PIL: {streams[b].name}: reference {streams[b].ref} is "
                                 f"not one of the design's {len(core.refs)}")
@@ -140,7 +141,8 @@ def reference_inputs(des, core, streams: list[Stream]) -> Inputs:
                 col[rows] = (np.repeat(fc.learn_zeroed[live, None], N_LEGS, axis=1) if name == "lz"
                              else np.broadcast_to(fc.learn_in[name], (b_all, N_LEGS))[live])
         flags[rows] = ((FIRST if k == 0 else 0) | np.where(fc.seq.enabled[live], ENABLED, 0)
-                       | np.where(fc.seq.resync[live], RESYNC, 0))
+                       | np.where(fc.seq.resync[live], RESYNC, 0)
+                       | np.where(fc.seq.run[live], INTEGRATE, 0))
     cols = []   # the CasADi function's ref vector: per leg, the IR's table inputs in order
     for leg, p in enumerate(progs):
         for name in p.inputs:

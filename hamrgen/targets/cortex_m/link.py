@@ -22,7 +22,7 @@ import numpy as np
 from hamrgen.robot.shape import N_CHANNELS
 
 BOOT, TELEMETRY, ACK = 0x80, 0x81, 0x82
-COMMAND, STALL = 0x01, 0x02
+COMMAND, STALL, INTEGRAL = 0x01, 0x02, 0x03
 BOOT_MAGIC = 0x524D4148      # "HAMR": an initialised variable, proves the .data copy
 MAX_PAYLOAD = 250
 ACK_STATUS = {0: "done", 1: "rejected by the core", 2: "bad length", 3: "unknown type"}
@@ -97,6 +97,11 @@ def frame(payload: bytes) -> bytes:
 def command_frame(ref: int, enable: bool) -> bytes:
     """Select reference ``ref`` and enable/disable the drive (hamr_ctrl_command)."""
     return frame(bytes([COMMAND, ref & 0xFF, int(bool(enable))]))
+
+
+def integral_frame(enable: bool) -> bytes:
+    """Integral action on or off (hamr_ctrl_integral: off on a rig's fixed floor)."""
+    return frame(bytes([INTEGRAL, int(bool(enable))]))
 
 
 def stall_frame(periods: int) -> bytes:

@@ -88,6 +88,7 @@ def nominal_streams(des, core, lib: Path, replicas: int | None = None) -> list[S
         refs = [ref_index(core, t.gait, t.freq_Hz) if t.gait else 0 for t in trials]
         for b, t in enumerate(trials):
             if t.gait is not None:
+                host.integral(t.integral, which=[b])
                 host.command(refs[b], True, which=[b])
         plant.reset()
         seg = Lockstep(plant, host).run(n, dac_override=drive)
@@ -100,7 +101,7 @@ def nominal_streams(des, core, lib: Path, replicas: int | None = None) -> list[S
                 ops[0] = OP_COMMAND
             out.append(Stream(f"{t.label} #{r}", "nominal", ops, seg.vm_counts[:, b].copy(),
                               seg.v_counts[:, b].copy(), seg.fw_dac[:, b].copy(),
-                              refs[b], int(t.gait is not None), r, f))
+                              refs[b], int(t.gait is not None), r, f, integral=t.integral))
     return out
 
 

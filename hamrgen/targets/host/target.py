@@ -48,6 +48,8 @@ class HostTarget:
                 if op == OP_MISSED:
                     pending += 1
                     continue
+                if op == OP_COMMAND:
+                    host.integral(s.integral)
                 if op == OP_COMMAND and host.command(s.ref, bool(s.enable)) != 0:
                     raise RuntimeError(f"{s.name}: command {s.ref} rejected by the core")
                 if pending:
