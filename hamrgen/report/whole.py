@@ -111,8 +111,9 @@ def whole_lines(doc: dict | None) -> list[str]:
                 + f" | {r['v_mm_per_s']:.0f} |")
     if ctl:
         which = " and ".join(ctl[0].get("integrated") or ["swing", "lift"])
-        law = (f"LQR with integral action on the {which} actuators (`--k-i 0` leaves it out: "
-               "the paper's law; docs/design.md, \"Integral action\")"
+        law = (f"LQR with integral action on the {which} actuators, off on the rig's fixed "
+               "floor (`--k-i 0` leaves it out: the paper's law; docs/design.md, "
+               "\"Integral action\")"
                if ctl[0].get("integral_action") else
                "LQR without integral action, the paper's law (`--k-i derived` adds it on "
                "the lifts: docs/design.md, \"Integral action\")")
