@@ -22,7 +22,7 @@ from hamrgen.codegen.casadi_tick import casadi_tick, ref_size, state_size
 from hamrgen.codegen.render import build_core, render, write
 from hamrgen.codegen.twin import CoreTwin
 from hamrgen.design import artifact
-from hamrgen.design.pipeline import DesignOptions, ReferenceSet, design
+from hamrgen.design.pipeline import DesignOptions, ReferenceSet, derived_k_i, design
 from hamrgen.errors import UserError
 from hamrgen.codegen.floatloop import FloatCore, FloatLoop
 from hamrgen.plant.drives import small_signal_drive_V
@@ -72,6 +72,32 @@ def built_l(des, tmp_path_factory):
     return core, out, build_host(out)
 
 
+@pytest.fixture(scope="module")
+def built_slow(des, tmp_path_factory):
+    """A slow lift integral (k_i a 25th of the derived one: T_i 5 times longer). Its L_i
+    is so small that the error's own integers cannot hold the integral's limit in 32
+    bits, so every leg integrates in a coarser scale, its rounding fed back."""
+    o = des.options
+    k_i = derived_k_i(des.identification, o.k_p, o.k_d, o.k_u, des.reference_set)[0] / 25
+    des_s = design(des.identification, replace(o, k_i=k_i), des.reference_set, reuse=des)
+    out = tmp_path_factory.mktemp("fw_s") / "firmware"
+    core = build_core(des_s)
+    write(core, des_s, out)
+    return core, out, build_host(out), des_s
+
+
+def test_a_slow_integral_keeps_its_whole_limit_in_a_coarser_scale(built_slow):
+    """The exact integrator (the error's own integers) would cap this integral at a
+    fraction of the drive headroom; the rescaled one reaches it on every leg."""
+    core, _, _, des_s = built_slow
+    for p, ctl in zip(core.programs, des_s.controllers):
+        zi, e = p.signals["zi1"], p.signals["e2"]
+        assert zi.scale > e.scale                       # coarser than the error's
+        zmax = des_s.board.headroom_V / np.abs(ctl.Li[:, 1]).max()
+        assert zi.bound == pytest.approx(zmax * 1.02, rel=1e-6)  # the whole headroom
+        assert (2 ** 31 - 1) * e.scale < zmax           # which the error's scale cannot hold
+
+
 def test_generated_c_is_integer_only_and_headed(built):
     core, out, _ = built
     for name in ("hamr_ctrl.c", "hamr_ctrl.h", "hamr_ctrl_host.h", "hamr_meta.h", "hamr_tables.c"):
@@ -82,12 +108,12 @@ def test_generated_c_is_integer_only_and_headed(built):
             assert bad not in code, (name, bad)
 
 
-@pytest.mark.parametrize("which", ["built", "built_i", "built_l"])
+@pytest.mark.parametrize("which", ["built", "built_i", "built_l", "built_slow"])
 def test_twin_and_compiled_c_agree_on_every_tick(which, request):
     """>= 1e5 ticks of random, rail/alternating and realistic inputs, with command changes
     (enable and disable: the integrators' reset; integral action off and on), on the
     proportional and the integral cores."""
-    core, out, lib = request.getfixturevalue(which)
+    core, out, lib = request.getfixturevalue(which)[:3]
     n, ticks = 64, 1600
     host, twin = HostCore(lib, n), CoreTwin(core, n)
     rng = np.random.default_rng(7)

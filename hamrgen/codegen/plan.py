@@ -38,6 +38,13 @@ from hamrgen.design.learning import DECIMATION
 from hamrgen.errors import CodegenError
 
 HEADROOM = 1.02  # bounds grow by 2 % for the rounding the analysis does not model
+#: ``forced``'s key for "integrate in a scale coarser than the error's" (not a statement):
+#: the error's own scale caps the integral at what a 32-bit word holds, which binds when
+#: L_i is small (a long integral time, docs/codegen.md)
+Z_RESCALED = "<z rescaled>"
+#: the rescaled integrators' limit in their integers, the same on every leg (one clamp
+#: constant in the shared routine)
+Z_LIMIT = 1 << 28
 
 
 @dataclass
@@ -116,6 +123,9 @@ class Program:
     #: False: the program is for real-arithmetic evaluation only (float loop, CasADi), so
     #: integer ranges are not enforced (its integer parts are then not for printing)
     strict: bool = True
+    #: the exact 32-bit integrator would cap this leg's integral below its limit (more
+    #: than the bounds' HEADROOM): every leg then integrates in a coarser scale
+    z_capped: bool = False
     dac_limits: tuple[int, int] = (0, 0)   # DAC counts the drive limits allow
     u0_counts: int = 0                     # DAC count of u_0 (output while disabled)
     dac_lsb_V: float = 1.0                 # output scale: cmd volts -> DAC counts
@@ -363,7 +373,10 @@ def build_programs(des, ref_bounds: np.ndarray, uf_bound_V: float,
     for _ in range(10):
         progs = [build_program(des, i, ref_bounds, uf_bound_V, forced, strict)
                  for i in range(len(des.robot.legs))]
-        new: dict[str, int] = {}
+        if any(p.z_capped for p in progs) and not forced.get(Z_RESCALED):
+            forced = {Z_RESCALED: 1}   # every leg's integrator in its own coarser scale
+            continue
+        new: dict[str, int] = {Z_RESCALED: forced[Z_RESCALED]} if Z_RESCALED in forced else {}
         for sts in zip(*(p.stmts for p in progs)):
             t = sts[0].key
             assert all(s.key == t for s in sts)
@@ -581,20 +594,36 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
             # back) and a plain 32-bit addition; the limit is a per-leg clip.
             zmax = board.headroom_V / float(np.abs(ctl.Li[:, a]).max())
             es = p.signals[f"e{2 * a}"]
+            # Anti-windup (conditional integration): while the last tick's command sat on a
+            # drive rail the error is not integrated (more integral could not move the drive)
+            p.signals[f"ez{a}"] = Signal(f"ez{a}", es.scale, es.bound, "m", "error integrated this tick")
+            p.pick(f"ez{a}", f"free_p{a}", f"e{2 * a}", None)
+            if p.forced.get(Z_RESCALED):
+                # The error's scale cannot hold the limit on some leg: the integral in a
+                # scale that puts zmax at Z_LIMIT on every leg, its rounding fed back
+                # (carry), so that the sum stays exact over time
+                zs = zmax / Z_LIMIT
+                p.add(f"zt{a}", zmax + es.bound, "m", "integrated position error, tentative", scale=zs)
+                p.add(f"zi{a}", zmax, "m", "integrated position error", scale=zs)
+                p.signals[f"zi_p{a}"] = Signal(f"zi_p{a}", zs, p.signals[f"zi{a}"].bound, "m",
+                                               "integrated error (previous tick)")
+                p.lin(f"zt{a}", [(1.0, f"zi_p{a}"), (1.0, f"ez{a}")], clamp=(-Z_LIMIT, Z_LIMIT),
+                      carry=True, real_clamp=(-zmax, zmax))
+                p.pick(f"zi{a}", "run", f"zt{a}", None)
+                zb[a] = p.signals[f"zi{a}"].bound
+                continue
             zlim = min(zmax, (INT32_MAX - 1 - es.int_bound) * es.scale)
             if zlim <= 0:
                 raise CodegenError(f"signal {p.leg}.e{2 * a}: the position error's bound leaves "
                                    "no room for its integral in a 32-bit word")
             z_int = int(math.floor(zlim / es.scale))
             zlim = z_int * es.scale
+            # capped by more than the bounds' own margin: the integral would lose authority
+            p.z_capped |= zlim * HEADROOM < zmax
             p.signals[f"zi_p{a}"] = Signal(f"zi_p{a}", es.scale, zlim, "m",
                                            "integrated error (previous tick)")
             p.signals[f"zt{a}"] = Signal(f"zt{a}", es.scale, zlim + es.int_bound * es.scale, "m",
                                          "integrated position error, before its limit")
-            # Anti-windup (conditional integration): while the last tick's command sat on a
-            # drive rail the error is not integrated (more integral could not move the drive)
-            p.signals[f"ez{a}"] = Signal(f"ez{a}", es.scale, es.bound, "m", "error integrated this tick")
-            p.pick(f"ez{a}", f"free_p{a}", f"e{2 * a}", None)
             p.lin(f"zt{a}", [(1.0, f"zi_p{a}"), (1.0, f"ez{a}")])
             p.clip(f"zc{a}", f"zt{a}", zlim, "integrated position error, limited")
             p.signals[f"zi{a}"] = Signal(f"zi{a}", es.scale, zlim, "m", "integrated position error")
