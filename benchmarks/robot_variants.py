@@ -3,11 +3,10 @@ variant, worst E_est and E_cont of the SIL (fixed-point C in the loop), the verd
 physical limit named for a failure, and the build time.
 
 Run: python benchmarks/robot_variants.py [--only NAME ...] [--out DIR] [--json FILE]
-         [--k-i 0]
-(each build takes 5-6 minutes on 2 cores: the whole family about two hours). Each variant
-is built as ``hamrgen build`` builds it: integral action on the lifts, off on the rig's
-fixed floor (docs/design.md, "Integral action"); ``--k-i 0`` builds the paper's law, as
-``hamrgen build --k-i 0`` does.
+         [--k-i derived]
+(each build takes 5-6 minutes on 2 cores: the whole family about two hours). ``--k-i
+derived`` builds every variant with integral action on the lifts, off on the rig's fixed
+floor (docs/design.md, "Integral action"), as ``hamrgen build --k-i derived`` does.
 """
 
 from __future__ import annotations
@@ -63,9 +62,8 @@ def main() -> None:
     ap.add_argument("--only", action="append", help="variant name (repeat); 'default' too")
     ap.add_argument("--out", default=None, help="folder for the builds (default: temporary)")
     ap.add_argument("--json", default=None, help="also write the rows as JSON")
-    ap.add_argument("--k-i", default=None, choices=("0", "derived"),
-                    help="0: the paper's law, no integral action (default 'derived': on the "
-                         "lifts, as hamrgen build)")
+    ap.add_argument("--k-i", default=None, choices=("derived",),
+                    help="integral action on the lifts (default: none, the paper's law)")
     args = ap.parse_args()
     variants: list[Variant | None] = [None, *family()]
     if args.only:
@@ -74,8 +72,7 @@ def main() -> None:
         root = Path(args.out) if args.out else Path(tmp)
         rows = []
         for v in variants:
-            rows.append(build_variant(v, root, DesignOptions(k_i=0.0) if args.k_i == "0"
-                                      else DesignOptions()))
+            rows.append(build_variant(v, root, DesignOptions(k_i=None) if args.k_i else DesignOptions()))
             print(table(rows[-1:]).splitlines()[-1], flush=True)
     print()
     print(table(rows))

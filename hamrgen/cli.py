@@ -536,10 +536,10 @@ def _design_option_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--k-u", type=float, default=None, help="LQR drive weight, 1/V^2")
     p.add_argument("--k-i", default=None, metavar="K|derived",
                    help="LQR weight on the integrated position error, 1/m^2: integral "
-                        "action against loads the model lacks (default 'derived': from "
-                        "the closed loop and the fastest stride, on the lifts unless "
-                        "--integral both, off on the rig's fixed floor; 0: none, the "
-                        "paper's law; docs/design.md 'Integral action')")
+                        "action against loads the model lacks (default 0: none, the "
+                        "paper's law; 'derived': from the closed loop and the fastest "
+                        "stride, on the lifts unless --integral both, off on the rig's "
+                        "fixed floor; docs/design.md 'Integral action')")
     p.add_argument("--integral", default=None, choices=("lift", "both"),
                    help="which actuators integral action (--k-i) integrates: the lifts, "
                         "which carry the body (default), or both")

@@ -59,15 +59,16 @@ class DesignOptions:
     """Gains and estimator tuning. ``None``: chosen for the robot (docs/design.md,
     "Tuning"): searched against the float loop's validation metrics
     (:func:`hamrgen.tuning.tune`), or derived from the robot's own data. A number
-    overrides; ``k_i = 0`` is the paper's law (no integral action)."""
+    overrides. ``k_i`` is the exception: it defaults to 0 (no integral action, the paper's
+    law) and ``None`` asks for it, derived."""
 
     k_p: float | None = None   # LQR weight on position error, 1/m^2 (searched)
     k_d: float | None = None   # LQR weight on velocity error, (s/m)^2 (derived from k_p)
     k_u: float = 1.0           # LQR weight on drive, 1/V^2: the unit the others are scaled to
-    k_i: float | None = None   # LQR weight on the integrated position error, 1/m^2
-                               # (derived: docs/design.md "Integral action"; the rig's
-                               # firmware turns it off on its fixed floor); 0: none, the
-                               # paper's law
+    k_i: float | None = 0.0    # LQR weight on the integrated position error, 1/m^2: 0, no
+                               # integral action (the paper's law); None: derived (opt-in,
+                               # off on the rig's fixed floor; docs/design.md "Integral
+                               # action": with it the running robot's estimate drifts)
     process_noise_scale: float | None = None  # multiplier of W^p (searched)
     innovation_gate_V: float | None = None    # innovations beyond skip the update (derived)
     recovery_process_noise_scale: float = 1.0  # after a gated tick: the identified W^p itself
