@@ -122,6 +122,39 @@ def test_the_running_robots_e_cont_and_e_track_are_part_of_the_verdict():
     assert checks(synthetic_sil(), old)["within_bounds"]
 
 
+def test_the_running_robots_estimate_over_its_long_run_is_part_of_the_verdict():
+    """Issue 23: an estimate that walks away on the running robot (measured with the lift
+    integral at trot 50 Hz: actuator E_est 4.0 % from 0.2 s, 20.4 % over the last 15
+    strides of 60 s) fails like the estimator experiment's long run: over the last
+    window's bound, and by its rise over the first; a held estimate, or a document from
+    before the windows carried E_est, gives no line."""
+    from hamrgen.whole.validation import running_robot_over_bound
+
+    def w(start: float, est: float) -> dict:
+        return {"from_s": start, "E_cont_max": 10.0, "E_cont_channel": "RR.lift",
+                "E_track_max": 11.0, "E_track_channel": "RR.lift", "E_est_max": est,
+                "E_est_channel": "FL.lift"}
+
+    def doc(*windows) -> dict:
+        return {"bounds": {"E_cont": 16.0, "E_track": 16.0,
+                           "long_run": {"E_est": 8.0, "E_est_leg_tip": 10.0, "drift_pp": 2.0}},
+                "runs": [], "long_running": [{"gait": "trot", "freq_Hz": 50.0, "seed": 0,
+                                              "seconds": 30.0, "windows": list(windows)}]}
+
+    assert running_robot_over_bound(doc(w(0.2, 4.0), w(15.0, 23.1), w(29.69, 20.4))) == [
+        "E_est.whole.trot.50Hz.from_29.69s.lift = 20.40 % > 8 % (by 12.40 points; FL.lift, "
+        "seed 0, the last 15 strides of 30 s)",
+        "E_est.whole.trot.50Hz.from_29.69s.lift rose 16.40 points over the window from 0.2 s "
+        "(> 2: the estimate drifts; FL.lift, seed 0, the last 15 strides of 30 s)"]
+    assert running_robot_over_bound(doc(w(0.2, 2.0), w(29.69, 7.5)))[0].endswith(
+        "(> 2: the estimate drifts; FL.lift, seed 0, the last 15 strides of 30 s)")
+    assert running_robot_over_bound(doc(w(0.2, 3.1), w(15.0, 3.4), w(29.69, 3.1))) == []
+    old = doc(w(0.2, 4.0), w(29.69, 20.4))
+    for x in old["long_running"][0]["windows"]:
+        del x["E_est_max"], x["E_est_channel"]
+    assert running_robot_over_bound(old) == []
+
+
 def test_a_hold_past_a_hard_stop_in_a_whole_robot_experiment_fails_the_verdict():
     """Issue 23: the estimator experiments, the long run and the running robot are judged on
     their holds (a lift pressed on its stop for over 10 ms is no experiment of the estimate,

@@ -361,7 +361,7 @@ def test_whole_validation_judges_the_worst_of_its_seeds(des):
     assert (lrr["gait"], lrr["freq_Hz"], lrr["bit_exact"]) == ("trot", 30.0, True)
     assert [w["from_s"] for w in lrr["windows"]] == [0.2, 0.49]
     assert all(w["E_cont_channel"].split(".")[1] in ("swing", "lift") and 0 < w["E_track_max"] < 100
-               for w in lrr["windows"])
+               and 0 < w["E_est_max"] < 100 for w in lrr["windows"])
     assert (v.document()["ticks"] == sum(r["ticks"] for r in v.runs) + lr["ticks"] + lrr["ticks"]
             + sum(r["ticks"] for r in v.ground_runs) == 6 * est["ticks"] + 2 * 2500)
     # report.md: the long run's table, and its last window beside the verdict

@@ -98,16 +98,23 @@ def whole_lines(doc: dict | None) -> list[str]:
     longs = [r for r in doc.get("long_running") or [] if r.get("windows")]
     if longs:
         w = longs[0]["windows"]
+        est = all("E_est_max" in x for r in longs for x in r["windows"])
+        lb = b.get("long_run") or {}
+        judged_est = (f"; the actuators' E_est <= {lb['E_est']:g} % and at most "
+                      f"{lb['drift_pp']:g} points above the first window"
+                      if est and lb else "")
         lines += ["", f"The running robot over {longs[0]['seconds']:g} s (part of the verdict: over "
-                  f"the last window E_cont and E_track <= {b['E_cont']:g} %, worst channel): each "
-                  f"gait at {longs[0]['freq_Hz']:g} Hz, seed {longs[0]['seed']}, E_cont / E_track "
-                  "over 15 strides from each time. A gait, a learned term or an estimate that "
-                  "drifts does so over seconds.", "",
+                  f"the last window E_cont and E_track <= {b['E_cont']:g} %, worst channel"
+                  f"{judged_est}): each gait at {longs[0]['freq_Hz']:g} Hz, seed "
+                  f"{longs[0]['seed']}, E_cont / E_track{' / E_est' if est else ''} over 15 "
+                  "strides from each time. A gait, a learned term or an estimate that drifts "
+                  "does so over seconds.", "",
                   "| gait | " + " | ".join(f"from {x['from_s']:g} s" for x in w) + " | v mm/s |",
                   "|---" * (len(w) + 2) + "|"]
         for r in longs:
             lines.append(f"| {r['gait']} {r['freq_Hz']:g} Hz | " + " | ".join(
-                f"{x['E_cont_max']:.1f} / {x['E_track_max']:.1f}" for x in r["windows"])
+                f"{x['E_cont_max']:.1f} / {x['E_track_max']:.1f}"
+                + (f" / {x['E_est_max']:.1f}" if est else "") for x in r["windows"])
                 + f" | {r['v_mm_per_s']:.0f} |")
     if ctl:
         which = " and ".join(ctl[0].get("integrated") or ["swing", "lift"])

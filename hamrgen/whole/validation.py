@@ -322,9 +322,9 @@ def _long_run(res) -> dict:
 
 
 def _long_running(res) -> dict:
-    """The running robot over a long run: E_cont and E_track (worst channel, named) over the
-    paper's 15 strides from 0.2 s, from mid-run and at the run's end; windows that do not fit
-    the run are left out."""
+    """The running robot over a long run: E_cont, E_track and the actuators' E_est (worst
+    channel, named) over the paper's 15 strides from 0.2 s, from mid-run and at the run's
+    end; windows that do not fit the run are left out."""
     tr, f = res.trajectory, res.spec.freq_Hz
     t = tr["t_s"]
     strides = int(MEASURE_STRIDES)
@@ -332,8 +332,10 @@ def _long_running(res) -> dict:
     windows = []
     for start in _window_starts(t, f):
         w = {"from_s": start}
-        for metric, q in (("E_cont", tr["q_hat_m"]), ("E_track", tr["q_m"])):
-            e = window_cycle_metric(q, tr["q_ref_m"], tr["q_ref_m"], t, f, start, strides)
+        for metric, q, r in (("E_cont", tr["q_hat_m"], tr["q_ref_m"]),
+                             ("E_track", tr["q_m"], tr["q_ref_m"]),
+                             ("E_est", tr["q_hat_m"], tr["q_m"])):   # the estimate on the move
+            e = window_cycle_metric(q, r, r, t, f, start, strides)
             w[f"{metric}_max"] = round(float(e.max()), 2)
             w[f"{metric}_channel"] = names[int(e.argmax())]
         windows.append(w)
@@ -449,9 +451,11 @@ def running_robot_over_bound(doc: dict | None) -> list[str]:
     ``E_track`` was judged (no ``bounds.E_track``) judges E_cont alone. The long running
     runs (``long_running``: each gait at the middle stride frequency over LONG_RUN_S) are
     judged on the same bounds over their last 15 strides: a gait or estimate that drifts
-    shows there. So are the ground range's runs (``ground_range``, seed 0: the floor at
-    each end of its plausible range, issue 23's acceptance); one that stopped (the body
-    went unstable) fails as ``stopped``."""
+    shows there; and so is their estimate (the actuators' E_est, like the estimator
+    experiment's long run: at most LONG_RUN_E_EST_BOUND over the last window and
+    LONG_RUN_DRIFT_PP above the first). So are the ground range's runs (``ground_range``,
+    seed 0: the floor at each end of its plausible range, issue 23's acceptance); one that
+    stopped (the body went unstable) fails as ``stopped``."""
     if not doc:
         return []
     b = doc.get("bounds") or {}
@@ -473,17 +477,28 @@ def running_robot_over_bound(doc: dict | None) -> list[str]:
             who = (f"; {channel}, seed {worst['seed']}, the worst of {len(seeds)}" if channel else "")
             out.append(f"{metric}.whole.{r['gait']}.{r['freq_Hz']:g}Hz{at} = {val:.2f} % > "
                        f"{bound:g} % (by {val - bound:.2f} points{who})")
+    lb = b.get("long_run") or {"E_est": LONG_RUN_E_EST_BOUND, "drift_pp": LONG_RUN_DRIFT_PP}
     for r in doc.get("long_running") or []:     # the window that sees drift: the run's last
         w = (r.get("windows") or [None])[-1]
         if not w or len(r["windows"]) < 2:
             continue
+        where = f"whole.{r['gait']}.{r['freq_Hz']:g}Hz.from_{w['from_s']:g}s"
+        of = f"seed {r['seed']}, the last 15 strides of {r['seconds']:g} s"
         for metric, bound in bounds.items():
             val, channel = w[f"{metric}_max"], w[f"{metric}_channel"]
             if val > bound:
-                out.append(f"{metric}.whole.{r['gait']}.{r['freq_Hz']:g}Hz.from_{w['from_s']:g}s."
-                           f"{channel.split('.')[-1]} = {val:.2f} % > {bound:g} % (by "
-                           f"{val - bound:.2f} points; {channel}, seed {r['seed']}, the last 15 "
-                           f"strides of {r['seconds']:g} s)")
+                out.append(f"{metric}.{where}.{channel.split('.')[-1]} = {val:.2f} % > {bound:g} % "
+                           f"(by {val - bound:.2f} points; {channel}, {of})")
+        if "E_est_max" in w:   # the running robot's estimate, judged like the long run's
+            val, channel = w["E_est_max"], w["E_est_channel"]
+            rise = val - r["windows"][0]["E_est_max"]
+            if val > lb["E_est"]:
+                out.append(f"E_est.{where}.{channel.split('.')[-1]} = {val:.2f} % > "
+                           f"{lb['E_est']:g} % (by {val - lb['E_est']:.2f} points; {channel}, {of})")
+            if rise > lb["drift_pp"]:
+                out.append(f"E_est.{where}.{channel.split('.')[-1]} rose {rise:.2f} points over "
+                           f"the window from {r['windows'][0]['from_s']:g} s (> {lb['drift_pp']:g}: "
+                           f"the estimate drifts; {channel}, {of})")
     for row, end, cell in _ground_ends(doc):     # the same bounds on the floor's plausible ends
         where = f"{row['gait']}.{row['freq_Hz']:g}Hz.ground_{end}"
         if "stopped" in cell:
