@@ -453,3 +453,25 @@ def test_integral_action_on_the_lifts_brings_the_trot_within_its_bound(des):
     assert got["paper"][2] == [] and got["lift"][2] == ["lift"], got
     assert min(got["paper"][:2]) > 16.0, got
     assert max(got["lift"][:2]) <= 16.0, got
+
+
+def test_the_anchor_sees_the_leg_in_the_air_through_the_lift_integrals_drive(default_ident):
+    """Issue 23, a test of the mechanism: the lift integral carries the stance load as a
+    drive offset over the whole stride, which took the leg in the air out of the anchor's
+    voltage window. Measured on the running robot at trot 50 Hz: the leg anchored on 0-1 %
+    of its ticks against 16-18 % under the paper's law, and the estimate walked from 2-4 %
+    to 13-23 % within 15 s. With the window on the lift voltage net of the last tick's
+    integral drive the estimate holds (2-4 % at 15-30 s). Here, the default robot's gains
+    (the build's search result, given) and its trot at 50 Hz alone: 2.7 / 2.3 % from 0.2 /
+    15.5 s, against 3.8 / 18.9 % with the window on the voltage itself."""
+    from hamrgen.design.pipeline import DesignOptions, ReferenceSet, design
+    from hamrgen.whole.locomotion import window_cycle_metric
+    from hamrgen.whole.run import MEASURE_STRIDES
+    lift = design(default_ident, DesignOptions(k_p=1e11, process_noise_scale=1e8, k_i=None),
+                  ReferenceSet(gaits=("trot",), freqs_Hz=(50.0,)))
+    r = run(lift, RunSpec("trot", 50.0, seconds=16.0, seed=0), allow_hard_stop=True,
+            check_twin=False)
+    tr = r.trajectory
+    e = [float(window_cycle_metric(tr["q_hat_m"], tr["q_m"], tr["q_m"], tr["t_s"], 50.0, t0,
+                                   int(MEASURE_STRIDES)).max()) for t0 in (0.2, 15.5)]
+    assert e[1] <= 8.0 and e[1] - e[0] <= 2.0, e

@@ -387,6 +387,49 @@ def build_programs(des, ref_bounds: np.ndarray, uf_bound_V: float,
     raise CodegenError("fixed-point shifts did not settle across the legs")
 
 
+def _declare_feedback(p: Program, ctl, board, ref_bounds: np.ndarray) -> dict[int, tuple]:
+    """Declare the reference and error signals and the integrators' carried state (the
+    estimator's anchor reads the last tick's integral, before the controller computes
+    this tick's); returns each integrated actuator's (zmax, zlim).
+
+    Integral action's limit zmax: the integrated error whose drive reaches the whole
+    headroom about u_0 on its own (beyond, the drive is saturated anyway and a larger
+    integral would only wind up). In the error's own integers the integration is exact
+    (no rounding, nothing to feed back) and a plain 32-bit addition, so zlim is also at
+    most what keeps the sum of the integral and one tick's error in a 32-bit word; the
+    limit is a per-leg clip. Where that cap binds (Z_RESCALED) the integral has its own
+    scale."""
+    for i in range(4):
+        # reference and error in the estimate's scale (fits: |x_ref| << |x| bound), so the
+        # error is a plain subtraction
+        xs = p.signals[f"x{i}"]
+        p.add(f"xr{i}", ref_bounds[i], xs.unit, "reference table", scale=xs.scale)
+        p.add(f"e{i}", (ref_bounds[i] + xs.bound) / HEADROOM, xs.unit, scale=xs.scale)
+    out: dict[int, tuple] = {}
+    if not ctl.integral:
+        return out
+    for a in ctl.integrated:
+        zmax = board.headroom_V / float(np.abs(ctl.Li[:, a]).max())
+        es = p.signals[f"e{2 * a}"]
+        if p.forced.get(Z_RESCALED):
+            p.add(f"zi{a}", zmax, "m", "integrated position error", scale=zmax / Z_LIMIT)
+            p.signals[f"zi_p{a}"] = Signal(f"zi_p{a}", zmax / Z_LIMIT, p.signals[f"zi{a}"].bound,
+                                           "m", "integrated error (previous tick)")
+            out[a] = (zmax, None)
+            continue
+        zlim = min(zmax, (INT32_MAX - 1 - es.int_bound) * es.scale)
+        if zlim <= 0:
+            raise CodegenError(f"signal {p.leg}.e{2 * a}: the position error's bound leaves "
+                               "no room for its integral in a 32-bit word")
+        zlim = int(math.floor(zlim / es.scale)) * es.scale
+        # capped by more than the bounds' own margin: the integral would lose authority
+        p.z_capped |= zlim * HEADROOM < zmax
+        p.signals[f"zi_p{a}"] = Signal(f"zi_p{a}", es.scale, zlim, "m",
+                                       "integrated error (previous tick)")
+        out[a] = (zmax, zlim)
+    return out
+
+
 def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float,
                   forced: dict[str, int] | None = None, strict: bool = True) -> Program:
     """Integer program of one transmission of design ``des`` (hamrgen.design.pipeline.Design).
@@ -513,6 +556,7 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
         p.pick(f"ing{r}", use, f"{src}{r}", None)
     p.count("rec0", use, "rec_p0", des.recovery_ticks, "recovery ticks left")
     trust = "rec_p0"
+    z_limits = _declare_feedback(p, ctl, board, ref_bounds)
     if des.anchoring:
         # Anchoring (hamrgen.design.anchor): the leg in the air, where the model holds. The
         # lift's measured voltage at or above the threshold ath (its reference's, or the
@@ -521,8 +565,14 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
         vs1 = p.signals["v1"]
         p.add("ath", vs1.bound / HEADROOM, "V", "anchor threshold of the lift voltage", scale=vs1.scale)
         w_V = vs1.bound
-        p.add("gan", 2 * w_V + vs1.bound, "V", "lift voltage above the anchor threshold, less W")
-        p.lin("gan", [(1.0, "v1"), (-1.0, "ath")], const=-w_V)
+        # With the lift integrated, the window is on the lift voltage net of the last
+        # tick's integral drive: that drive carries the stance load and shifts the whole
+        # stride's voltage, which would take the leg in the air out of the window (the
+        # estimate then walks: docs/design.md, "Integral action on the robot, not on the rig")
+        net = ([(-float(ctl.Li[1, 1]), "zi_p1")] if "zi_p1" in p.signals else [])
+        zdrive = sum(abs(c) * p.signals[n].bound for c, n in net)
+        p.add("gan", 2 * w_V + vs1.bound + zdrive, "V", "lift voltage above the anchor threshold, less W")
+        p.lin("gan", [(1.0, "v1"), (-1.0, "ath")] + net, const=-w_V)
         lim = des.anchor_innovation_V[leg_index]
         hold = des.anchor_latch_ticks
         if hold:
@@ -567,13 +617,7 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
                   carry=True, guard=(trust, branch), resid=f"{nm}{i}")
     # controller
     lo, hi = board.dac_limits
-    for i in range(4):
-        # reference and error in the estimate's scale (fits: |x_ref| << |x| bound), so the
-        # error is a plain subtraction
-        xs = p.signals[f"x{i}"].scale
-        p.add(f"xr{i}", ref_bounds[i], p.signals[f"x{i}"].unit, "reference table", scale=xs)
-        p.add(f"e{i}", (ref_bounds[i] + p.signals[f"x{i}"].bound) / HEADROOM,
-              p.signals[f"x{i}"].unit, scale=xs)
+    for i in range(4):   # (xr, e declared by _declare_feedback)
         p.lin(f"e{i}", [(1.0, f"xr{i}"), (-1.0, f"xn{i}")])
     eb = np.array([p.signals[f"e{i}"].bound for i in range(4)])
     # run: the integrators run: the core drives this transmission (enabled) and integral
@@ -586,13 +630,7 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     ints = ctl.integrated
     if ctl.integral:
         for a in ints:
-            # Integral action's limit: the integrated error whose drive reaches the whole
-            # headroom about u_0 on its own (beyond, the drive is saturated anyway and a
-            # larger integral would only wind up), and at most what keeps the sum of the
-            # integral and one tick's error in a 32-bit word in the error's own integers.
-            # In that scale the integration is exact (no rounding, so nothing to feed
-            # back) and a plain 32-bit addition; the limit is a per-leg clip.
-            zmax = board.headroom_V / float(np.abs(ctl.Li[:, a]).max())
+            zmax, zlim = z_limits[a]
             es = p.signals[f"e{2 * a}"]
             # Anti-windup (conditional integration): while the last tick's command sat on a
             # drive rail the error is not integrated (more integral could not move the drive)
@@ -602,26 +640,13 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
                 # The error's scale cannot hold the limit on some leg: the integral in a
                 # scale that puts zmax at Z_LIMIT on every leg, its rounding fed back
                 # (carry), so that the sum stays exact over time
-                zs = zmax / Z_LIMIT
+                zs = p.signals[f"zi{a}"].scale
                 p.add(f"zt{a}", zmax + es.bound, "m", "integrated position error, tentative", scale=zs)
-                p.add(f"zi{a}", zmax, "m", "integrated position error", scale=zs)
-                p.signals[f"zi_p{a}"] = Signal(f"zi_p{a}", zs, p.signals[f"zi{a}"].bound, "m",
-                                               "integrated error (previous tick)")
                 p.lin(f"zt{a}", [(1.0, f"zi_p{a}"), (1.0, f"ez{a}")], clamp=(-Z_LIMIT, Z_LIMIT),
                       carry=True, real_clamp=(-zmax, zmax))
                 p.pick(f"zi{a}", "run", f"zt{a}", None)
                 zb[a] = p.signals[f"zi{a}"].bound
                 continue
-            zlim = min(zmax, (INT32_MAX - 1 - es.int_bound) * es.scale)
-            if zlim <= 0:
-                raise CodegenError(f"signal {p.leg}.e{2 * a}: the position error's bound leaves "
-                                   "no room for its integral in a 32-bit word")
-            z_int = int(math.floor(zlim / es.scale))
-            zlim = z_int * es.scale
-            # capped by more than the bounds' own margin: the integral would lose authority
-            p.z_capped |= zlim * HEADROOM < zmax
-            p.signals[f"zi_p{a}"] = Signal(f"zi_p{a}", es.scale, zlim, "m",
-                                           "integrated error (previous tick)")
             p.signals[f"zt{a}"] = Signal(f"zt{a}", es.scale, zlim + es.int_bound * es.scale, "m",
                                          "integrated position error, before its limit")
             p.lin(f"zt{a}", [(1.0, f"zi_p{a}"), (1.0, f"ez{a}")])
