@@ -66,6 +66,15 @@ def cycle_metric(a: np.ndarray, b: np.ndarray, norm: np.ndarray, t_s: np.ndarray
     return 100 * np.mean(out, axis=0)
 
 
+def integral_on(contact: bool) -> bool:
+    """Integral action as the rig's firmware sets it (``<prefix>_ctrl_integral``): off
+    against the rig's surface, a floor that does not give way (integrating the leg's
+    stance error there only presses it harder into the floor: docs/design.md, "Integral
+    action on the robot, not on the rig"); on in the air, as on the robot, whose body
+    rises."""
+    return not contact
+
+
 def run_experiment(design: Design, freq_Hz: float, contact: bool, gait: str | None,
                    seed: int = 11, loop=None, feedback: bool = True) -> Run:
     """Estimator validation (``gait=None``) or controller validation (trot/pronk;
@@ -130,9 +139,7 @@ def run_experiments(design: Design, freq_Hz: float, conditions: list[tuple[bool,
     q_hat = np.empty((n, B, N_CHANNELS))
     dac = np.empty((n, B, N_CHANNELS), np.int32)
     fb_arg = bool(fb[0]) if np.all(fb == fb[0]) else fb
-    # integral action as the rig's firmware sets it (Trial.integral): off against the
-    # rig's surface, a floor that does not give way
-    run = np.array([not c for c, _ in conditions])
+    run = np.array([integral_on(c) for c, _ in conditions])
     # the learned term (a design that learns): on the controller trials with feedback
     learning = (PhaseLearning(design, [f"{g}-{freq_Hz:g}Hz" if g is not None and feedback else None
                                        for _, g in conditions]) if design.learning else None)

@@ -29,7 +29,7 @@ from hamrgen.plant.drives import (MEASURE_CYCLES, SETTLE_CYCLES, SINE_AMPLITUDE_
                                   small_signal_drive_V)
 from hamrgen.plant import factory
 from hamrgen.plant.rig import RobotPlant
-from hamrgen.sil.experiments import channel_pair, cycle_metric, stance_ground_offset_m
+from hamrgen.sil.experiments import channel_pair, cycle_metric, integral_on, stance_ground_offset_m
 from hamrgen.sil.host import HostCore, as_records, parse_telemetry
 from hamrgen.sil.lockstep import Lockstep
 from hamrgen.robot.shape import N_CHANNELS, N_LEGS
@@ -46,11 +46,8 @@ class Trial:
 
     @property
     def integral(self) -> bool:
-        """Integral action on (``<prefix>_ctrl_integral``): off against the rig's surface,
-        a floor that does not give way (integrating the leg's stance error there only
-        presses it harder into the floor: docs/design.md, "Integral action on the robot,
-        not on the rig"); on in the air, as on the robot, whose body rises."""
-        return not self.contact
+        """Integral action as the rig's firmware sets it (:func:`integral_on`)."""
+        return integral_on(self.contact)
 
     @property
     def label(self) -> str:

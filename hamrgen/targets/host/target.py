@@ -50,8 +50,8 @@ class HostTarget:
                     continue
                 if op == OP_COMMAND:
                     host.integral(s.integral)
-                if op == OP_COMMAND and host.command(s.ref, bool(s.enable)) != 0:
-                    raise RuntimeError(f"{s.name}: command {s.ref} rejected by the core")
+                    if host.command(s.ref, bool(s.enable)) != 0:
+                        raise RuntimeError(f"{s.name}: command {s.ref} rejected by the core")
                 if pending:
                     host.missed(pending)
                     pending = 0
