@@ -79,8 +79,10 @@ def whole(des, gait: str, f: float, seconds: float, seed: int) -> str:
     hs = r.metrics.get("hard_stop")
     held = "-" if not hs else f"{hs['held_s'] * 1e3:.1f} ms"
     what = "E_est / tip" if gait == "sine" else "E_est / E_cont / E_track"
+    tip = r.metrics.get("tipped_over")
+    tipped = "-" if not tip else f"at {tip['t_s']:.2f} s over its {tip['edge']} edge"
     return (f"whole {gait:5s} {f:4g} Hz seed {seed}  {what}: " + " | ".join(cells)
-            + f"  hard-stop hold {held}")
+            + f"  hard-stop hold {held}  tipped over {tipped}")
 
 
 def main() -> None:

@@ -35,7 +35,8 @@ EXIT_CODES_HELP = """exit status:
        can be made (the message says why); DIR is left as it was
   3    verdict failed: a metric outside the paper's bounds (the running
        robot's E_cont and E_track included), a whole-robot experiment held
-       past a hard stop for over 10 ms, or fixed minus float over budget;
+       past a hard stop for over 10 ms or in which the robot tipped over,
+       or fixed minus float over budget;
        DIR and its report are written, the failing metrics printed
        (--allow-out-of-bounds: exit 0, printed as a warning)
   130  interrupted (Ctrl-C); DIR is left as it was"""
@@ -424,6 +425,11 @@ def cmd_run(args: argparse.Namespace) -> int:
             line += f", E_cont max {m['E_cont_max']:.1f} %"
         print(line + f"; {m['ticks']} ticks, " + ("bit-exact" if m["bit_exact"] else
                                                    f"{m['mismatched_ticks']} ticks differ from the twin"))
+        tip = m.get("tipped_over")
+        if tip:
+            print(f"the robot tipped over at {tip['t_s']:.2f} s, over its {tip['edge']} edge "
+                  f"({tip['tilt_deg']:.1f} deg against the {tip['limit_deg']:.1f} deg that takes its "
+                  "centre of mass past its feet); the metrics after it are of a robot on its chassis")
         print("wrote " + ", ".join(str(files[k]) for k in ("npz", "json", "png", "gif") if k in files))
         if "video_note" in files:
             print(f"no video: {files['video_note']}")

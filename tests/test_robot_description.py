@@ -133,6 +133,10 @@ CANNOT_STAND = {
     # six times the chassis: each lift asks for ~1.7 x the drive's headroom
     "lifts cannot hold it": (lambda t: set_key(t, "body", "chassis_mass_kg", "7.2e-3"),
                              "the lifts cannot hold the body"),
+    # the chassis' centre of mass 18 mm back: the robot's is behind its rear feet (12.75 mm)
+    "centre of mass past the feet": (lambda t: set_key(t, "body", "chassis_com_m",
+                                                       "[-18.0e-3, 0.0, -0.38e-3]"),
+                                     "its centre of mass is past its rear feet"),
 }
 
 
@@ -153,6 +157,11 @@ def test_a_body_that_cannot_stand_is_refused_in_one_line(case, hamr_text, write_
 
 def test_the_default_body_stands_with_margin():
     from hamrgen.plant.standing import check_standing, standing_margins
+    from hamrgen.plant.tipping import support
     r = load()
     check_standing(r)
     assert all(0.2 < v < 0.4 for v in standing_margins(r).values())
+    # it tips over its front or rear feet at 45.9 deg, its side feet at 54.8 deg
+    tip = support(r).tip_deg
+    assert tip["front"] == pytest.approx(45.9, abs=0.1) and tip["rear"] == pytest.approx(46.0, abs=0.1)
+    assert tip["left"] == pytest.approx(54.8, abs=0.1) == tip["right"]

@@ -182,6 +182,44 @@ def test_a_hold_past_a_hard_stop_in_a_whole_robot_experiment_fails_the_verdict()
     assert any(x.startswith("hard_stop.whole.pronk.10Hz: no physical limit met") for x in named)
 
 
+def test_a_robot_that_tips_over_fails_the_verdict_and_its_later_figures_say_so():
+    """docs/sil.md, "Tip-over": a judged whole-robot run in which the robot tipped over
+    (measured: the paper's law's pronk at 30 Hz rears up over its rear feet at 55.8 s of
+    60 s, and its last window's E_est rises 4.5 points) fails with a line that names the
+    time and the edge; a later window's E_est line says it comes after the tip-over, and
+    the line is grouped with its reference's, not blamed on the drive."""
+    from hamrgen.report.build import limits_met
+    from hamrgen.whole.validation import running_robot_over_bound, tipped_over_lines
+    tip = {"t_s": 55.8104, "edge": "rear", "tilt_deg": 46.9, "limit_deg": 45.96,
+           "margin_mm": -0.48, "upright_at_end": False, "hold_s": 0.1064}
+    doc = _whole()
+    assert tipped_over_lines(doc) == [] and checks(synthetic_sil(), doc)["within_bounds"]
+    w = lambda start, est: {"from_s": start, "E_cont_max": 10.0, "E_cont_channel": "RL.lift",  # noqa: E731
+                            "E_track_max": 11.0, "E_track_channel": "RL.lift",
+                            "E_est_max": est, "E_est_channel": "RL.lift"}
+    doc["bounds"]["long_run"] = {"E_est": 8.0, "E_est_leg_tip": 10.0, "drift_pp": 2.0}
+    doc["long_running"] = [{"gait": "pronk", "freq_Hz": 30.0, "seed": 0, "seconds": 60.0,
+                            "windows": [w(0.2, 3.1), w(30.0, 3.1), w(59.46, 7.6)],
+                            "tipped_over": tip}]
+    doc["runs"][2]["tipped_over"] = {**tip, "t_s": 0.31, "upright_at_end": True, "seed": 2}
+    c = checks(synthetic_sil(), doc)
+    assert [x for x in c["over_bounds"] if x.startswith("tipped")] == [
+        "tipped.whole.pronk.10Hz = at 0.31 s (seed 2: over its rear edge, tilted 46.9 deg "
+        "against the 46.0 deg that takes its centre of mass past its feet)",
+        "tipped.whole.pronk.30Hz.long_run = at 55.81 s (seed 0: over its rear edge, tilted "
+        "46.9 deg against the 46.0 deg that takes its centre of mass past its feet; still "
+        "over at the end)"]
+    assert running_robot_over_bound(doc) == [
+        "E_est.whole.pronk.30Hz.from_59.46s.lift rose 4.50 points over the window from 0.2 s "
+        "(> 2: the estimate drifts; RL.lift, seed 0, the last 15 strides of 60 s, after the "
+        "robot tipped over at 55.81 s)"]
+    assert verdict_exit_code(c) == 3
+    named = limits_met(c, [{"name": "drive", "value": 0.5}])
+    assert any(x.startswith("tipped.whole.pronk.10Hz: no physical limit met") for x in named)
+    del doc["long_running"][0]["tipped_over"]                       # drift it is, then
+    assert running_robot_over_bound(doc)[0].endswith("the last 15 strides of 60 s)")
+
+
 def test_checks_name_each_failing_metric_with_its_margin():
     ok = checks(synthetic_sil())
     assert ok["within_bounds"] and ok["fixed_minus_float_within_budget"]

@@ -17,7 +17,7 @@ import pytest
 import hamrgen.api
 from conftest import set_key
 from hamrgen.codegen.firmware import LIBRARY, generate
-from hamrgen.robot.load import load
+from hamrgen.robot.load import embedded_text, load
 from hamrgen.checks.fuzz import TEST_DESIGN, load_design
 from hamrgen.whole.locomotion import kinematic_step_length_m, locomotion
 from hamrgen.whole.run import (RunError, RunSpec, build_folder_firmware, hard_stop_hold,
@@ -475,3 +475,49 @@ def test_the_anchor_sees_the_leg_in_the_air_through_the_lift_integrals_drive(def
     e = [float(window_cycle_metric(tr["q_hat_m"], tr["q_m"], tr["q_m"], tr["t_s"], 50.0, t0,
                                    int(MEASURE_STRIDES)).max()) for t0 in (0.2, 15.5)]
     assert e[1] <= 8.0 and e[1] - e[0] <= 2.0, e
+
+
+def _pitched(deg: float, n: int) -> np.ndarray:
+    """(n, 4) unit quaternions (w, x, y, z) of the chassis pitched nose-up by ``deg``."""
+    a = math.radians(-deg) / 2          # about +y a positive angle dips the nose
+    return np.tile([math.cos(a), 0.0, math.sin(a), 0.0], (n, 1))
+
+
+def test_a_tip_over_is_the_centre_of_mass_past_the_feet_held_for_three_tipping_times():
+    """docs/sil.md, "Tip-over": the default robot's rest geometry tips over its rear feet at
+    46.0 deg; a pose past that on average over 3 sqrt(h / g) (106 ms) is a tip-over, a lean
+    past it for less (a body in flight) is not, nor is any pose short of it."""
+    from hamrgen.plant.tipping import support, tipped_over
+    sup = support(load())
+    assert sup.hold_s == pytest.approx(3 * math.sqrt(sup.height_m / 9.81)) == pytest.approx(0.106, abs=0.001)
+    t = np.arange(2500) * 4e-4
+    upright = _pitched(0.0, 2500)
+    assert tipped_over(sup, t, upright) is None
+    assert tipped_over(sup, t, _pitched(44.0, 2500)) is None          # short of the edge
+    lean = upright.copy()
+    lean[1000:1000 + 200] = _pitched(50.0, 200)                         # 80 ms past it
+    assert tipped_over(sup, t, lean) is None
+    fallen = upright.copy()
+    fallen[1000:] = _pitched(48.0, 1500)                               # past it, to the end
+    tip = tipped_over(sup, t, fallen)
+    assert tip["edge"] == "rear" and tip["t_s"] == pytest.approx(0.4, abs=0.01)
+    assert tip["tilt_deg"] == pytest.approx(48.0, abs=0.1) and not tip["upright_at_end"]
+    nose = upright.copy()
+    nose[1000:1400] = _pitched(-50.0, 400)                             # over the front, and back
+    tip = tipped_over(sup, t, nose)
+    assert tip["edge"] == "front" and tip["upright_at_end"]
+
+
+def test_a_run_records_its_tip_over(des, trot, tmp_path):
+    """The whole robot with its chassis' centre of mass 14 mm back: it stands (the whole
+    robot's is 6 deg inside its rear feet), and the trot rears it up over them at once.
+    The default robot's trot keeps its feet."""
+    assert trot.metrics["tipped_over"] is None
+    text = set_key(embedded_text("hamr"), "body", "chassis_com_m", "[-14.0e-3, 0.0, -0.38e-3]")
+    p = tmp_path / "tail_heavy.toml"
+    p.write_text(text)
+    r = run(des, RunSpec("trot", 30.0, seconds=0.5), robot=load(str(p)), cache=tmp_path,
+            allow_hard_stop=True, check_twin=False)
+    tip = r.metrics["tipped_over"]
+    assert tip is not None and tip["edge"] == "rear" and tip["t_s"] < 0.2, tip
+    assert tip["limit_deg"] == pytest.approx(6.1, abs=0.1) and tip["tilt_deg"] > tip["limit_deg"]

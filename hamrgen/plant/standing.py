@@ -4,6 +4,8 @@ before anything is built (``hamrgen robot show``, ``hamrgen build``):
 * the feet reach the floor: at the height where the feet, legs at rest (u_0), touch a
   flat floor, the chassis' underside must be above it (else the chassis lies on the floor
   and the legs paddle in the air);
+* the centre of mass is inside the support of the four feet at rest (else the body tips
+  over before it takes a step; :mod:`hamrgen.plant.tipping`);
 * the lifts can hold the body: standing on four feet, each leg's static share of the
   weight (the lever rule over the hips' fore-aft positions and the centre of mass) is a
   vertical force at the leg tip; through the transmission (the leg-tip map's lift
@@ -23,6 +25,7 @@ from hamrgen.errors import RobotError
 from hamrgen.plant.from_robot import transmission_params
 from hamrgen.plant.mjcf import standing_height_m, total_mass_kg
 from hamrgen.plant.params import N_STATES, PARAM_INDEX
+from hamrgen.plant.tipping import support
 from hamrgen.plant.transmission import expressions
 from hamrgen.robot.board import Board
 from hamrgen.robot.load import Robot
@@ -75,6 +78,13 @@ def check_standing(robot: Robot) -> None:
             f"{robot.source}: the feet do not reach the floor at u_0: with the legs at rest "
             f"the chassis' underside is {-bottom_m * 1e3:.2f} mm below the feet's lowest point "
             "(fix [body] chassis_size_m, [body.legs.*] hip_position_m or [legs.*] foot_offset_m)")
+    sup = support(robot)
+    edge, tip = min(sup.tip_deg.items(), key=lambda kv: kv[1])
+    if tip <= 0.0:
+        raise RobotError(
+            f"{robot.source}: the body cannot stand: its centre of mass is past its {edge} "
+            "feet, outside the support of the four feet at rest (fix [body] chassis_com_m "
+            "or [body.legs.*] hip_position_m)")
     headroom_V = Board.of(robot).headroom_V
     loads = leg_loads_N(robot)
     for leg, share in standing_margins(robot).items():

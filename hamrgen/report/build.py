@@ -13,7 +13,8 @@ from hamrgen._version import __version__
 from hamrgen.plant.from_robot import robot_params
 from hamrgen.plant.drives import voltage_frequency_response
 from hamrgen.report.whole import leg_tip_over_bound, whole_lines, whole_verdict_lines
-from hamrgen.whole.validation import hard_stop_over_limit, long_run_over_bound, running_robot_over_bound
+from hamrgen.whole.validation import (hard_stop_over_limit, long_run_over_bound,
+                                      running_robot_over_bound, tipped_over_lines)
 from hamrgen.sil.experiments import BOUNDS, LONG_RUN_BOUNDS
 from hamrgen.tuning import REPLICAS as SEARCH_REPLICAS
 
@@ -39,8 +40,8 @@ def checks(sil: dict, whole: dict | None = None) -> dict:
     experiment (leg-tip E_est against its bound, the paper's 6-15 %), its long run (the
     estimate over the last 15 strides of 30 s and its drift: ``long_run_over_bound``) and
     its DAC range are part of the verdict, and so are the running robot's E_cont and
-    E_track (worst channel and seed, bound 16 %: issue 23) and a hold past a hard stop
-    longer than ``hamrgen run`` allows in any of those experiments. The ground range's
+    E_track (worst channel and seed, bound 16 %: issue 23), a hold past a hard stop
+    longer than ``hamrgen run`` allows and a tip-over in any of those experiments. The ground range's
     runs are reported beside it.
 
     ``over_bounds`` and ``over_budget`` name each failing metric and its margin, one line
@@ -53,6 +54,7 @@ def checks(sil: dict, whole: dict | None = None) -> dict:
     over += long_run_over_bound(whole)
     over += running_robot_over_bound(whole)
     over += hard_stop_over_limit(whole)
+    over += tipped_over_lines(whole)
     for metric, envs in BOUNDS.items():
         for path, val in _leaves(sil["fixed"][metric]):
             env, side = path[0], path[-1]
@@ -210,7 +212,7 @@ def limits_met(checks: dict, limits: list) -> list[str]:
         out.append(f"E_est out of bounds: limited by the sensing, {sensing.get('text', '')}")
     running: dict[tuple, list[str]] = {}   # one line per reference: its failing figures
     for line in failed:
-        run = re.match(r"(E_cont|E_track|hard_stop)\.whole\.(trot|pronk)\.([\d.]+)Hz", line)
+        run = re.match(r"(E_cont|E_track|hard_stop|tipped)\.whole\.(trot|pronk)\.([\d.]+)Hz", line)
         if run:   # grouped by reference and the failing channel's kind of actuator
             kind = re.search(r"\.(swing|lift)(?: =| held)", line)
             running.setdefault((run.group(2), run.group(3), kind and kind.group(1)),

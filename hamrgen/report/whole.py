@@ -133,6 +133,18 @@ def whole_lines(doc: dict | None) -> list[str]:
                      f"for {1e3 * h['held_s']:.1f} ms from t = {h['start_s']:.3f} s (over the 10 ms "
                      "a `hamrgen run` stops at; recorded here with --allow-hard-stop; part of "
                      "the verdict)")
+    tips = [(r, f"{r['gait']} {r['freq_Hz']:g} Hz" + (f", {r['seconds']:g} s" if r.get("seconds") else ""))
+            for r in list(doc["runs"]) + list(doc.get("long_running") or []) if r.get("tipped_over")]
+    if lr and lr.get("tipped_over"):
+        tips.append((lr, f"the long run at {lr['freq_Hz']:g} Hz"))
+    for r, what in tips:
+        t = r["tipped_over"]
+        seed = f", seed {t.get('seed', r.get('seed'))}" if t.get("seed", r.get("seed")) is not None else ""
+        lines += ["", f"* {what}{seed}: the robot tipped over at {t['t_s']:.2f} s, over its "
+                  f"{t['edge']} edge ({t['tilt_deg']:.1f} deg against the {t['limit_deg']:.1f} deg "
+                  "that takes its centre of mass past its feet"
+                  + ("; upright again by the end" if t.get("upright_at_end") else "; still over at the end")
+                  + "; part of the verdict: docs/sil.md, \"Tip-over\")"]
     lines += ["", "epsilon is the paper's definition, m g v over the sum of the 8 actuators' "
               "mean i^m V^m (motional current times amplifier-side voltage).",
               "", f"![whole robot]({FIGURE})"]

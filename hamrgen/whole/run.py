@@ -48,6 +48,7 @@ from hamrgen.design.references import GaitSpec, Kinematics, PHASE_OFFSETS
 from hamrgen.errors import UserError
 from hamrgen.plant.drives import SINE_AMPLITUDE_M, sine_drive_V, small_signal_drive_V
 from hamrgen.plant.factory import make_plant
+from hamrgen.plant.tipping import floor_normal, support, tipped_over
 from hamrgen.plant.whole_robot import UnstableError, WholeRobotPlant, ledger
 from hamrgen.robot.load import Robot
 from hamrgen.sil.host import HostCore, as_records, parse_telemetry
@@ -448,6 +449,8 @@ def _metrics(des, robot, spec: RunSpec, gspec, traj, plant, window, strides) -> 
         "mass_kg": mass, "locomotion": loco.document(),
         "E_est_leg_tip": per(e_tip, ("x", "z")), "E_est_leg_tip_max": round(float(e_tip.max()), 2),
         "E_est": per(e_q, ("swing", "lift")), "E_est_max": round(float(e_q.max()), 2),
+        # a robot on its chassis measures nothing of its gait: the first tip-over, or None
+        "tipped_over": tipped_over(support(robot), t_s, traj["body_quat"], floor_normal(robot)),
     }
     if spec.mode == "closed-loop":
         e_c = window_cycle_metric(traj["q_hat_m"], traj["q_ref_m"], traj["q_ref_m"], t_s, f, first_s, cycles)

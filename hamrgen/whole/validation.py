@@ -117,6 +117,7 @@ def _summary(res) -> dict:
            "E_est_leg_tip": m["E_est_leg_tip"], "E_est_leg_tip_max": m["E_est_leg_tip_max"],
            "E_est_max": m["E_est_max"], "strides": m["strides_measured"],
            "seconds": round(res.seconds, 1), "hard_stop": m["hard_stop"],
+           "tipped_over": m.get("tipped_over"),
            "integral_action": m["firmware"]["integral_action"],
            "integrated": m["firmware"].get("integrated", []),
            **{k: loc[k] for k in ("v_mm_per_s", "v_bl_per_s", "nu", "sigma", "epsilon", "cot",
@@ -268,7 +269,8 @@ def _ground_cell(res) -> dict:
             "E_track_channel": _worst_channel(m["E_track"]),
             "sigma": round(m["locomotion"]["sigma"], 3), "bit_exact": m["bit_exact"],
             "hard_stop_s": None if not hold else round(hold["held_s"], 4),
-            **({"hard_stop": hold} if hold else {})}
+            **({"hard_stop": hold} if hold else {}),
+            **({"tipped_over": m["tipped_over"]} if m.get("tipped_over") else {})}
 
 
 def _ground(rng, grouped: list[dict], ground_res: dict) -> dict:
@@ -318,7 +320,7 @@ def _long_run(res) -> dict:
     return {"gait": res.spec.gait, "freq_Hz": f, "seconds": res.spec.seconds,
             "ticks": m["ticks"], "bit_exact": m["bit_exact"],
             "first_mismatch": m["first_mismatch"], "windows": windows,
-            "hard_stop": m["hard_stop"]}
+            "hard_stop": m["hard_stop"], "tipped_over": m.get("tipped_over")}
 
 
 def _long_running(res) -> dict:
@@ -343,7 +345,8 @@ def _long_running(res) -> dict:
     return {"gait": res.spec.gait, "freq_Hz": f, "seconds": res.spec.seconds, "seed": res.spec.seed,
             "ticks": m["ticks"], "bit_exact": m["bit_exact"], "dac_in_range": m["dac_in_range"],
             "first_mismatch": m["first_mismatch"], "windows": windows,
-            "v_mm_per_s": round(m["locomotion"]["v_mm_per_s"], 1), "hard_stop": m["hard_stop"]}
+            "v_mm_per_s": round(m["locomotion"]["v_mm_per_s"], 1), "hard_stop": m["hard_stop"],
+            "tipped_over": m.get("tipped_over")}
 
 
 def _worst_channel(per_channel: dict) -> str:
@@ -374,6 +377,9 @@ def _grouped(results) -> list[dict]:
                                          for k in ("swing", "lift")}
         holds = [dict(r.metrics["hard_stop"], seed=r.spec.seed) for r in rs if r.metrics["hard_stop"]]
         row["hard_stop"] = max(holds, key=lambda h: h["held_s"]) if holds else None  # the longest
+        tips = [dict(r.metrics["tipped_over"], seed=r.spec.seed) for r in rs
+                if r.metrics.get("tipped_over")]
+        row["tipped_over"] = min(tips, key=lambda x: x["t_s"]) if tips else None   # the first
         row["ticks"] = sum(r.metrics["ticks"] for r in rs)
         row["bit_exact"] = all(r.metrics["bit_exact"] for r in rs)
         row["dac_in_range"] = all(r.metrics["dac_in_range"] for r in rs)
@@ -408,12 +414,10 @@ def long_run_over_bound(doc: dict | None) -> list[str]:
     return out
 
 
-def hard_stop_over_limit(doc: dict | None) -> list[str]:
-    """One line per whole-robot experiment that held an actuator past its hard stop for
-    longer than the HARD_STOP_LIMIT_S a ``hamrgen run`` refuses: the estimator experiments
-    and the long run (a leg pressed on its stop is no experiment of the estimate) and the
-    running robot (every controller seed, and the ground range's ends: a leg on its stop is
-    not tracking; issue 23)."""
+def _judged_runs(doc: dict | None) -> list[tuple[dict, str]]:
+    """Every whole-robot experiment the verdict judges, with its name in the verdict's
+    lines: the estimator experiments and the long run, and the running robot (every
+    controller seed, the long running runs and the ground range's ends)."""
     if not doc:
         return []
     runs = [r for r in doc.get("runs") or [] if r.get("mode") in ("estimator", "closed-loop")]
@@ -425,9 +429,6 @@ def hard_stop_over_limit(doc: dict | None) -> list[str]:
               "seed": row["seed"], "end": end} for row, end, cell in _ground_ends(doc)]
     out = []
     for r in runs:
-        h = r.get("hard_stop")
-        if not h or h["held_s"] <= HARD_STOP_LIMIT_S + 1e-12:
-            continue
         if r["mode"] == "closed-loop":
             what = (f"{r['gait']}.{r['freq_Hz']:g}Hz" + (".long_run" if r.get("long") else "")
                     + (f".ground_{r['end']}" if r.get("end") else ""))
@@ -435,10 +436,45 @@ def hard_stop_over_limit(doc: dict | None) -> list[str]:
             what = f"long_run.{r['freq_Hz']:g}Hz"
         else:
             what = f"estimator.{r['freq_Hz']:g}Hz"
+        out.append((r, what))
+    return out
+
+
+def hard_stop_over_limit(doc: dict | None) -> list[str]:
+    """One line per whole-robot experiment that held an actuator past its hard stop for
+    longer than the HARD_STOP_LIMIT_S a ``hamrgen run`` refuses: the estimator experiments
+    and the long run (a leg pressed on its stop is no experiment of the estimate) and the
+    running robot (every controller seed, and the ground range's ends: a leg on its stop is
+    not tracking; issue 23)."""
+    out = []
+    for r, what in _judged_runs(doc):
+        h = r.get("hard_stop")
+        if not h or h["held_s"] <= HARD_STOP_LIMIT_S + 1e-12:
+            continue
         seed = f", seed {h.get('seed', r.get('seed'))}" if r["mode"] == "closed-loop" else ""
         out.append(f"hard_stop.whole.{what} = {1e3 * h['held_s']:.1f} ms > "
                    f"{1e3 * HARD_STOP_LIMIT_S:g} ms ({h['channel']} held past its hard stop "
                    f"from t = {h['start_s']:.3f} s{seed})")
+    return out
+
+
+def tipped_over_lines(doc: dict | None) -> list[str]:
+    """One line per judged whole-robot experiment in which the robot tipped over
+    (:func:`hamrgen.plant.tipping.tipped_over`: its centre of mass past its feet). A robot
+    on its chassis is not running, and what a run measures after it is of that robot: the
+    line names the time, so that a figure of a later window is not read as drift."""
+    out = []
+    for r, what in _judged_runs(doc):
+        tip = r.get("tipped_over")
+        if not tip:
+            continue
+        seed = tip.get("seed", r.get("seed"))
+        who = f"seed {seed}: " if seed is not None and r["mode"] == "closed-loop" else ""
+        out.append(f"tipped.whole.{what} = at {tip['t_s']:.2f} s ({who}over its {tip['edge']} "
+                   f"edge, tilted {tip['tilt_deg']:.1f} deg against the {tip['limit_deg']:.1f} "
+                   f"deg that takes its centre of mass past its feet"
+                   + ("" if tip.get("upright_at_end", False) else "; still over at the end")
+                   + ")")
     return out
 
 
@@ -484,6 +520,9 @@ def running_robot_over_bound(doc: dict | None) -> list[str]:
             continue
         where = f"whole.{r['gait']}.{r['freq_Hz']:g}Hz.from_{w['from_s']:g}s"
         of = f"seed {r['seed']}, the last 15 strides of {r['seconds']:g} s"
+        tip = r.get("tipped_over")
+        if tip and tip["t_s"] < w["from_s"] + MEASURE_STRIDES / r["freq_Hz"]:
+            of += f", after the robot tipped over at {tip['t_s']:.2f} s"
         for metric, bound in bounds.items():
             val, channel = w[f"{metric}_max"], w[f"{metric}_channel"]
             if val > bound:
@@ -525,6 +564,6 @@ def _ground_ends(doc: dict) -> list[tuple[dict, str, dict]]:
     return [(row, end, row[end]) for row in g.get("rows") or [] for end in ENDS if end in row]
 
 
-__all__ = ["WholeValidation", "hard_stop_over_limit", "running_robot_over_bound", "E_TRACK_BOUND", "validate_whole", "E_EST_TIP_BOUND",
+__all__ = ["WholeValidation", "hard_stop_over_limit", "tipped_over_lines", "running_robot_over_bound", "E_TRACK_BOUND", "validate_whole", "E_EST_TIP_BOUND",
            "E_CONT_BOUND", "LONG_RUN_S", "LONG_RUN_E_EST_BOUND", "LONG_RUN_TIP_BOUND", "LONG_RUN_DRIFT_PP", "long_run_over_bound",
            "CONTROLLER_SEEDS", "GROUND_SEED", "GROUND_METRICS"]
