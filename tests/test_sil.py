@@ -149,6 +149,19 @@ def test_faults_keep_the_dac_in_range_and_the_sanitizer_build_clean(des, built, 
     assert r["peak_error_percent"] < r["nominal_error_percent"] + 1.0 and r["recovery_ms"] == 0.0, r
 
 
+def test_a_fault_run_reads_the_modules_start_and_horizon_when_it_runs(des, built, monkeypatch):
+    """benchmarks/recovery_scan.py sets faults.FAULT_START_CYCLES per stride phase and
+    faults.AFTER_SECONDS for its horizon. Bound as defaults when the module was read,
+    neither moved: every "phase" of its tables was the fault at 8 strides, over 60 s."""
+    core, _, lib = built
+    monkeypatch.setattr(faults, "FAULT_START_CYCLES", 2.25)
+    monkeypatch.setattr(faults, "AFTER_SECONDS", 0.1)
+    r = faults._run(des, core, lib, "dropped-ticks")
+    hz = des.robot.loop_hz
+    assert r["n0"] == round(2.25 / faults.FREQ_HZ * hz)
+    assert len(r["q"]) == r["n0"] + r["n1"] + round(0.1 * hz)
+
+
 def cli(*args, cwd=REPO):
     return subprocess.run([sys.executable, "-m", "hamrgen", *args], capture_output=True,
                           text=True, cwd=cwd)

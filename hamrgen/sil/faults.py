@@ -72,10 +72,14 @@ def parse(names: list[str]) -> list[str]:
 
 
 def _run(des, core, lib, name: str | None, seed: int = 5, like: str | None = None,
-         after_s: float = AFTER_SECONDS, start_cycles: float = FAULT_START_CYCLES):
+         after_s: float | None = None, start_cycles: float | None = None):
     """A faulted run of ``name``, or (``name`` None) the nominal run as long as ``like``'s;
-    ``after_s`` seconds after the fault (a shorter run is a prefix of the longer one),
-    which starts ``start_cycles`` strides in."""
+    ``after_s`` seconds after the fault (default ``AFTER_SECONDS``; a shorter run is a
+    prefix of the longer one), which starts ``start_cycles`` strides in (default
+    ``FAULT_START_CYCLES``). The defaults are read at the call, so that a scan that sets
+    the module's figures (benchmarks/recovery_scan.py) runs what it asks for."""
+    after_s = AFTER_SECONDS if after_s is None else after_s
+    start_cycles = FAULT_START_CYCLES if start_cycles is None else start_cycles
     toggling = (name or like) == "contact-toggle"
     trial = Trial(FREQ_HZ, toggling, CHECK_GAIT)
     plant = make_plant(des, [trial], seed)
