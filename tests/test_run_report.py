@@ -75,7 +75,8 @@ def test_run_figure_from_the_npz_round_trip(traj, tmp_path):
         loaded = {k: z[k] for k in z.files}
     png = tmp_path / "RUN.png"
     metrics = {"locomotion": {"v_mm_per_s": -41.7, "nu": -0.15, "sigma": 0.62,
-                              "epsilon": 0.004, "window_s": [0.0, 0.0667]}}
+                              "epsilon": 0.004, "window_s": [0.0, 0.0667]},
+               "tipped_over": {"t_s": 0.05, "edge": "rear"}}    # marked on the speed panel
     run_figure(loaded, metrics, png)
     with Image.open(png) as im:
         assert im.format == "PNG" and im.size == (1200, 750)

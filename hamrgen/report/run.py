@@ -182,6 +182,11 @@ def run_figure(traj: Mapping[str, Any], metrics: Mapping[str, Any] | None, path:
     if isinstance(m, Mapping) and isinstance(m.get("v_mm_per_s"), (int, float)):
         ax_v.axhline(float(m["v_mm_per_s"]), color="C1", ls="--", lw=1.0,
                      label=f"v = {m['v_mm_per_s']:.1f} mm/s")
+    tip = metrics.get("tipped_over") if isinstance(metrics, Mapping) else None
+    if isinstance(tip, Mapping) and isinstance(tip.get("t_s"), (int, float)):
+        # what the speed shows after it is a robot on its chassis
+        ax_v.axvline(float(tip["t_s"]), color="C3", lw=1.5,
+                     label=f"tipped over ({tip.get('edge', '?')} edge), t = {tip['t_s']:.2f} s")
     ax_v.axhline(0.0, color="k", lw=0.5)
     ax_v.set(xlabel="t [s]", ylabel="forward speed [mm/s]", title="forward speed")
     ax_v.legend(fontsize=8, loc="best")
