@@ -72,6 +72,8 @@ def test_load_and_save_design_round_trip(tmp_path):
     again = hamrgen.load_design(str(out))
     assert build_core(again).design_hash == build_core(des).design_hash
     assert "kept" in out.read_text()               # the report is stored beside the design
+    # a design kept compressed reads as itself (`hamrgen run --design x.json.gz` too)
+    assert build_core(hamrgen.load_design(TEST_DESIGN)).design_hash == build_core(des).design_hash
 
 
 def test_load_design_refuses_a_file_that_is_not_one(tmp_path):
@@ -79,6 +81,10 @@ def test_load_design_refuses_a_file_that_is_not_one(tmp_path):
     bad.write_text("{}")
     with pytest.raises(hamrgen.UserError, match="x.json"):
         hamrgen.load_design(bad)
+    gz = tmp_path / "x.json.gz"
+    gz.write_text("not gzip")
+    with pytest.raises(hamrgen.UserError, match="x.json.gz: not a readable design file"):
+        hamrgen.load_design(gz)
 
 
 def test_guide_example_runs(tmp_path):

@@ -8,7 +8,6 @@ docs/firmware-checks.md describes both checks.
 
 from __future__ import annotations
 
-import gzip
 import os
 import re
 import shutil
@@ -41,16 +40,7 @@ def load_design(path: Path = TEST_DESIGN):
     """A design file, gzip-compressed (``.gz``) or not. The default is the checked-in
     design of the default robot with one reference (trot 30 Hz): designing takes ~30 s,
     too long for the checks' tests, which only need some generated core."""
-    path = Path(path)
-    if path.suffix != ".gz":
-        return artifact.load(path)[0]
-    with tempfile.TemporaryDirectory() as tmp:
-        plain = Path(tmp) / path.stem
-        try:
-            plain.write_bytes(gzip.decompress(path.read_bytes()))
-        except (OSError, gzip.BadGzipFile) as exc:
-            raise UserError(f"{path}: not a readable gzip design file ({exc})") from None
-        return artifact.load(plain)[0]
+    return artifact.load(Path(path))[0]
 
 
 # ---------------------------------------------------------------- fuzzing

@@ -14,6 +14,7 @@ calibration and models, and ``hamrgen design`` completes it.
 from __future__ import annotations
 
 import dataclasses
+import gzip
 import hashlib
 import json
 from pathlib import Path
@@ -131,13 +132,17 @@ def _build(cls, data: dict, arrays: tuple[str, ...] = ()) -> Any:
 
 
 def load(path: str | Path) -> tuple[Design, dict]:
-    """Read a design file; returns (design, report). Raises :class:`DesignFileError`."""
+    """Read a design file, gzip-compressed when its name ends in ``.gz``; returns (design,
+    report). Raises :class:`DesignFileError`."""
     path = Path(path)
     if not path.is_file():
         raise DesignFileError(f"{path}: no such design file; create it with `hamrgen design --out {path}`")
     try:
-        doc = json.loads(path.read_text("utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raw = path.read_bytes()
+        if path.suffix == ".gz":          # a design kept compressed (tests/data's is)
+            raw = gzip.decompress(raw)
+        doc = json.loads(raw.decode("utf-8"))
+    except (OSError, EOFError, gzip.BadGzipFile, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise DesignFileError(f"{path}: not a readable design file ({exc}); re-create it with "
                               "`hamrgen design`") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
