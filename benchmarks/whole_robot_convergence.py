@@ -14,21 +14,26 @@ passes; otherwise it passes as "within spread" when the change is below the seed
 spread across seeds (the larger of the two steps' standard deviations over seeds: a
 chaotic gait, where a step's effect cannot be told from a noise realisation's), else fails.
 
+``--ground low|high`` runs the robot with its floor at that end of its plausible range
+(``hamrgen.robot.ground``, the ends the build judges): is the step converged there too?
+
 Run: PYTHONPATH=. python benchmarks/whole_robot_convergence.py --design build/hamr/design.json
      [--seeds 4] [--seconds 2] [--refs trot:10,trot:30,trot:50,pronk:10,pronk:30,pronk:50]
-     [--substeps 8,16,32] [--workers 2]
+     [--substeps 8,16,32] [--workers 2] [--ground nominal|low|high]
 (about 5 minutes on 2 cores with the defaults)
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from hamrgen.design.artifact import load as load_design
+from hamrgen.robot.ground import ground_range
 from hamrgen.robot.load import embedded_text, parse
 from hamrgen.robot.variants import Edit, Variant, apply
 from hamrgen.whole.run import RunSpec, run
@@ -51,9 +56,14 @@ def _robot_text(n: int) -> str:
 
 
 def one(args: tuple) -> dict:
-    design_file, gait, freq, n_sub, seed, seconds = args
+    design_file, gait, freq, n_sub, seed, seconds, end = args
     des, _ = load_design(design_file)
     robot = parse(_robot_text(n_sub), f"hamr-sub{n_sub}")
+    if end != "nominal":
+        # the floor's end, at this scan's step (robot_at would refine the step itself)
+        at = ground_range(robot).robot_at(robot, end)
+        robot = dataclasses.replace(at, data={**at.data, "loop": {
+            **at.data["loop"], "whole_robot_substeps": n_sub}})
     t0 = time.perf_counter()
     r = run(des, RunSpec(gait, freq, seconds=seconds, seed=seed), robot=robot,
             design_file=Path(design_file), allow_hard_stop=True, check_twin=False)
@@ -91,17 +101,19 @@ def main() -> None:
     ap.add_argument("--substeps", default="8,16,32",
                     help="whole-robot substeps per tick (loop.whole_robot_substeps), coarse to fine")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--ground", choices=("nominal", "low", "high"), default="nominal",
+                    help="the floor at this end of its plausible range (default: nominal)")
     a = ap.parse_args()
     refs = [(g, float(f)) for g, f in (r.split(":") for r in a.refs.split(","))]
     factors = [int(x) for x in a.substeps.split(",")]
     default = parse(embedded_text("hamr"), "hamr").data["loop"]["whole_robot_substeps"]
-    jobs = [(a.design, g, f, k, s, a.seconds) for g, f in refs for k in factors
+    jobs = [(a.design, g, f, k, s, a.seconds, a.ground) for g, f in refs for k in factors
             for s in range(a.seeds)]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(a.workers) as pool:
         rows = list(pool.map(one, jobs))
     print(f"# {len(rows)} runs of {a.seconds:g} s in {time.perf_counter() - t0:.0f} s wall "
-          f"({a.workers} workers), seeds 0-{a.seeds - 1}")
+          f"({a.workers} workers), seeds 0-{a.seeds - 1}, the floor: {a.ground}")
     n_fail = 0
     for g, f in refs:
         sel = [r for r in rows if r["gait"] == g and r["freq"] == f]

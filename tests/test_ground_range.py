@@ -43,8 +43,10 @@ def test_a_robot_at_an_end_is_the_description_with_its_floor_moved(end):
     assert {k: e.data["arena"][k] for k in g.arena_at(end)} == g.arena_at(end)
     for held in HELD:                                       # held at the nominal
         assert e.data["arena"][held] == r.data["arena"][held]
-    for table in set(r.data) - {"arena", "name"}:           # nothing else moves
+    for table in set(r.data) - {"arena", "name", "loop"}:   # nothing else moves
         assert e.data[table] == r.data[table], table
+    steps = {"low": 8, "high": 32}[end]                     # but the step, on a stiffer floor
+    assert e.data["loop"] == {**r.data["loop"], "whole_robot_substeps": steps}
     assert parse(e.text, "again").data == e.data            # its text states what runs
     assert "# [E] card stock" in e.text                     # comments kept
     assert g.robot_at(r, "nominal") is r
@@ -56,6 +58,25 @@ def test_a_description_not_written_key_by_key_gets_the_end_in_its_data():
     e = ground_range(bare).robot_at(bare, "high")
     assert e.data["arena"]["normal_stiffness_N_per_m"] == 2000.0 and e.text == ""
     assert bare.data["arena"]["normal_stiffness_N_per_m"] == 500.0     # not mutated
+    assert e.data["loop"]["whole_robot_substeps"] == 32 and bare.data["loop"]["whole_robot_substeps"] == 8
+
+
+def test_a_stiffer_floor_runs_on_a_step_refined_for_its_fastest_contact_motion():
+    """docs/plant-model.md, "The whole robot's step": the description's step is converged
+    on its own floor. At the high end (stiffness and damping x4) the pronk at 30 Hz moved
+    its E_cont 3.7 points from 8 to 16 substeps and 6.2 from 16 to 32 (0.8 from 32 to 64),
+    so an end runs at the description's step times the larger of sqrt(stiffness ratio)
+    (a spring's period) and the damping ratio (a damper's time constant). A softer floor
+    keeps the description's step, and no floor asks past the schema's 256."""
+    from hamrgen.robot.ground import converged_substeps
+    r = load()
+    a = r.data["arena"]
+    k, b = a["normal_stiffness_N_per_m"], a["normal_damping_Ns_per_m"]
+    assert converged_substeps(r, {"normal_stiffness_N_per_m": 4 * k}) == 16
+    assert converged_substeps(r, {"normal_stiffness_N_per_m": 4 * k, "normal_damping_Ns_per_m": 4 * b}) == 32
+    assert converged_substeps(r, {"tangential_damping_Ns_per_m": 3 * a["tangential_damping_Ns_per_m"]}) == 24
+    assert converged_substeps(r, {"normal_stiffness_N_per_m": k / 4, "normal_damping_Ns_per_m": b / 4}) == 8
+    assert converged_substeps(r, {"normal_stiffness_N_per_m": 1e6 * k}) == 256
 
 
 def test_the_description_can_state_its_own_range(hamr_text):

@@ -171,6 +171,10 @@ def ground_lines(g: dict | None) -> list[str]:
         f"{_GROUND_LABELS.get(k, (k, ''))[0]} {v[col]:g}{_GROUND_LABELS.get(k, (k, ''))[1]}"
         for k, v in keys.items()) for col in g["columns"])
     held = ", ".join(f"`{k}`" for k in g["range"].get("held", {})) or "nothing"
+    steps = g.get("substeps") or {}
+    step = (" Physics substeps per tick: " + ", ".join(f"{end} {n}" for end, n in steps.items())
+            + " (a stiffer floor's ends run on a step refined with the square root of its "
+            "stiffness: docs/plant-model.md, \"The whole robot's step\")." if steps else "")
     lines = ["", "### Ground range", "",
              ("Part of the verdict (E_cont and E_track <= 16 %, the worst channel, and no hold "
               "past a hard stop over 10 ms, as on the nominal floor; a run that went unstable "
@@ -178,8 +182,8 @@ def ground_lines(g: dict | None) -> list[str]:
              + f"the closed-loop gaits (seed {g['seed']}) on the "
              f"robot with its floor at each end of its plausible range (`[arena]`, "
              f"docs/robot-format.md: friction sourced, stiffness and damping estimates), beside "
-             f"the nominal floor's seed-{g['seed']} run. {ends}; held at the nominal: {held}. "
-             "Each cell is low / nominal / high; E_cont and E_track are the worst actuator.", "",
+             f"the nominal floor's seed-{g['seed']} run. {ends}; held at the nominal: {held}."
+             f"{step} Each cell is low / nominal / high; E_cont and E_track are the worst actuator.", "",
              "| gait | f Hz | v mm/s | E_cont max % | E_track max % | sigma |",
              "|---|---|---|---|---|---|"]
     stops = []

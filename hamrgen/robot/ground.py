@@ -23,6 +23,7 @@ A description may state its own range with the optional ``[arena]`` keys
 from __future__ import annotations
 
 import copy
+import math
 import re
 from dataclasses import dataclass
 
@@ -94,15 +95,22 @@ class GroundRange:
         if column == "nominal":
             return robot
         values = self.arena_at(column)
-        text = _edit_arena(robot.text, values)
+        substeps = converged_substeps(robot, values)
+        loop = ({} if substeps == robot.data["loop"]["whole_robot_substeps"]
+                else {"whole_robot_substeps": substeps})
+        text = _edit_table(robot.text, "arena", values)
+        if text is not None and loop:
+            text = _edit_table(text, "loop", loop)
         if text is not None:
             text = re.sub(r'(?m)^name = "([^"]*)"', lambda m: f'name = "{m.group(1)}-ground-{column}"',
                           text, count=1)
             out = parse(text, f"{robot.source} (ground {column})")
-            if all(out.data["arena"][k] == v for k, v in values.items()):
+            if (all(out.data["arena"][k] == v for k, v in values.items())
+                    and all(out.data["loop"][k] == v for k, v in loop.items())):
                 return out
         data = copy.deepcopy(robot.data)
         data["arena"].update(values)
+        data["loop"].update(loop)
         data["name"] = f"{robot.name}-ground-{column}"
         return Robot(data=data, source=f"{robot.source} (ground {column})", text=robot.text)
 
@@ -112,8 +120,32 @@ class GroundRange:
                 "held": dict(HELD)}
 
 
-def _edit_arena(text: str, values: dict[str, float]) -> str | None:
-    """``text`` with each key of ``values`` set in its ``[arena]`` table (one ``key = value``
+#: the floor's keys that set the contact's fastest motion: its springs (a foot on a spring
+#: floor moves at sqrt(k / m)) and its dampers (a foot on a damper settles in m / b)
+STIFFNESS_KEYS = ("normal_stiffness_N_per_m", "tangential_stiffness_N_per_m")
+DAMPING_KEYS = ("normal_damping_Ns_per_m", "tangential_damping_Ns_per_m")
+
+
+def converged_substeps(robot: Robot, arena: dict[str, float]) -> int:
+    """The whole robot's physics substeps per tick for ``robot`` on a floor with the
+    ``[arena]`` values ``arena``: the description's own (its converged step on its own
+    floor, docs/plant-model.md "The whole robot's step"), refined by as much as the new
+    floor's fastest contact motion is faster than its own floor's: the square root of the
+    stiffer spring's ratio, or the larger damper's ratio, whichever is larger; never
+    fewer than the description's, never past the schema's 256. Measured on the default
+    robot's floor at its high end (x4 both): the pronk at 30 Hz moved its E_cont 3.7
+    points from 8 to 16 substeps and 6.2 from 16 to 32, and 0.8 from 32 to 64."""
+    n0 = int(robot.data["loop"]["whole_robot_substeps"])
+    a = robot.data["arena"]
+
+    def ratios(keys):
+        return [float(arena.get(k, a[k])) / float(a[k]) for k in keys if float(a[k]) > 0]
+    factor = max([math.sqrt(r) for r in ratios(STIFFNESS_KEYS)] + ratios(DAMPING_KEYS) + [1.0])
+    return int(min(256, max(n0, math.ceil(n0 * factor - 1e-9))))
+
+
+def _edit_table(text: str, name: str, values: dict[str, float]) -> str | None:
+    """``text`` with each key of ``values`` set in its ``[name]`` table (one ``key = value``
     line each, comments kept), or None when a key is not found there."""
     pieces = re.split(r"(?m)^(\[[^\]\n]+\][^\n]*\n)", text)
     table = ""
@@ -123,7 +155,7 @@ def _edit_arena(text: str, values: dict[str, float]) -> str | None:
         if m:
             table = m.group(1).strip()
             continue
-        if table != "arena":
+        if table != name:
             continue
         for key, v in values.items():
             piece, n = re.subn(rf"(?m)^({re.escape(key)}\s*=\s*)([-+0-9.eE_]+)",
@@ -161,4 +193,5 @@ def ground_range(robot: Robot) -> GroundRange:
 
 
 __all__ = ["ENDS", "COLUMNS", "KeyRange", "GroundRange", "ground_range", "RANGE_KEYS", "HELD",
+           "converged_substeps",
            "FRICTION_RANGE", "STIFFNESS_FACTORS", "DAMPING_FACTORS"]

@@ -195,7 +195,10 @@ def validate_whole(des, core, lib: Path, freqs_Hz=None, gaits=None,
     long_doc = _long_run(long_res[0]) if long_res else None
     running_docs = tuple(_long_running(r) for r in long_res[1:])
     grouped = _grouped(results)
-    ground_doc = None if rng is None else _ground(rng, grouped, ground_res)
+    ground_doc = None if rng is None else {
+        **_ground(rng, grouped, ground_res),
+        # each end's physics step: refined for a stiffer floor (robot.ground.converged_substeps)
+        "substeps": {end: int(r.data["loop"]["whole_robot_substeps"]) for end, r in robots.items()}}
     ground_runs = tuple({"gait": r.spec.gait, "freq_Hz": r.spec.freq_Hz, "ground": r.metrics["robot"],
                          "ticks": r.metrics["ticks"], "bit_exact": r.metrics["bit_exact"],
                          "first_mismatch": r.metrics["first_mismatch"]} for r in ran)
