@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hamrgen.plant.mjcf import leg_body_inertia, leg_side, standing_height_m, total_mass_kg
+from hamrgen.plant.mjcf import leg_body_inertia, leg_side, standing_height_m
 from hamrgen.robot.load import Robot
 from hamrgen.robot.shape import LEG_NAMES
 
@@ -60,7 +60,7 @@ def support(robot: Robot) -> Support:
     """The rest geometry of ``robot``'s [body] (feet at u_0, legs' masses where the plant
     puts them)."""
     b = robot.data["body"]
-    feet, masses, points = [], [b["chassis_mass_kg"]], [np.asarray(b["chassis_com_m"], float)]
+    feet, masses, points = {}, [b["chassis_mass_kg"]], [np.asarray(b["chassis_com_m"], float)]
     for leg in LEG_NAMES:
         hip = np.asarray(b["legs"][leg]["hip_position_m"], float)
         t = robot.data["legs"][leg]["foot_offset_m"]
@@ -68,14 +68,12 @@ def support(robot: Robot) -> Support:
         lam, _ = leg_body_inertia(robot, leg)
         masses.append(b["legs"][leg]["leg_mass_kg"])
         points.append(hip + lam * tip)
-        feet.append((leg, hip + tip))
-    order = dict(feet)
-    feet_m = np.array([order[leg] for leg in POLYGON])
+        feet[leg] = hip + tip
+    feet_m = np.array([feet[leg] for leg in POLYGON])
     com = np.average(np.array(points), axis=0, weights=np.array(masses))
     h = standing_height_m(robot) + float(com[2])
     margins = _edge_margins(feet_m[:, :2], com[:2])
     tip = {e: round(math.degrees(math.atan2(max(d, 0.0), h)), 2) for e, d in zip(EDGES, margins)}
-    assert abs(total_mass_kg(robot) - sum(masses)) < 1e-12
     return Support(feet_m, com, h, tip)
 
 

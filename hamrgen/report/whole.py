@@ -139,7 +139,8 @@ def whole_lines(doc: dict | None) -> list[str]:
         tips.append((lr, f"the long run at {lr['freq_Hz']:g} Hz"))
     for r, what in tips:
         t = r["tipped_over"]
-        seed = f", seed {t.get('seed', r.get('seed'))}" if t.get("seed", r.get("seed")) is not None else ""
+        seed = t.get("seed", r.get("seed"))
+        seed = "" if seed is None else f", seed {seed}"
         lines += ["", f"* {what}{seed}: the robot tipped over at {t['t_s']:.2f} s, over its "
                   f"{t['edge']} edge ({t['tilt_deg']:.1f} deg against the {t['limit_deg']:.1f} deg "
                   "that takes its centre of mass past its feet"
@@ -173,8 +174,9 @@ def ground_lines(g: dict | None) -> list[str]:
     held = ", ".join(f"`{k}`" for k in g["range"].get("held", {})) or "nothing"
     steps = g.get("substeps") or {}
     step = (" Physics substeps per tick: " + ", ".join(f"{end} {n}" for end, n in steps.items())
-            + " (a stiffer floor's ends run on a step refined with the square root of its "
-            "stiffness: docs/plant-model.md, \"The whole robot's step\")." if steps else "")
+            + " (an end with a stiffer or more damped floor runs on a step refined for its "
+            "fastest contact motion: docs/plant-model.md, \"The whole robot's step\")."
+            if steps else "")
     lines = ["", "### Ground range", "",
              ("Part of the verdict (E_cont and E_track <= 16 %, the worst channel, and no hold "
               "past a hard stop over 10 ms, as on the nominal floor; a run that went unstable "
