@@ -17,11 +17,8 @@ from __future__ import annotations
 
 import casadi as ca
 
-from hamrgen.codegen.floatloop import Ops, evaluate
 from hamrgen.codegen.plan import Program
-
-CASADI = Ops(ca.fabs, ca.logic_and, ca.logic_not, ca.if_else, ca.fmax,
-             lambda x, lo, hi: ca.fmin(ca.fmax(x, lo), hi))
+from hamrgen.codegen.realtick import CASADI, evaluate
 
 
 def state_size(progs: list[Program]) -> int:

@@ -15,79 +15,17 @@ yardstick the fixed-point firmware is measured against.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any, Callable
-
 import numpy as np
 
+from hamrgen.codegen.floatnative import NativeTick
 from hamrgen.codegen.plan import LEARN_TAGS, Program, Stmt, build_programs, learning_gains, learning_harmonics
+from hamrgen.codegen.realtick import NUMPY, Ops, evaluate  # noqa: F401  (Ops, evaluate: re-exported)
 from hamrgen.codegen.render import reference_tables
 from hamrgen.codegen.twin import (LearnSeq, Sequencer, anchor_tables, learning_basis,
                                  learning_gain_inputs, learning_ticks, restart_flags)
 from hamrgen.design.pipeline import Design
 from hamrgen.robot.shape import N_LEGS
 
-
-
-@dataclass(frozen=True)
-class Ops:
-    """The few operations whose spelling differs between numpy and CasADi."""
-
-    abs: Callable[[Any], Any]
-    and_: Callable[[Any, Any], Any]
-    not_: Callable[[Any], Any]
-    where: Callable[[Any, Any, Any], Any]
-    maximum: Callable[[Any, Any], Any]
-    clip: Callable[[Any, float, float], Any]
-
-
-NUMPY = Ops(np.abs, np.logical_and, np.logical_not, np.where, np.maximum, np.clip)
-
-
-def evaluate(stmts: list[Stmt], sig: dict[str, Any], ops: Ops, first: bool = False,
-             first_tick: dict[str, tuple[str, ...]] | None = None,
-             gain: dict[str, Any] | None = None) -> None:
-    """Run ``stmts`` in real arithmetic on the signals ``sig`` (inputs and carried state
-    set, results added). ``first``: apply the first-tick rule; ``gain``: factors applied
-    to signals as they are computed (0 on the feedback terms: a feed-forward-only run)."""
-    for st in stmts:
-        if st.kind == "lin":
-            v = st.real_const + sum(c * sig[src] for c, src in st.real_terms)
-            if st.real_clamp is not None:
-                v = ops.clip(v, st.real_clamp[0], st.real_clamp[1])
-        elif st.kind == "mul":
-            v = st.coef * sig[st.operands[0]] * sig[st.operands[1]]
-        elif st.kind == "mac":
-            base, reset = st.operands
-            v = sum(sg * sig[a] * sig[b] for sg, a, b in st.pairs)
-            if base is not None:
-                v = v + (sig[base] if reset is None else ops.where(sig[reset] != 0, 0.0, sig[base]))
-            v = ops.clip(v, -st.real_limit, st.real_limit)
-        elif st.kind == "flag":
-            ok = None
-            for g, t in st.real_gate:
-                c = ops.abs(sig[g]) <= t
-                ok = c if ok is None else ops.and_(ok, c)
-            if st.operands:
-                ok = ops.and_(ok, sig[st.operands[0]] == 0)
-            v = ops.where(ok, 1.0, 0.0)
-        elif st.kind == "pick":
-            cond, a, b = st.operands
-            v = ops.where(sig[cond] != 0, sig[a], 0.0 if b is None else sig[b])
-        elif st.kind == "count":
-            cond, prev = st.operands
-            v = ops.where(sig[cond] != 0, ops.maximum(sig[prev] - 1, 0), float(st.const))
-        else:
-            raise ValueError(f"statement kind {st.kind!r}")
-        if gain and st.target in gain:
-            v = gain[st.target] * v
-        if st.guard is not None:  # runs where the guard holds; elsewhere the target stays
-            holds = sig[st.guard[0]] != 0
-            v = ops.where(holds if st.guard[1] else ops.not_(holds), v, sig.get(st.target, 0.0))
-        sig[st.target] = v
-        if first and first_tick:
-            for prev in first_tick.get(st.target, ()):
-                sig[prev] = v
 
 
 def stack(progs: list[Program]) -> list[Stmt]:
@@ -124,12 +62,17 @@ def float_programs(des: Design) -> list[Program]:
 
 
 class FloatLoop:
-    """The float loop of a design's tick IR, for ``batch`` robots sharing one design."""
+    """The float loop of a design's tick IR, for ``batch`` robots sharing one design.
 
-    def __init__(self, progs: list[Program], batch: int = 1):
+    ``native``: the statements run as compiled C (:mod:`hamrgen.codegen.floatnative`, the
+    same results bit for bit, ~10 x faster); False: numpy (the specification)."""
+
+    def __init__(self, progs: list[Program], batch: int = 1, native: bool = True):
         self.progs = progs
         self.stmts = stack(progs)
         p = progs[0]
+        self.native = (NativeTick(self.stmts, p.first_tick, p.feedback, len(progs))
+                       if native else None)
         self.carried, self.first_tick = p.carried, p.first_tick
         self.feedback_terms, self.outputs = p.feedback, p.outputs
         self.dac_lsb_V, self.dac_max = p.dac_lsb_V, p.dac_max
@@ -139,8 +82,8 @@ class FloatLoop:
         self.reset()
 
     @classmethod
-    def of(cls, des: Design, batch: int = 1) -> "FloatLoop":
-        return cls(float_programs(des), batch)
+    def of(cls, des: Design, batch: int = 1, native: bool = True) -> "FloatLoop":
+        return cls(float_programs(des), batch, native)
 
     def reset(self) -> None:
         z = np.zeros((self.batch, N_LEGS))
@@ -195,8 +138,11 @@ class FloatLoop:
         s["run"] = (np.ones((self.batch, N_LEGS)) if run is None else
                     np.repeat(np.asarray(run, float).reshape(-1, 1), N_LEGS, axis=1))
         fb = None if feedback is True else np.reshape(np.asarray(feedback, float), (-1, 1))
-        evaluate(self.stmts, s, NUMPY, self._first, self.first_tick,
-                 None if fb is None else dict.fromkeys(self.feedback_terms, fb))
+        if self.native is not None:
+            self.native.run(s, self.batch, self._first, fb)
+        else:
+            evaluate(self.stmts, s, NUMPY, self._first, self.first_tick,
+                     None if fb is None else dict.fromkeys(self.feedback_terms, fb))
         for state, src in self.carried:
             s[state] = s[src]
         self._first = False
