@@ -47,7 +47,7 @@ def main() -> None:
         for kp in k_ps:
             for rs in [float(x) for x in args.recovery_s.split(",")]:
                 opts = dataclasses.replace(des0.options, recovery_s=rs, k_p=kp,
-                                           k_d=derived_k_d(kp, des0.robot.period_s))
+                                           k_d=derived_k_d(kp, des0.robot))
                 des = design(des0.identification, opts, des0.reference_set, reuse=des0,
                              tuning=des0.tuning)
                 fw = generate(des, Path(tmp) / f"fw_{kp:g}_{rs:g}").compile()

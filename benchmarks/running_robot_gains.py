@@ -54,7 +54,7 @@ def main() -> None:
                                              _floats(a.k_i)):
         gait, freq = ref.split("-")
         f, k_p = float(freq), float(kp)
-        k_d = derived_k_d(k_p, robot.period_s) if kd == "derived" else float(kd)
+        k_d = derived_k_d(k_p, robot) if kd == "derived" else float(kd)
         k_i = None if ki == "derived" else float(ki)
         t0 = time.perf_counter()
         des = design(ident, DesignOptions(k_p=k_p, k_d=k_d, k_i=k_i,

@@ -538,14 +538,15 @@ def _firmware_arg(p: argparse.ArgumentParser) -> None:
 def _design_option_args(p: argparse.ArgumentParser) -> None:
     """The design options `identify`, `design` and `build` take (_design_options reads them)."""
     p.add_argument("--k-p", type=float, default=None, help="LQR position weight, 1/m^2")
-    p.add_argument("--k-d", type=float, default=None, help="LQR velocity weight, (s/m)^2")
+    p.add_argument("--k-d", type=float, default=None, help="LQR velocity weight, (s/m)^2 "
+                   "(default: derived from k_p and the body's slowest floating-base mode)")
     p.add_argument("--k-u", type=float, default=None, help="LQR drive weight, 1/V^2")
     p.add_argument("--k-i", default=None, metavar="K|derived",
                    help="LQR weight on the integrated position error, 1/m^2: integral "
-                        "action against loads the model lacks (default 0: none, the "
-                        "paper's law; 'derived': from the closed loop and the fastest "
-                        "stride, on the lifts unless --integral both, off on the rig's "
-                        "fixed floor; docs/design.md 'Integral action')")
+                        "action against loads the model lacks (default 'derived': from the "
+                        "closed loop and the fastest stride, on the lifts unless --integral "
+                        "both, off on the rig's fixed floor; 0: none, the paper's law; "
+                        "docs/design.md 'Integral action')")
     p.add_argument("--integral", default=None, choices=("lift", "both"),
                    help="which actuators integral action (--k-i) integrates: the lifts, "
                         "which carry the body (default), or both")

@@ -240,10 +240,8 @@ def tune(ident: Identification, options: DesignOptions, reference_set: Reference
         else:   # none holds: the search's choice stays, and the verdict's long run judges it
             chosen = searched
     if options.k_p is None:
-        period = ident.robot.period_s
-
         def with_k_p(k_p: float) -> DesignOptions:
-            k_d = options.k_d if options.k_d is not None else derived_k_d(k_p, period)
+            k_d = options.k_d if options.k_d is not None else derived_k_d(k_p, ident.robot)
             return replace(chosen, k_p=k_p, k_d=k_d)
         chosen = search("k_p", [with_k_p(nominal.k_p * f) for f in K_P_FACTORS])
         sources["k_p"] = "search"

@@ -36,7 +36,9 @@ ROBOT = load()
 
 @pytest.fixture(scope="module")
 def des(default_ident):
-    return design(default_ident, DesignOptions(), ReferenceSet(freqs_Hz=(20.0,), gaits=("trot", "pronk")))
+    """The paper's law (k_i = 0; the default derives integral action on the lifts)."""
+    return design(default_ident, DesignOptions(k_i=0.0),
+                  ReferenceSet(freqs_Hz=(20.0,), gaits=("trot", "pronk")))
 
 
 def sine_record(f=30.0, noise=True, contact=False, seconds=0.3):
@@ -108,7 +110,8 @@ def des_i(des):
 
 def test_lqr_gain_solves_the_control_riccati_equation(des, des_i):
     m, c = des.models[0], des.controllers[0]
-    assert not c.integral and des.options.k_i == 0.0     # the default: the paper's law
+    assert not c.integral and des.options.k_i == 0.0     # the paper's law
+    assert DesignOptions().k_i is None                   # the default: derived
     A, B, S = m.A, m.B, c.S
     G = np.linalg.solve(c.R + B.T @ S @ B, B.T @ S @ A)
     residual = A.T @ S @ A - S - A.T @ S @ B @ G + c.Q

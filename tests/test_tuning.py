@@ -53,7 +53,7 @@ def test_the_search_is_deterministic_and_recorded(ident):
     assert a["sources"]["process_noise_scale"] == "search" and a["sources"]["k_p"] == "search"
     assert a["sources"]["innovation_gate_V"] == "derived"
     assert a_opts.innovation_gate_V == pytest.approx(GATE_MARGIN * a["gate"]["max_nominal_innovation_V"])
-    assert a_opts.k_d == pytest.approx(derived_k_d(a_opts.k_p, ident.robot.period_s))
+    assert a_opts.k_d == pytest.approx(derived_k_d(a_opts.k_p, ident.robot))
     best = min(r["objective"] for r in a["search"])
     assert best <= a["chosen_objective"] <= best / (1 - SEARCH_MARGIN)
     # the choice's drift window (issue 23) holds, and is recorded the same both ways

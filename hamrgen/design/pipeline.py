@@ -13,6 +13,8 @@ changes the references and their feed-forward only.
 
 from __future__ import annotations
 
+import json
+import math
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Callable
@@ -34,6 +36,7 @@ from hamrgen.ident.calibration import ChannelCalibration
 from hamrgen.ident.ffmodel import FeedforwardModel
 from hamrgen.ident.identification import Identification
 from hamrgen.ident.model import TransmissionModel
+from hamrgen.plant.body_modes import floating_base_modes
 from hamrgen.plant.drives import STRIDE_FREQS_HZ
 from hamrgen.robot.board import Board
 from hamrgen.robot.load import Robot
@@ -59,16 +62,16 @@ class DesignOptions:
     """Gains and estimator tuning. ``None``: chosen for the robot (docs/design.md,
     "Tuning"): searched against the float loop's validation metrics
     (:func:`hamrgen.tuning.tune`), or derived from the robot's own data. A number
-    overrides. ``k_i`` is the exception: it defaults to 0 (no integral action, the paper's
-    law) and ``None`` asks for it, derived."""
+    overrides (``k_i = 0``: no integral action, the paper's law)."""
 
     k_p: float | None = None   # LQR weight on position error, 1/m^2 (searched)
-    k_d: float | None = None   # LQR weight on velocity error, (s/m)^2 (derived from k_p)
+    k_d: float | None = None   # LQR weight on velocity error, (s/m)^2 (derived from k_p and
+                               # the body's slowest mode)
     k_u: float = 1.0           # LQR weight on drive, 1/V^2: the unit the others are scaled to
-    k_i: float | None = 0.0    # LQR weight on the integrated position error, 1/m^2: 0, no
-                               # integral action (the paper's law); None: derived (opt-in,
-                               # off on the rig's fixed floor; docs/design.md "Integral
-                               # action": with it the running robot's estimate drifts)
+    k_i: float | None = None   # LQR weight on the integrated position error, 1/m^2: None,
+                               # derived (integral action on the lifts, off on the rig's
+                               # fixed floor; docs/design.md "Integral action"); 0: none,
+                               # the paper's law
     process_noise_scale: float | None = None  # multiplier of W^p (searched)
     innovation_gate_V: float | None = None    # innovations beyond skip the update (derived)
     recovery_process_noise_scale: float = 1.0  # after a gated tick: the identified W^p itself
@@ -132,10 +135,29 @@ def nominal_k_p(reference_set: "ReferenceSet") -> float:
     return 10.0 ** round(np.log10(1.0 / (POSITION_TOLERANCE_FRACTION * amp) ** 2))
 
 
-def derived_k_d(k_p: float, period_s: float) -> float:
-    """Velocity weight: the position weight over (4 / h)^2, i.e. a velocity error counts
-    like the position error it would build up in a quarter of a tick."""
-    return k_p * (period_s / 4.0) ** 2
+def derived_k_d(k_p: float, robot: Robot) -> float:
+    """Velocity weight: Bryson's rule with the body's slowest floating-base mode as the
+    velocity scale, k_d = k_p / w_b^2 (w_b = 2 pi f_b): a velocity error costs what a
+    position error of the same size at that mode costs. Below w_b the position term
+    rules, as before; at and above it the LQR damps the leg against its reference, which is
+    what keeps stance legs that track their references from feeding the body's modes
+    (docs/design.md, "The velocity weight"). f_b is the description's own
+    (:func:`slowest_body_mode_Hz`)."""
+    w = 2.0 * math.pi * slowest_body_mode_Hz(robot)
+    return k_p / w ** 2
+
+
+_BODY_MODE_HZ: dict[str, float] = {}
+
+
+def slowest_body_mode_Hz(robot: Robot) -> float:
+    """The lowest of the description's floating-base modes (heave, roll, pitch of the body
+    standing on its floor: :func:`hamrgen.plant.body_modes.floating_base_modes`), Hz;
+    computed once per description."""
+    key = json.dumps(robot.data, sort_keys=True, default=str)
+    if key not in _BODY_MODE_HZ:
+        _BODY_MODE_HZ[key] = min(m.freq_Hz for m in floating_base_modes(robot).modes)
+    return _BODY_MODE_HZ[key]
 
 
 #: Integral action's time constant T_i, the larger of two floors: INTEGRAL_TIME_RATIO x the
@@ -212,7 +234,7 @@ def resolve(ident: Identification, options: DesignOptions,
         given = getattr(options, name)
         vals[name] = given if given is not None else nominal()
         src[name] = "option" if given is not None else "nominal"
-    vals["k_d"] = options.k_d if options.k_d is not None else derived_k_d(vals["k_p"], ident.robot.period_s)
+    vals["k_d"] = options.k_d if options.k_d is not None else derived_k_d(vals["k_p"], ident.robot)
     src["k_d"] = "option" if options.k_d is not None else "derived"
     vals["k_i"] = (options.k_i if options.k_i is not None else
                    derived_k_i(ident, vals["k_p"], vals["k_d"], options.k_u, reference_set)[0])
