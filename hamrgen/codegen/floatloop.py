@@ -1,6 +1,6 @@
 """Float64 reference of the on-board loop, evaluated from the same tick IR as the C core.
 
-:func:`evaluate` runs a transmission's :class:`~hamrgen.codegen.plan.Program` in real
+:func:`~hamrgen.codegen.realtick.evaluate` runs a transmission's :class:`~hamrgen.codegen.plan.Program` in real
 arithmetic: each statement's real coefficients, constant, clamp and gate (the values the
 integer statement was quantised from). With numpy operations it is the float loop
 (:class:`FloatLoop`, all 4 transmissions of a batch of robots at once); with CasADi
@@ -19,7 +19,7 @@ import numpy as np
 
 from hamrgen.codegen.floatnative import NativeTick
 from hamrgen.codegen.plan import LEARN_TAGS, Program, Stmt, build_programs, learning_gains, learning_harmonics
-from hamrgen.codegen.realtick import NUMPY, Ops, evaluate  # noqa: F401  (Ops, evaluate: re-exported)
+from hamrgen.codegen.realtick import NUMPY, evaluate
 from hamrgen.codegen.render import reference_tables
 from hamrgen.codegen.twin import (LearnSeq, Sequencer, anchor_tables, learning_basis,
                                  learning_gain_inputs, learning_ticks, restart_flags)
@@ -65,7 +65,7 @@ class FloatLoop:
     """The float loop of a design's tick IR, for ``batch`` robots sharing one design.
 
     ``native``: the statements run as compiled C (:mod:`hamrgen.codegen.floatnative`, the
-    same results bit for bit, ~10 x faster); False: numpy (the specification)."""
+    same results bit for bit, 5-6 x faster per tick); False: numpy (the specification)."""
 
     def __init__(self, progs: list[Program], batch: int = 1, native: bool = True):
         self.progs = progs

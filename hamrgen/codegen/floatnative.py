@@ -1,6 +1,6 @@
 """The float loop's tick compiled to native code: the same statements, the same order.
 
-:func:`hamrgen.codegen.floatloop.evaluate` on numpy arrays spends its time in numpy's
+:func:`hamrgen.codegen.realtick.evaluate` on numpy arrays spends its time in numpy's
 per-operation overhead: a tick of 72 statements costs ~0.6 ms whatever the batch, and
 the float loop is what the tuning search and the SIL's float runs spend most of their
 time in. Here the same ``evaluate`` runs once on CasADi symbols, for one leg, with every
@@ -8,7 +8,8 @@ real coefficient of the statements a *parameter* (a symbol) rather than a number
 prints that graph as C; it is compiled once and cached (``hamrgen.plant.compiled``)
 keyed by its source, which holds the program's structure only: every design of one
 structure (each candidate of the tuning search, every test's design) shares one library
-and passes its coefficients as a vector.
+and passes its coefficients as a vector. Within a process the library is also kept by
+that structure (:func:`_structure`), so a loop made again does not print it again.
 
 Bit for bit the numpy path's results: the terms are summed in the stacked statements'
 order (a coefficient a leg lacks is a zero it multiplies, as numpy does), no contraction
@@ -20,10 +21,7 @@ numpy stays the specification (``FloatLoop(native=False)``).
 from __future__ import annotations
 
 import ctypes
-import os
-import tempfile
 from dataclasses import replace
-from pathlib import Path
 from typing import Any
 
 import casadi as ca
@@ -31,9 +29,11 @@ import numpy as np
 
 from hamrgen.codegen.plan import Stmt
 from hamrgen.codegen.realtick import CASADI, evaluate
-from hamrgen.plant.compiled import load_cached
+from hamrgen.plant.compiled import casadi_source, load_cached
 
 NAME = "hamr_ftick"
+#: the compiled tick of each program structure this process has loaded
+_LIBS: dict[tuple, ctypes.CDLL] = {}
 
 
 def _reads(st: Stmt) -> list[str]:
@@ -85,6 +85,17 @@ def _slot_value(st: Stmt, field: str, j: int | None, n_legs: int) -> np.ndarray:
     return np.broadcast_to(np.asarray(v, float), (n_legs,))
 
 
+def _structure(stmts: list[Stmt], first_tick: dict[str, tuple[str, ...]],
+               feedback: tuple[str, ...]) -> tuple:
+    """What the printed tick depends on besides the coefficients: every field ``evaluate``
+    reads that is not a parameter slot (:func:`_param_slots`)."""
+    return (tuple((st.target, st.kind, st.operands, st.guard, st.pairs,
+                   tuple(src for _, src in st.real_terms), st.real_clamp is None,
+                   tuple(g for g, _ in st.real_gate), st.const if st.kind == "count" else None)
+                  for st in stmts),
+            tuple(sorted(first_tick.items())), tuple(feedback))
+
+
 def _symbolic(st: Stmt, p: list) -> Stmt:
     """``st`` with its real coefficients replaced by the parameters ``p`` (slot order)."""
     it = iter(p)
@@ -128,62 +139,57 @@ class NativeTick:
         slots = [(st, s) for st in stmts for s in _param_slots(st)]
         self.params = np.ascontiguousarray(np.stack(
             [_slot_value(st, f, j, n_legs) for st, (f, j) in slots], axis=1))   # (legs, P)
-        x = ca.SX.sym("x", len(free))
-        p = ca.SX.sym("p", len(slots))
-        g = ca.SX.sym("g", 1)
-        fns = []
-        for first in (False, True):
-            sym, k = [], 0
-            for st in stmts:
-                n = len(_param_slots(st))
-                sym.append(_symbolic(st, [p[k + i] for i in range(n)]))
-                k += n
-            sig = {name: x[i] for i, name in enumerate(free)}
-            evaluate(sym, sig, CASADI, first, first_tick, dict.fromkeys(feedback, g))
-            fns.append(ca.Function(f"{NAME}{int(first)}", [x, p, g],
-                                   [ca.vertcat(*[sig[n] for n in self.outputs])]))
-        lib = load_cached(_source(fns, len(free), len(slots), len(self.outputs)), NAME,
-                          what="the float loop's tick")
+        key = _structure(stmts, first_tick, feedback)
+        if key not in _LIBS:
+            _LIBS[key] = _compile(stmts, first_tick, feedback, free, self.outputs, len(slots))
+        lib = _LIBS[key]
         self._batch = lib[f"{NAME}_batch"]
         self._batch.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int] + [ctypes.c_void_p] * 4
         self._batch.restype = ctypes.c_int
         self._p_addr = self.params.ctypes.data
-        self._ones: np.ndarray | None = None
 
     def run(self, sig: dict[str, Any], batch: int, first: bool,
             gain: np.ndarray | None) -> None:
         """One tick on ``sig`` (inputs and carried state set; results added), as
         ``evaluate``; ``gain`` (batch, 1): the feedback terms' factor (None: 1)."""
-        L = self.n_legs
-        shape = (batch, L)
-        zero = np.zeros(shape)
+        zero = np.zeros((batch, self.n_legs))
         x = np.stack([sig[n] if n in sig or n not in self.optional else zero
                       for n in self.free], axis=2)
-        if gain is None:
-            if self._ones is None or self._ones.shape[0] != batch:
-                self._ones = np.ones(batch)
-            g = self._ones
-        else:
-            g = np.ascontiguousarray(np.broadcast_to(np.asarray(gain, float).reshape(-1), (batch,)))
-        y = np.empty((len(self.outputs), batch, L))
-        # y's rows are outputs, so each signal is a contiguous (batch, legs) block
-        yt = np.empty((batch, L, len(self.outputs)))
-        if self._batch(batch * L, L, int(first), x.ctypes.data, self._p_addr, g.ctypes.data,
-                       yt.ctypes.data):
+        g = np.ones(batch) if gain is None else np.ascontiguousarray(
+            np.broadcast_to(np.asarray(gain, float).reshape(-1), (batch,)))
+        y = np.empty((batch, self.n_legs, len(self.outputs)))
+        if self._batch(batch * self.n_legs, self.n_legs, int(first), x.ctypes.data,
+                       self._p_addr, g.ctypes.data, y.ctypes.data):
             raise RuntimeError("the float loop's native tick failed")
-        y[...] = yt.transpose(2, 0, 1)
-        sig.update(zip(self.outputs, y))
+        sig.update(zip(self.outputs, y.transpose(2, 0, 1)))
 
+
+def _compile(stmts: list[Stmt], first_tick: dict[str, tuple[str, ...]],
+             feedback: tuple[str, ...], free: list[str], outputs: list[str],
+             n_params: int) -> ctypes.CDLL:
+    """The two ticks (steady, first) of ``stmts`` on CasADi symbols, printed, compiled and
+    loaded (cached on disk by their source)."""
+    x = ca.SX.sym("x", len(free))
+    p = ca.SX.sym("p", n_params)
+    g = ca.SX.sym("g", 1)
+    fns = []
+    for first in (False, True):
+        sym, k = [], 0
+        for st in stmts:
+            n = len(_param_slots(st))
+            sym.append(_symbolic(st, [p[k + i] for i in range(n)]))
+            k += n
+        sig = {name: x[i] for i, name in enumerate(free)}
+        evaluate(sym, sig, CASADI, first, first_tick, dict.fromkeys(feedback, g))
+        fns.append(ca.Function(f"{NAME}{int(first)}", [x, p, g],
+                               [ca.vertcat(*[sig[n] for n in outputs])]))
+    return load_cached(_source(fns, len(free), n_params, len(outputs)), NAME,
+                       what="the float loop's tick")
 
 def _source(fns: list[ca.Function], n_x: int, n_p: int, n_y: int) -> str:
     """CasADi's C for the two ticks (steady, first) and the loop over (robot, leg) rows:
     row i is leg i % legs of robot i / legs, whose parameters are its leg's row."""
-    with tempfile.TemporaryDirectory() as tmp:
-        cg = ca.CodeGenerator(f"{NAME}.c", {"with_header": False})
-        for fn in fns:
-            cg.add(fn)
-        cg.generate(tmp + os.sep)
-        text = Path(tmp, f"{NAME}.c").read_text()
+    text = casadi_source(fns, f"{NAME}.c")
     sz_w = max(max(fn.sz_w() for fn in fns), 1)
     sz_iw = max(fn.sz_iw() for fn in fns) + 1
     return text + f"""

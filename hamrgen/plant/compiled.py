@@ -59,14 +59,18 @@ def cache_dir() -> Path:
     return Path(root)
 
 
-def _source(fns: list[ca.Function]) -> str:
+def casadi_source(fns: list[ca.Function], filename: str = "hamr_plant.c") -> str:
+    """CasADi's C for ``fns``, one file without a header."""
     with tempfile.TemporaryDirectory() as tmp:
-        cg = ca.CodeGenerator("hamr_plant.c", {"with_header": False})
+        cg = ca.CodeGenerator(filename, {"with_header": False})
         for fn in fns:
             cg.add(fn)
         cg.generate(tmp + os.sep)
-        text = Path(tmp, "hamr_plant.c").read_text()
-    return text + "".join(_batch_loop(fn) for fn in fns)
+        return Path(tmp, filename).read_text()
+
+
+def _source(fns: list[ca.Function]) -> str:
+    return casadi_source(fns) + "".join(_batch_loop(fn) for fn in fns)
 
 
 def compile_shared(src: str, out: Path, what: str = "the plant", libs: tuple[str, ...] = ()
