@@ -28,7 +28,7 @@ from hamrgen.sil.experiments import run_experiments
 def _block_us(loop: FloatLoop, vm, v, xr, uf, anchor) -> float:
     t0 = time.perf_counter()
     for k in range(len(vm)):
-        loop.step(vm[k], v[k], xr, uf, anchor_V=anchor)
+        loop.step(vm[k], v[k], xr, uf, anchor_m=anchor)
     return (time.perf_counter() - t0) / len(vm) * 1e6
 
 
@@ -48,11 +48,11 @@ def main() -> None:
         xr, uf = np.zeros((n, 4, 4)), np.full((n, 4, 2), 112.5)
         loops = {nat: FloatLoop.of(des, n, native=nat) for nat in (False, True)}
         for loop in loops.values():   # warm-up (first tick, caches)
-            _block_us(loop, vm[:20], v[:20], xr, uf, des.anchor_idle_V)
+            _block_us(loop, vm[:20], v[:20], xr, uf, des.anchor_idle_m)
         times: dict[bool, list[float]] = {False: [], True: []}
         for _ in range(args.repeats):
             for nat, loop in loops.items():
-                times[nat].append(_block_us(loop, vm, v, xr, uf, des.anchor_idle_V))
+                times[nat].append(_block_us(loop, vm, v, xr, uf, des.anchor_idle_m))
         a, b = statistics.median(times[False]), statistics.median(times[True])
         print(f"{n:5d} {a:9.0f} {b:9.0f} {a / b:8.1f}x")
     conds = [(c, g) for g in (None, "trot") for c in (False, True) for _ in range(4)]

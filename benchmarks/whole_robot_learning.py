@@ -199,9 +199,9 @@ class LearningCore(FloatCore):
                 ufl = uf.reshape(N_CHANNELS)
                 du = np.clip(du, self.v_lo + self.headroom_V - ufl, self.v_hi - self.headroom_V - ufl)
         self.x_ref, self.u_f_V = xr, uf
-        ath = np.where(seq.enabled[:, None], self.ath_table_V[seq.ref], self.ath_idle_V[None, :])
+        ath = np.where(seq.enabled[:, None], self.ath_table_m[seq.ref], self.ath_idle_m[None, :])
         dac = self.loop.step(vm_counts, v_counts, xr, uf + du.reshape(1, N_LEGS, 2),
-                             feedback=True, resync=seq.resync, run=seq.enabled, anchor_V=ath)
+                             feedback=True, resync=seq.resync, run=seq.enabled, anchor_m=ath)
         self.du = du
         if self.learn is not None and seq.enabled[0]:
             e = (self.q_ref_m - self.q_hat_m)[0]                              # (8,)

@@ -3,7 +3,7 @@ the leg is in the air, so it holds over long runs.
 
 Each test fails without the mechanism it names: the long leakage run with anchoring off
 (``anchor_fraction = 0``, the filter of before) drifts far past the bound; the flag test
-fails if the flag ignores the drive threshold or the innovations."""
+fails if the flag ignores the lift's window or the innovations."""
 
 from __future__ import annotations
 
@@ -71,21 +71,26 @@ def _flag_run(core, v_lift_counts: int, vm_jump_counts: int, ath, ticks: int = 6
     return flags
 
 
-def test_anchor_flag_needs_the_drive_in_its_window_and_the_model_holding(des):
-    """The tick's anchor flag: set while the lift's voltage is at or above the threshold;
-    cleared below it; and, once the anchored stretch has settled (``anchor_arm_ticks``,
-    the model-trusting filter's time constant), cleared from the tick a V^m jump (a foot
-    meeting the floor, say) makes the innovation exceed that filter's spread (though not
-    the innovation gate) to the end of the window; leaving the window releases it. Within
-    the stretch's first time constant the innovation is the estimate converging and
-    vetoes nothing. Without the latch the veto acts on its own tick only."""
+def test_anchor_flag_needs_the_lift_in_its_window_and_the_model_holding(des):
+    """The tick's anchor flag: set while the lift's predicted position is at or above the
+    threshold; cleared below it; and, once the anchored stretch has settled
+    (``anchor_arm_ticks``, the model-trusting filter's time constant), cleared from the
+    tick a V^m jump (a foot meeting the floor, say) makes the innovation exceed that
+    filter's spread (though not the innovation gate) to the end of the window; leaving the
+    window releases it. Within the stretch's first time constant the innovation is the
+    estimate converging and vetoes nothing. Without the latch the veto acts on its own
+    tick only."""
     core = build_core(des)
     prog = core.programs[0]
-    vs = prog.signals["ath"].scale
+    xs = prog.signals["ath"].scale
+    assert xs == prog.signals["xp2"].scale      # the window is on the lift's position
     lsb = des.board.adc_lsb_V
     up = 1843 + int(round(30.0 / lsb))            # the lift driven 30 V up
-    low_ath = int(round((1843 * lsb) / vs))       # threshold at the rest voltage
-    high_ath = int(round(((1843 + 2 * int(round(30.0 / lsb))) * lsb) / vs))
+    m = des.models[0]
+    dc_m = 30.0 * float(np.linalg.solve(np.eye(m.A.shape[0]) - m.A, m.B)[2, 1])
+    assert dc_m > 5e-6                            # the step moves the lift several um
+    low_ath = int(round(0.5 * dc_m / xs))         # half the step's deflection: inside
+    high_ath = int(round(2.0 * dc_m / xs))        # twice it: outside
     lim_V = float(des.anchor_innovation_V[0, 1])
     assert 0.5 < lim_V < des.options.innovation_gate_V / 4
     arm = des.anchor_arm_ticks

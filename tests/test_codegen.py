@@ -177,14 +177,14 @@ def test_fixed_point_estimate_tracks_float_within_half_a_percent(des, built):
         for contact in (False, True):
             plant = RobotPlant(des.robot, contact=contact, seed=3)
             loop, twin = FloatLoop(core.programs), CoreTwin(core, 1)
-            idle_V = FloatCore(des, core).ath_idle_V   # disabled: the idle anchor thresholds
+            idle_V = FloatCore(des, core).ath_idle_m   # disabled: the idle anchor thresholds
             amp = small_signal_drive_V(plant.params, f, 150e-6).reshape(1, 4, 2)
             s = plant.reset()
             dq, q = [], []
             for k in range(int(12 / f * 2500)):
                 u = 112.5 + amp * np.sin(2 * np.pi * f * k / 2500 + np.array([0, np.pi / 2]))
                 dac = loop.step(s.vm_counts, s.v_counts, np.zeros((1, 4, 4)), u, feedback=False,
-                                anchor_V=idle_V)
+                                anchor_m=idle_V)
                 twin.step(s.vm_counts, s.v_counts)
                 xi = twin.x_hat()[0]
                 qi = np.array([[xi[leg, j] * core.programs[leg].signals[f"x{j}"].scale
@@ -333,12 +333,12 @@ def test_one_statement_of_the_ir_drives_c_twin_float_and_casadi(des, built):
         loop = FloatLoop(progs, 1)
         xr = np.full((1, 4, 4), 5e-5)
         uf = np.full((1, 4, 2), des.u0_V)
-        ath = FloatCore(des, core).ath_table_V[0]
-        return np.array([loop.step(vm[k], v[k], xr, uf, anchor_V=ath) for k in range(len(vm))])
+        ath = FloatCore(des, core).ath_table_m[0]
+        return np.array([loop.step(vm[k], v[k], xr, uf, anchor_m=ath) for k in range(len(vm))])
 
     def casadi_out(progs):
         fn = casadi_tick(progs)
-        ref = np.tile(np.r_[np.full(4, 5e-5), [des.u0_V] * 2, [des.u0_V] * des.anchoring], 4)
+        ref = np.tile(np.r_[np.full(4, 5e-5), [des.u0_V] * 2, [5e-5] * des.anchoring], 4)
         return np.array(fn(vm[5, 0], v[5, 0], np.zeros(state_size(progs)), ref, 0)[0]).ravel()
 
     assert ref_size(core.programs) == 24 + 4 * des.anchoring

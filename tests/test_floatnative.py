@@ -43,7 +43,7 @@ def test_native_and_numpy_float_loops_agree_on_closed_loop_experiments():
         for k in range(300):
             vm, v = adc_counts(rng, k, 2)
             loop.step(vm, v, xr, uf, feedback=np.array([True, False]),
-                      anchor_V=des.anchor_idle_V)
+                      anchor_m=des.anchor_idle_m)
         loops.append(loop)
     _same_signals(loops[0].sig, loops[1].sig, "per-robot feedback")
 

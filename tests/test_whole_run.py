@@ -482,22 +482,19 @@ def test_the_velocity_weight_at_the_body_mode_lets_the_lift_integral_track_the_t
     assert all(n <= o - 3.0 for n, o in zip(got["new"], got["old"])), got
 
 
-def test_the_anchor_sees_the_leg_in_the_air_through_the_lift_integrals_drive(default_ident):
-    """Issue 23, a test of the mechanism: the lift integral carries the stance load as a
-    drive offset over the whole stride, which took the leg in the air out of the anchor's
-    voltage window. Measured on the running robot at trot 50 Hz: the leg anchored on 0-1 %
-    of its ticks against 16-18 % under the paper's law, and the estimate walked from 2-4 %
-    to 13-23 % within 15 s. With the window on the lift voltage net of the last tick's
-    integral drive the estimate holds (2-4 % at 15-30 s). Here, the default robot's gains
-    (the build's search result, given) and its trot at 50 Hz alone: 2.7 / 2.3 % from 0.2 /
-    15.5 s, against 3.8 / 18.9 % with the window on the voltage itself. The velocity weight
-    is the one this was measured with (k_d 1e3, the quarter-tick rule): with the derived
-    one the rear feet stay down in the window and the estimate starts 10.6 % off, an open
-    defect (docs/design.md, "The velocity weight")."""
+def test_the_anchor_window_on_the_lift_position_keeps_the_damped_trots_estimate(default_ident):
+    """Issue 23, a test of the mechanism: the anchor's window is on the lift's predicted
+    position, not on its drive voltage. Under the derived velocity weight (the body's
+    damping) the drive carries a velocity term that leads the leg's phase; the window on
+    the drive (net of the integral's) then opened with the rear feet still down at trot
+    50 Hz: anchored in contact on 166 of 196 window ticks, and the rear lifts' E_est 10.6 /
+    9.7 % from 0.2 s and 11.8 % at 15.5 s (the default robot's gains, the build's search
+    result, given; seed 0). On the position: no anchored tick in contact and 4.5 / 3.4 %
+    (docs/design.md, "Anchoring")."""
     from hamrgen.design.pipeline import DesignOptions, ReferenceSet, design
     from hamrgen.whole.locomotion import window_cycle_metric
     from hamrgen.whole.run import MEASURE_STRIDES
-    lift = design(default_ident, DesignOptions(k_p=1e11, k_d=1e3, process_noise_scale=1e8, k_i=None),
+    lift = design(default_ident, DesignOptions(k_p=1e11, process_noise_scale=1e8, k_i=None),
                   ReferenceSet(gaits=("trot",), freqs_Hz=(50.0,)))
     r = run(lift, RunSpec("trot", 50.0, seconds=16.0, seed=0), allow_hard_stop=True,
             check_twin=False)

@@ -105,19 +105,19 @@ class FloatLoop:
     def step(self, vm_counts: np.ndarray, v_counts: np.ndarray, x_ref: np.ndarray,
              u_f_V: np.ndarray, feedback: bool | np.ndarray = True,
              resync: np.ndarray | None = None, run: np.ndarray | None = None,
-             anchor_V: np.ndarray | None = None, extra: dict | None = None) -> np.ndarray:
+             anchor_m: np.ndarray | None = None, extra: dict | None = None) -> np.ndarray:
         """One tick. ``extra``: the learning term's inputs (name -> (B, 4), real units;
         required when the design learns). ``x_ref`` (B, 4, 4) and ``u_f_V`` (B, 4, 2); ``feedback``: for all, or
         per robot (B,) bools (False: the feed-forward alone); ``resync`` (B,) bools: ticks
-        were missed before this one (no correction, as in the core); ``anchor_V`` (B, 4)
-        or (4,): the lift voltages from which each transmission may anchor (a design that
+        were missed before this one (no correction, as in the core); ``anchor_m`` (B, 4)
+        or (4,): the lift positions from which each transmission may anchor (a design that
         anchors: required); returns DAC counts (B, 8)."""
         s = self.sig
         if self.anchoring:
-            if anchor_V is None:
-                raise ValueError("this design anchors: FloatLoop.step needs anchor_V "
-                                 "(Design.anchor_threshold_V / anchor_idle_V)")
-            s["ath"] = np.broadcast_to(np.asarray(anchor_V, float), (self.batch, N_LEGS))
+            if anchor_m is None:
+                raise ValueError("this design anchors: FloatLoop.step needs anchor_m "
+                                 "(Design.anchor_threshold_m / anchor_idle_m)")
+            s["ath"] = np.broadcast_to(np.asarray(anchor_m, float), (self.batch, N_LEGS))
         if self.extra_names:
             if extra is None:
                 raise ValueError("this design learns: FloatLoop.step needs the learning inputs "
@@ -168,7 +168,7 @@ class FloatCore:
         ath, idle = anchor_tables(core)
         sc = np.array([p.signals["ath"].scale if "ath" in p.signals else 0.0
                        for p in core.programs])
-        self.ath_table_V, self.ath_idle_V = ath * sc, idle * sc
+        self.ath_table_m, self.ath_idle_m = ath * sc, idle * sc
         self.seq = Sequencer([r["dphase"] for r in core.refs], [r["offsets"] for r in core.refs],
                              core.table_points, n)
         self.loop = FloatLoop(core.programs, n)
@@ -186,7 +186,7 @@ class FloatCore:
             self.learn.init()
         self.x_ref = np.zeros((self.n, N_LEGS, 4))
         self.u_f_V = np.zeros((self.n, N_LEGS, 2))
-        self.anchor_V = np.zeros((self.n, N_LEGS))
+        self.anchor_m = np.zeros((self.n, N_LEGS))
         self.ticks = np.zeros(self.n, np.int64)   # the core's tick count (its learning ticks)
 
     def command(self, ref: int, enable: bool, which=slice(None)) -> int:
@@ -204,8 +204,8 @@ class FloatCore:
         uf = np.stack([self.uf_table[seq.ref, leg, idx[leg]] for leg in range(N_LEGS)], axis=1)
         self.x_ref, self.u_f_V = xr, uf
         # the anchor thresholds of the tick: the running reference's, or the idle ones
-        self.anchor_V = np.where(seq.enabled[:, None], self.ath_table_V[seq.ref],
-                                 self.ath_idle_V[None, :])
+        self.anchor_m = np.where(seq.enabled[:, None], self.ath_table_m[seq.ref],
+                                 self.ath_idle_m[None, :])
         extra = None
         if self.learn is not None:
             extra, changed = self.learn.inputs(seq, self.ticks)
@@ -213,7 +213,7 @@ class FloatCore:
             for name in self.learn.weights:   # a new reference starts from zero weights
                 self.loop.sig[name] = np.where(changed[:, None], 0.0, self.loop.sig[name])
         dac = self.loop.step(vm_counts, v_counts, xr, uf, feedback=True, resync=seq.resync,
-                             run=seq.run, anchor_V=self.anchor_V, extra=extra)
+                             run=seq.run, anchor_m=self.anchor_m, extra=extra)
         self.ticks = self.ticks + 1
         return np.where(seq.enabled[:, None], dac, self.u0_counts).astype(np.int32)
 

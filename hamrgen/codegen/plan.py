@@ -171,9 +171,12 @@ class Program:
         kmax = max([abs(k) for k, _ in ks] + [1e-300])
         mag = sum(abs(k) * self.signals[s].int_bound for k, s in ks) + abs(kc)
         shift = 0
-        unit = all(abs(abs(k) - 1.0) < 1e-12 for k, _ in ks) and kc == 0.0
+        # exact sums and differences of equally scaled signals, plus a whole constant (a
+        # count of flags): no shift, so no rounding and, within 2^31, 32-bit arithmetic
+        unit = (all(abs(abs(k) - 1.0) < 1e-12 for k, _ in ks) and float(kc).is_integer()
+                and abs(kc) < SIGNAL_LIMIT)
         for f in range(0, 62):
-            if unit:  # exact sums and differences of equally scaled signals
+            if unit:
                 break
             if kmax * 2.0 ** f >= INT32_MAX or mag * 2.0 ** f >= ACC_LIMIT / 2:
                 break
@@ -450,10 +453,13 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
         p.add(f"v_raw{a}", adc_max, "count", "raw ADC V", scale=1.0)
     for a, cal in enumerate(cals):
         # one bound, hence one scale, for all voltages of an actuator: their differences
-        # then have unit coefficients and cost a 32-bit subtraction
+        # then have unit coefficients and cost a 32-bit subtraction. That needs the sum of
+        # two bounds below 2^31, so each stays one count under SIGNAL_LIMIT (at 2^30 the
+        # proof misses by one and every difference took two 64-bit products)
         bvm = bv = v_hi + max(abs(cal.offset_vm_V), abs(cal.offset_v_V))
-        for nm, b in (("vm", bvm), ("vm_p", bvm), ("v", bv), ("v_p", bv), ("vlp", bv), ("vlp_p", bv)):
-            p.add(f"{nm}{a}", b, "V")
+        v_scale = bv * HEADROOM / (SIGNAL_LIMIT - 2)
+        for nm in ("vm", "vm_p", "v", "v_p", "vlp", "vlp_p"):
+            p.add(f"{nm}{a}", bv, "V", scale=v_scale)
         p.lin(f"vm{a}", [(adc_lsb, f"vm_raw{a}")], const=-cal.offset_vm_V)
         p.lin(f"v{a}", [(adc_lsb, f"v_raw{a}")], const=-cal.offset_v_V)
         k = math.exp(-h / cal.tau1_s)
@@ -559,20 +565,18 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     z_limits = _declare_feedback(p, ctl, board, ref_bounds)
     if des.anchoring:
         # Anchoring (hamrgen.design.anchor): the leg in the air, where the model holds. The
-        # lift's measured voltage at or above the threshold ath (its reference's, or the
+        # lift's predicted position at or above the threshold ath (its reference's, or the
         # idle one) and both innovations within the model-trusting filter's own spread.
-        # ath <= v <= ath + 2 W is one |.| <= W test of g = v - ath - W (W: every v fits).
-        vs1 = p.signals["v1"]
-        p.add("ath", vs1.bound / HEADROOM, "V", "anchor threshold of the lift voltage", scale=vs1.scale)
-        w_V = vs1.bound
-        # With the lift integrated, the window is on the lift voltage net of the last
-        # tick's integral drive: that drive carries the stance load and shifts the whole
-        # stride's voltage, which would take the leg in the air out of the window (the
-        # estimate then walks: docs/design.md, "Integral action on the robot, not on the rig")
-        net = ([(-float(ctl.Li[1, 1]), "zi_p1")] if "zi_p1" in p.signals else [])
-        zdrive = sum(abs(c) * p.signals[n].bound for c, n in net)
-        p.add("gan", 2 * w_V + vs1.bound + zdrive, "V", "lift voltage above the anchor threshold, less W")
-        p.lin("gan", [(1.0, "v1"), (-1.0, "ath")] + net, const=-w_V)
+        # ath <= x <= ath + 2 W is one |.| <= W test of g = x - ath - W (W: every x fits).
+        # The window is on the position, not on the drive: the feedback's velocity term
+        # (the body's damping, hamrgen.design.pipeline.derived_k_d) and the integral's
+        # stance offset move the drive against the leg's phase, and a window on the drive
+        # opened with the rear feet still down (docs/design.md, "Anchoring")
+        xs2 = p.signals["xp2"]
+        w_m = xs2.bound
+        p.signals["ath"] = Signal("ath", xs2.scale, xs2.bound, "m", "anchor threshold of the lift position")
+        p.add("gan", 3 * w_m, "m", "lift position above the anchor threshold, less W")
+        p.lin("gan", [(1.0, "xp2"), (-1.0, "ath")], const=-w_m)
         lim = des.anchor_innovation_V[leg_index]
         hold = des.anchor_latch_ticks
         if hold:
@@ -585,7 +589,7 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
             # model failing, and it holds the anchor off to the window's end (hl: a count
             # cleared outside the window; `hold` only has to outlast the longest window).
             arm = des.anchor_arm_ticks
-            p.flag("win", [("gan", w_V)], doc="the lift voltage in the anchor window")
+            p.flag("win", [("gan", w_m)], doc="the lift position in the anchor window")
             p.flag("iok", [(f"inn{r}", float(lim[r])) for r in range(2)], veto="resync",
                    doc="both innovations within the model-trusting filter's spread")
             p.signals["anc_p0"] = Signal("anc_p0", 1.0, 1.0, "1", "anchored on the last tick")
@@ -598,10 +602,10 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
             p.signals["hl0"] = Signal("hl0", 1.0, float(hold), "tick",
                                       "the veto's latch: held to the window's end")
             p.pick("hl0", "win", "hld0", None)
-            p.flag("anc", [("gan", w_V), ("hl0", 0.5)], veto="resync",
+            p.flag("anc", [("gan", w_m), ("hl0", 0.5)], veto="resync",
                    doc="anchored: the leg in the air, no veto since the stretch settled")
         else:
-            p.flag("anc", [("gan", w_V)] + [(f"inn{r}", float(lim[r])) for r in range(2)],
+            p.flag("anc", [("gan", w_m)] + [(f"inn{r}", float(lim[r])) for r in range(2)],
                    veto="resync", doc="anchored: the leg in the air and the model holding")
         p.add("mt", des.recovery_ticks + 1.0, "tick", "model-trusting gain this tick (!= 0)", scale=1.0)
         p.lin("mt", [(1.0, "rec_p0"), (1.0, "anc")])

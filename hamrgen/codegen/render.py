@@ -247,10 +247,10 @@ def build_core(des: Design, gaits: tuple[str, ...] | None = None,
             "offsets": [int(round(o * 2 ** 32)) % 2 ** 32 for o in ref.phase_offsets],
             "xr": xr.tolist(), "uf": uf.tolist()})
         if des.anchoring:
-            refs[-1]["ath"] = anchor_counts(progs, des.anchor_threshold_V(k))
+            refs[-1]["ath"] = anchor_counts(progs, des.anchor_threshold_m(k))
         if des.learning:
             refs[-1]["lgain"] = learning_gain_counts(des, progs, k)
-    idle = anchor_counts(progs, des.anchor_idle_V) if des.anchoring else None
+    idle = anchor_counts(progs, des.anchor_idle_m) if des.anchoring else None
     learn = None
     if des.learning:
         learn = {"H": learning_harmonics(des), "actuators": list(des.learned_actuators),
@@ -275,11 +275,11 @@ def learning_gain_counts(des: Design, progs: list[Program], key: str) -> list:
     return out
 
 
-def anchor_counts(progs: list[Program], threshold_V: np.ndarray) -> list[int]:
-    """Anchor thresholds (legs,) in volts -> each leg's ``ath`` integers, clipped to the
+def anchor_counts(progs: list[Program], threshold_m: np.ndarray) -> list[int]:
+    """Anchor thresholds (legs,) in metres of lift -> each leg's ``ath`` integers, clipped to the
     signal's proven range (a threshold beyond it would anchor always or never, as clipped)."""
     out = []
-    for prog, th in zip(progs, threshold_V):
+    for prog, th in zip(progs, threshold_m):
         sg = prog.signals["ath"]
         out.append(int(np.clip(np.floor(th / sg.scale + 0.5), -sg.int_bound, sg.int_bound)))
     return out
@@ -316,7 +316,7 @@ def _shared_context(progs: list[Program]) -> dict:
             note += f", {lim} [{st0.clamp[0]}, {st0.clamp[1]}]"
         narrow = all(st.kind == "lin" and st.shift == 0 and not st.carry and st.acc_bound < 2 ** 31
                      and st.terms == st0.terms and all(abs(k) == 1 for k, _ in st.terms)
-                     and st.const == 0 for st in sts)
+                     and st.const == st0.const for st in sts)
         rbase, ridx = _split(st0.key)
         entry = {"comment": note, "kind": st0.kind, "dst": dst, "shift": st0.shift,
                  "narrow": narrow, "carry": st0.carry, "clamp": st0.clamp,
@@ -357,8 +357,10 @@ def _shared_context(progs: list[Program]) -> dict:
             entry["cond"], entry["prev"] = (c_name(o) for o in st0.operands)
             entry["reload"] = st0.const
         elif narrow:
-            entry["expr32"] = " ".join(("+ " if k > 0 else "- ") + c_name(src)
-                                       for k, src in st0.terms).lstrip("+ ")
+            entry["expr32"] = " ".join([("+ " if k > 0 else "- ") + c_name(src)
+                                        for k, src in st0.terms]
+                                       + ([f"{'+' if st0.const > 0 else '-'} {abs(st0.const)}"]
+                                          if st0.const else [])).lstrip("+ ")
         elif st0.kind == "mul":
             entry["a"], entry["b"] = (c_name(o) for o in st0.operands)
         else:

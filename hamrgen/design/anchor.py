@@ -9,9 +9,12 @@ position error, walks the estimate away over seconds. Where the model holds, the
 recovery filter (the identified W^p itself: a model-trusting gain whose error settles in
 milliseconds) pulls the estimate back. The tick uses it on a transmission when both hold:
 
-* the lift's measured drive voltage is in the top ``fraction`` of the range the running
-  reference drives it over (disabled: of the operator's sine of the estimator
-  experiment), where the leg is retracted and, in a trot, in its swing;
+* the lift's predicted position is in the top ``fraction`` of the stroke its running
+  reference moves it over (disabled: of the operator's sine of the estimator experiment),
+  where the leg is retracted and, in a trot, in its swing. The test is on the position,
+  not on the drive voltage: with the body's damping in the control law the drive carries
+  a velocity term that leads the leg's phase, and a window on it opened with the rear feet
+  still down (docs/design.md, "Anchoring");
 * both innovations lie within ``sigmas`` standard deviations of the model-trusting
   filter's own innovation (its DARE: H P H^T + N), so that a landing on retracted legs
   (the pronk's) or a floor the leg meets where it was not expected vetoes the anchor on
@@ -23,27 +26,19 @@ from __future__ import annotations
 import numpy as np
 
 from hamrgen.design.estimator import Estimator
-from hamrgen.ident.model import TransmissionModel
 
 
-def lift_dc_gain_m_per_V(model: TransmissionModel) -> float:
-    """The identified in-air model's static lift deflection per volt of lift drive."""
-    return float(np.linalg.solve(np.eye(model.A.shape[0]) - model.A, model.B)[2, 1])
-
-
-def reference_threshold_V(lift_cmd_V: np.ndarray, fraction: float) -> float:
-    """Lift voltage above which a reference's stride is in the top ``fraction`` of its
-    lift drive range (``lift_cmd_V``: the feed-forward's lift command over one stride)."""
-    lift = np.asarray(lift_cmd_V, float)
+def reference_threshold_m(lift_ref_m: np.ndarray, fraction: float) -> float:
+    """Lift position above which a reference's stride is in the top ``fraction`` of its
+    lift stroke (``lift_ref_m``: the reference's lift position over one stride)."""
+    lift = np.asarray(lift_ref_m, float)
     return float(lift.max() - fraction * np.ptp(lift))
 
 
-def idle_threshold_V(model: TransmissionModel, u0_V: float, sine_amplitude_m: float,
-                     fraction: float) -> float:
-    """The same for the operator's sine of the estimator experiment (the core disabled):
-    the drive whose static deflection is the top ``fraction`` of a sine of
-    ``sine_amplitude_m``."""
-    return float(u0_V + (1.0 - 2.0 * fraction) * sine_amplitude_m / lift_dc_gain_m_per_V(model))
+def idle_threshold_m(sine_amplitude_m: float, fraction: float) -> float:
+    """The same for the operator's sine of the estimator experiment (the core disabled), a
+    sine of ``sine_amplitude_m`` about the rest position."""
+    return float((1.0 - 2.0 * fraction) * sine_amplitude_m)
 
 
 def innovation_limit_V(recovery: Estimator, sigmas: float) -> np.ndarray:

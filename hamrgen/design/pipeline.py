@@ -24,7 +24,7 @@ import numpy as np
 
 from hamrgen.design.controller import Controller, design_controller
 from hamrgen.design.estimator import Estimator, design_estimator
-from hamrgen.design.anchor import idle_threshold_V, innovation_limit_V, reference_threshold_V
+from hamrgen.design.anchor import idle_threshold_m, innovation_limit_V, reference_threshold_m
 from hamrgen.design.landing import landing_innovation_V, landing_ticks
 from hamrgen.design.stance import stance_load_V
 from hamrgen.design.learning import (LEARNED, LearningPlan, body_time_constant_s, checked_loops, dc_gain_m_per_V,
@@ -77,8 +77,9 @@ class DesignOptions:
     recovery_process_noise_scale: float = 1.0  # after a gated tick: the identified W^p itself
     recovery_s: float | None = None  # how long the recovery gain is used, s (derived)
     # Anchoring (docs/design.md, "Anchoring"): the recovery gain is also used where the leg
-    # is in the air, its lift drive in the top ``anchor_fraction`` of its range and both
-    # innovations within ``anchor_sigmas`` of the model-trusting filter's; 0: never
+    # is in the air, its predicted lift position in the top ``anchor_fraction`` of its
+    # reference's stroke and both innovations within ``anchor_sigmas`` of the
+    # model-trusting filter's; 0: never
     anchor_fraction: float = 0.3
     anchor_sigmas: float = 3.0
     # a veto latched to the end of its anchor window (a contact shows in the innovation
@@ -334,10 +335,10 @@ class Design:
                          for e in self.recovery_estimators])
 
     @property
-    def anchor_idle_V(self) -> np.ndarray:
-        """(4,): the lift voltage above which a disabled core anchors."""
-        return np.array([idle_threshold_V(m, self.u0_V, TABLE1_AMPLITUDE_M["sine"],
-                                          self.options.anchor_fraction) for m in self.models])
+    def anchor_idle_m(self) -> np.ndarray:
+        """(4,): the lift position above which a disabled core anchors."""
+        return np.full(len(self.robot.legs), idle_threshold_m(TABLE1_AMPLITUDE_M["sine"],
+                                                              self.options.anchor_fraction))
 
     @property
     def anchor_latch_ticks(self) -> int:
@@ -369,10 +370,11 @@ class Design:
         """(4, 2): the largest innovation a landing can cause, per leg and channel."""
         return landing_innovation_V(self.estimators, list(self.references.values()))
 
-    def anchor_threshold_V(self, key: str) -> np.ndarray:
-        """(4,): the lift voltage above which reference ``key`` anchors."""
-        return np.array([reference_threshold_V(f.cmd_V[:, 1], self.options.anchor_fraction)
-                         for f in self.feedforward[key]])
+    def anchor_threshold_m(self, key: str) -> np.ndarray:
+        """(4,): the lift position above which reference ``key`` anchors."""
+        ref = self.references[key]
+        return np.array([reference_threshold_m(ref.x_ref[leg, :, 2], self.options.anchor_fraction)
+                         for leg in range(len(self.robot.legs))])
 
     @property
     def learning(self) -> bool:

@@ -512,13 +512,12 @@ def anchor_document(des) -> dict | None:
     """The anchoring's derived thresholds (docs/design.md, "Anchoring"), per leg."""
     if not getattr(des, "anchoring", False):   # a design without it (or a stand-in)
         return None
-    u0 = des.u0_V
     return {"fraction": des.options.anchor_fraction, "sigmas": des.options.anchor_sigmas,
             "latch_ticks": getattr(des, "anchor_latch_ticks", 0),
             "innovation_limit_V": np.round(des.anchor_innovation_V, 3).tolist(),
-            "idle_lift_above_u0_V": np.round(des.anchor_idle_V - u0, 2).tolist(),
-            "reference_lift_above_u0_V": {k: np.round(des.anchor_threshold_V(k) - u0, 2).tolist()
-                                          for k in sorted(des.feedforward)}}
+            "idle_lift_um": np.round(1e6 * des.anchor_idle_m, 2).tolist(),
+            "reference_lift_um": {k: np.round(1e6 * des.anchor_threshold_m(k), 2).tolist()
+                                  for k in sorted(des.feedforward)}}
 
 
 def learning_document(des) -> dict | None:
@@ -593,15 +592,14 @@ def tuning_lines(tuning: dict) -> list[str]:
                        "every gated tick is a fault (the measurement dropped, the recovery after).")]
     anc = tuning.get("anchor")
     if anc:
-        refs = anc["reference_lift_above_u0_V"]
+        refs = anc["reference_lift_um"]
         lo = min(min(v) for v in refs.values()) if refs else float("nan")
         hi = max(max(v) for v in refs.values()) if refs else float("nan")
         lim = [x for leg in anc["innovation_limit_V"] for x in leg]
         lines += ["", f"Anchoring (docs/design.md, \"Anchoring\"): the recovery gain also runs "
-                  f"where a leg's lift drive is in the top {anc['fraction']:g} of its reference's "
-                  f"range (u_0 + {lo:.1f} to {hi:.1f} V over the references; "
-                  f"u_0 + {min(anc['idle_lift_above_u0_V']):.1f} to "
-                  f"{max(anc['idle_lift_above_u0_V']):.1f} V while disabled) and both innovations "
+                  f"where a leg's predicted lift position is in the top {anc['fraction']:g} of "
+                  f"its reference's stroke ({lo:.0f} to {hi:.0f} um over the references; "
+                  f"{min(anc['idle_lift_um']):.0f} um while disabled) and both innovations "
                   f"are within {anc['sigmas']:g} standard deviations of the model-trusting "
                   f"filter's ({min(lim):.2f} to {max(lim):.2f} V): derived from the references, "
                   "the identified model and its DARE."

@@ -115,8 +115,8 @@ def run_experiments(design: Design, freq_Hz: float, conditions: list[tuple[bool,
     anchor = np.zeros((B, N_LEGS))
     for b, (contact, gait) in enumerate(conditions):
         if design.anchoring:
-            anchor[b] = (design.anchor_idle_V if gait is None else
-                         design.anchor_threshold_V(f"{gait}-{freq_Hz:g}Hz"))
+            anchor[b] = (design.anchor_idle_m if gait is None else
+                         design.anchor_threshold_m(f"{gait}-{freq_Hz:g}Hz"))
         if gait is None:
             ground[b] = estimator_ground_m
             amp = small_signal_drive_V(plant.params[N_LEGS * b:N_LEGS * (b + 1)], freq_Hz,
@@ -146,7 +146,7 @@ def run_experiments(design: Design, freq_Hz: float, conditions: list[tuple[bool,
     for k in range(n):
         q[k] = plant.truth().q_m
         d = loop.step(s.vm_counts, s.v_counts, x_ref[k], u_f[k], feedback=fb_arg, run=run,
-                      anchor_V=anchor if design.anchoring else None,
+                      anchor_m=anchor if design.anchoring else None,
                       extra=None if learning is None else learning.inputs(k, t[k]))
         q_hat[k] = loop.x_hat[:, :, [0, 2]].reshape(B, N_CHANNELS)
         dac[k] = d

@@ -135,7 +135,7 @@ def reference_inputs(des, core, streams: list[Stream]) -> Inputs:
         rows = offset[live] + k
         dac[rows] = d[live]
         xr[rows], uf[rows] = fc.x_ref[live], fc.u_f_V[live]
-        ath[rows] = fc.anchor_V[live]
+        ath[rows] = fc.anchor_m[live]
         if fc.learn is not None:
             for name, col in lrn.items():
                 col[rows] = (np.repeat(fc.learn_zeroed[live, None], N_LEGS, axis=1) if name == "lz"
