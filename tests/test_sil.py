@@ -125,6 +125,26 @@ def test_closed_loop_c_and_twin_agree_on_every_tick_and_a_wrong_twin_is_caught(d
     assert wrong[0].mismatches > 0
 
 
+def test_the_sils_frequencies_in_processes_give_the_serial_runs(des, built, monkeypatch):
+    """validate() runs its frequencies' batches in one process per core; each batch is
+    deterministic in its trials and seed, so the results are the serial ones bit for bit
+    (the estimate, the truth and the twin check of every trial)."""
+    import hamrgen.sil.validation as val
+    core, _, lib = built
+    batches = {f: [Trial(f, True, "trot"), Trial(f, False, None)] for f in (30.0, 50.0)}
+    monkeypatch.setattr(val.os, "cpu_count", lambda: 2)
+    par = val._run_batches(des, core, lib, batches, 3, None)
+    monkeypatch.setattr(val.os, "cpu_count", lambda: 1)
+    ser = val._run_batches(des, core, lib, batches, 3, None)
+    assert sorted(par) == sorted(ser) == [30.0, 50.0]
+    for f in batches:
+        for a, b in zip(par[f], ser[f]):
+            assert a.trial == b.trial and a.mismatches == b.mismatches == 0
+            for kind in ("fixed", "float"):
+                assert np.array_equal(a.q_hat[kind], b.q_hat[kind])
+                assert np.array_equal(a.q[kind], b.q[kind])
+
+
 # The twin replays each faulted run in Python (~90 % of the campaign's time): the default
 # run checks twin and sanitizer up to 0.2 s after each fault, the slow one the full
 # faults.CHECK_SECONDS (2 s) that `hamrgen sil --fault` uses.

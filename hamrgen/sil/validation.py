@@ -12,11 +12,14 @@ with a trot/pronk reference; in air or with contact; 10-50 Hz) three loops run:
   plant of the same robots and noise seed.
 
 Metrics are those of :mod:`hamrgen.sil.experiments` (15 cycles after 5), worst leg per
-actuator kind, in percent; trials of one frequency run as one batch.
+actuator kind, in percent; trials of one frequency run as one batch, the batches in
+one process per core.
 """
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -299,13 +302,17 @@ def validate(des, core, lib_path, freqs_Hz=None, gaits=None, seed: int = 11,
     traces: dict = {}
     ticks = mismatched = gated = 0
     in_range, max_dq = True, 0.0
+    conditions_of = {f: [Trial(f, c, g) for g in (None, *gaits) for c in (False, True)]
+                     for f in freqs}
+    batches = {f: [t for t in conditions_of[f] for _ in range(replicas)] for f in freqs}
+    if progress:
+        progress(f"SIL: {len(freqs)} frequencies x {len(conditions_of[freqs[0]])} experiments "
+                 f"x {replicas} noise realisations in lockstep (fixed, twin check, float)"
+                 + (f" on {_workers(freqs)} cores" if _workers(freqs) > 1 else ""))
+    by_freq = _run_batches(des, core, lib_path, batches, seed, progress)
     for f in freqs:
-        conditions = [Trial(f, c, g) for g in (None, *gaits) for c in (False, True)]
-        trials = [t for t in conditions for _ in range(replicas)]
-        if progress:
-            progress(f"SIL {f:g} Hz: {len(conditions)} experiments x {replicas} noise "
-                     f"realisations in lockstep (fixed, twin check, float)")
-        results = run_batch(des, core, lib_path, trials, seed)
+        conditions = conditions_of[f]
+        results = by_freq[f]
         for i, cond in enumerate(conditions):
             group = results[i * replicas:(i + 1) * replicas]
             ms = [trial_metrics(r) for r in group]
@@ -332,6 +339,33 @@ def validate(des, core, lib_path, freqs_Hz=None, gaits=None, seed: int = 11,
                 traces[cond.gait or "estimator"] = group[0]
     return Validation(fixed, flt, ticks, mismatched, in_range, max_dq, gated, traces, shadow,
                       spread)
+
+
+def _workers(freqs) -> int:
+    return max(1, min(os.cpu_count() or 1, len(freqs)))
+
+
+def _run_batches(des, core, lib_path, batches: dict, seed: int,
+                 progress: Callable[[str], None] | None) -> dict:
+    """:func:`run_batch` of every frequency's trials: one process per core, the slowest
+    (lowest frequency: the most ticks) first. A batch's per-tick loop (twin check, float
+    shadow) holds the GIL, so processes, not threads, use the second core."""
+    freqs = sorted(batches)
+    workers = _workers(freqs)
+    say = progress or (lambda s: None)
+    if workers == 1:
+        out = {}
+        for f in freqs:
+            out[f] = run_batch(des, core, lib_path, batches[f], seed)
+            say(f"SIL {f:g} Hz done")
+        return out
+    out = {}
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futs = {pool.submit(run_batch, des, core, lib_path, batches[f], seed): f for f in freqs}
+        for fut in as_completed(futs):
+            out[futs[fut]] = fut.result()
+            say(f"SIL {futs[fut]:g} Hz done ({len(out)} of {len(freqs)})")
+    return out
 
 
 def difference(fixed: dict, flt: dict) -> dict:
