@@ -8,7 +8,9 @@ What is searched, what is derived (docs/design.md, "Tuning"):
   value (Bryson's rule, :func:`hamrgen.design.pipeline.nominal_k_p`), then k_p over
   ``K_P_FACTORS`` times that nominal (at and below it) with the chosen scale: a fixed
   budget of
-  ``len(PROCESS_NOISE_GRID) + len(K_P_FACTORS) - 1`` evaluations.
+  ``len(PROCESS_NOISE_GRID) + len(K_P_FACTORS) - 1`` evaluations. The k_p step's new
+  candidates at the nominal scale run in the process-noise batch's idle slots (5 on 2
+  cores leave one), so when the scale stays nominal the k_p step costs no time.
 * A candidate replaces the current choice only when it beats it by more than
   ``SEARCH_MARGIN`` (the objective's noise between realisations).
 * The objective of a candidate is its worst margin: the largest ratio of a validation
@@ -183,6 +185,8 @@ def _evaluate(args: tuple[Identification, DesignOptions, ReferenceSet, Design]) 
 
 
 def _run(jobs: list, workers: int) -> list[dict]:
+    if not jobs:
+        return []
     if workers <= 1 or len(jobs) == 1:
         return [_evaluate(j) for j in jobs]
     with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
@@ -206,13 +210,24 @@ def tune(ident: Identification, options: DesignOptions, reference_set: Reference
     record: list[dict] = []
     evaluated: list[tuple[DesignOptions, dict]] = []
 
-    def search(name: str, cands: list[DesignOptions]) -> DesignOptions:
-        """Evaluate the candidates not yet evaluated; the best of ``cands`` wins."""
-        new = [c for c in cands if all(c != e for e, _ in evaluated)]
-        say(f"tuning: {name}, {len(new)} candidates on {min(workers, max(len(new), 1))} cores")
-        for c, r in zip(new, _run([(ident, c, reference_set, base) for c in new], workers)):
+    def search(name: str, cands: list[DesignOptions],
+               ahead: tuple[str, list[DesignOptions]] = ("", [])) -> DesignOptions:
+        """Evaluate the candidates not yet evaluated; the best of ``cands`` wins.
+        ``ahead``: a later step's name and candidates, evaluated in the same batch (a
+        slot the batch would leave idle) and recorded under that step."""
+        new = [(name, c) for c in cands if all(c != e for e, _ in evaluated)]
+        new += [(ahead[0], c) for c in ahead[1]
+                if all(c != e for e, _ in evaluated) and all(c != d for _, d in new)]
+        if new:
+            extra = sum(1 for n, _ in new if n != name)
+            say(f"tuning: {name}, {len(new) - extra} candidates"
+                + (f" (and {extra} of {ahead[0]}, ahead)" if extra else "")
+                + f" on {min(workers, len(new))} cores")
+        else:
+            say(f"tuning: {name}: evaluated ahead, beside an earlier step")
+        for (step, c), r in zip(new, _run([(ident, c, reference_set, base) for _, c in new], workers)):
             evaluated.append((c, r))
-            record.append({"searched": name, "k_p": c.k_p, "k_d": c.k_d,
+            record.append({"searched": step, "k_p": c.k_p, "k_d": c.k_d,
                            "process_noise_scale": c.process_noise_scale,
                            "objective": r["objective"], "worst": r["worst"],
                            "max_innovation_V": r["max_innovation_V"]})
@@ -222,11 +237,21 @@ def tune(ident: Identification, options: DesignOptions, reference_set: Reference
             return chosen
         return cands[best]
 
+    def with_k_p(k_p: float) -> DesignOptions:
+        k_d = options.k_d if options.k_d is not None else derived_k_d(k_p, ident.robot)
+        return replace(chosen, k_p=k_p, k_d=k_d)
+
     chosen = nominal
     drift: list[dict] = []
     if options.process_noise_scale is None:
         cands = [replace(chosen, process_noise_scale=v) for v in PROCESS_NOISE_GRID]
-        searched = search("process_noise_scale", cands)
+        # the k_p step's candidates at the nominal scale ride along where the batch leaves
+        # a core idle (5 candidates on 2 cores); the search keeps the nominal scale unless
+        # another beats it by SEARCH_MARGIN, and then the k_p step finds them evaluated
+        slots = -len(cands) % max(workers, 1)
+        ahead = ([c for c in (with_k_p(nominal.k_p * f) for f in K_P_FACTORS)
+                  if c not in cands][:slots] if options.k_p is None else [])
+        searched = search("process_noise_scale", cands, ("k_p", ahead))
         sources["process_noise_scale"] = "search"
         # the drift window: the choice first, then the others best first
         score = lambda c: next(r["objective"] for e, r in evaluated if e == c)  # noqa: E731
@@ -239,10 +264,12 @@ def tune(ident: Identification, options: DesignOptions, reference_set: Reference
                 break
         else:   # none holds: the search's choice stays, and the verdict's long run judges it
             chosen = searched
+    if chosen.process_noise_scale != nominal.process_noise_scale:
+        # the candidates run ahead were at the nominal scale: recorded, but not the k_p step's
+        for r in record:
+            if r["searched"] == "k_p":
+                r["searched"] = "k_p (ahead, at a scale not chosen)"
     if options.k_p is None:
-        def with_k_p(k_p: float) -> DesignOptions:
-            k_d = options.k_d if options.k_d is not None else derived_k_d(k_p, ident.robot)
-            return replace(chosen, k_p=k_p, k_d=k_d)
         chosen = search("k_p", [with_k_p(nominal.k_p * f) for f in K_P_FACTORS])
         sources["k_p"] = "search"
         current = next(r for e, r in evaluated if e == chosen)

@@ -47,8 +47,12 @@ def test_the_search_is_deterministic_and_recorded(ident):
     a_opts, a = tune(ident, DesignOptions(), REFS, workers=2)
     b_opts, b = tune(ident, DesignOptions(), REFS, workers=1)
     assert a_opts == b_opts
-    assert [r["objective"] for r in a["search"]] == [r["objective"] for r in b["search"]]
-    assert len(a["search"]) == len(PROCESS_NOISE_GRID) + len(K_P_FACTORS) - 1
+    # on 2 cores the k_p step's nominal-scale candidate runs ahead, in the process-noise
+    # batch's idle slot; it is recorded apart when another scale is chosen
+    steps = lambda t: [r for r in t["search"] if "ahead" not in r["searched"]]  # noqa: E731
+    assert [r["objective"] for r in steps(a)] == [r["objective"] for r in steps(b)]
+    assert len(steps(a)) == len(PROCESS_NOISE_GRID) + len(K_P_FACTORS) - 1
+    assert len(a["search"]) <= len(steps(a)) + 1
     assert a_opts.process_noise_scale in PROCESS_NOISE_GRID
     assert a["sources"]["process_noise_scale"] == "search" and a["sources"]["k_p"] == "search"
     assert a["sources"]["innovation_gate_V"] == "derived"
