@@ -365,8 +365,7 @@ def cmd_pil(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         fw = compiled_firmware(des, args.firmware, Path(tmp))
         say("PIL: recording the SIL's input streams (nominal experiments, fault campaign)")
-        streams = (pil.nominal_streams(des, fw.core, fw.library, args.replicas)
-                   + pil.fault_streams(des, fw.core, fw.library))
+        streams = pil.recorded_streams(des, fw.core, fw.library, args.replicas)
         res = pil.run(des, fw.core, fw.library, fw.folder, replicas=args.replicas, streams=streams,
                       progress=say)
         cas = None

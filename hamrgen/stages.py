@@ -216,7 +216,7 @@ def stage_pil(des, core, lib: Path, paths: BuildPaths, say) -> tuple[dict, str]:
     reproduce = f"`hamrgen pil --casadi --design {paths.design} --firmware {paths.firmware}`"
     try:
         say("PIL: recording the SIL's input streams (nominal experiments, fault campaign)")
-        streams = pil.nominal_streams(des, core, lib) + pil.fault_streams(des, core, lib)
+        streams = pil.recorded_streams(des, core, lib)
         res = CORTEX_M_TARGET.run_pil(des, core, lib, paths.firmware, streams, progress=say)
         if not res.ok:
             raise pil.PilMismatch(f"processor-in-the-loop: {res.first_failure()}; reproduce with "

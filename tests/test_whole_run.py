@@ -20,6 +20,8 @@ from hamrgen.codegen.firmware import LIBRARY, generate
 from hamrgen.robot.load import embedded_text, load
 from hamrgen.checks.fuzz import TEST_DESIGN, load_design
 from hamrgen.whole.locomotion import kinematic_step_length_m, locomotion
+import hamrgen.whole.run as whole_run
+from hamrgen.sil.snapshot import CoreState
 from hamrgen.whole.run import (RunError, RunSpec, build_folder_firmware, hard_stop_hold,
                                     matched_sinusoids, run, twin_check)
 
@@ -269,6 +271,36 @@ def test_the_twin_check_names_a_corrupted_tick(des, trot, tmp_path):
     checked = twin_check(core, [(stream[0], stream[1], fw, stream[3], stream[4]), short])
     assert checked[0][0] == 1 and checked[0][1].startswith("tick 123:")
     assert checked[1] == (0, None)
+
+
+def test_the_segmented_twin_check_is_the_continuous_one(des, tmp_path, monkeypatch):
+    """A stream checked in segments, each twin started from the compiled core's state, finds
+    what the continuous check finds: nothing on the run, a changed DAC count at its tick,
+    and a state the twin does not reach (one residual bit of the C's image at a segment's
+    start) at the end of the segment before it."""
+    r = run(des, RunSpec("trot", 30.0, seconds=0.24), cache=tmp_path, check_twin=False)
+    core, stream = r.stream
+    lib = next(tmp_path.rglob(LIBRARY))
+    assert len(stream[0]) > 4 * 128
+    assert twin_check(core, [stream], lib, segment_ticks=128) == [(0, None)]
+    fw = stream[2].copy()
+    fw[300, 2] ^= 1
+    bad = twin_check(core, [(stream[0], stream[1], fw, stream[3], stream[4])], lib, segment_ticks=128)
+    assert bad[0][0] == 1 and bad[0][1].startswith("tick 300:")
+    real = whole_run._c_images
+
+    def corrupted(host, streams, at):
+        out = real(host, streams, at)
+        cs = CoreState(core, host, lib.parent / f"{host.prefix}_ctrl.h")
+        field, idx = cs.r_at[0]
+        off = getattr(cs.layout.tx, field).offset + 8 * idx
+        out[at.index((0, 256)), off] ^= 1          # transmission 0's first residual, before tick 256
+        return out
+
+    monkeypatch.setattr(whole_run, "_c_images", corrupted)
+    bad = twin_check(core, [stream], lib, segment_ticks=128)
+    assert bad[0][0] >= 1 and bad[0][1].startswith("tick 255: the twin's state after it differs"), bad
+    assert "R" in bad[0][1]
 
 
 def test_the_build_folders_firmware_is_taken_only_as_generated(des, tmp_path):

@@ -316,7 +316,8 @@ class StackedTwin:
         # "previous value" before it was ever computed, as the per-leg twin takes it
         self.S = np.zeros((self.legs, len(self.rows), self.n), np.int64)
         self.R = np.zeros((self.legs, self.n_res, self.n), np.int64)
-        self.first = True
+        # per instance: one set from a core's state (hamrgen.sil.snapshot) is past its first tick
+        self.first = np.ones(self.n, bool)
 
     def signal(self, name: str) -> np.ndarray:
         """The signal ``name`` of every leg, (n, legs) int32."""
@@ -343,7 +344,7 @@ class StackedTwin:
         S[:, self.in_rows[:-2]] = block.transpose(1, 2, 0)
         S[:, self.in_rows[-2]] = 0 if resync is None else np.asarray(resync).astype(np.int32)
         S[:, self.in_rows[-1]] = 1 if run is None else np.asarray(run).astype(np.int32)
-        first = self.first
+        first = self.first if self.first.any() else None
         for g in self.groups:
             kind = g.kind
             if kind == "lin" or kind == "mul":
@@ -392,13 +393,13 @@ class StackedTwin:
             S[:, g.rows] = out
             if g.res is not None:
                 R[:, g.res] = resid
-            if first and g.alias_dst is not None:
+            if first is not None and g.alias_dst is not None:
                 # first tick: the previous samples are taken equal to the current ones
-                S[:, g.alias_dst] = S.take(g.alias_src, axis=1)
+                S[:, g.alias_dst] = np.where(first, S.take(g.alias_src, axis=1), S[:, g.alias_dst])
         # the rounded values no guard masks: each row has one writer, so it still holds them
         _check_int32(S.take(self.checked_rows, axis=1))
         S[:, self.carried_dst] = S.take(self.carried_src, axis=1)
-        self.first = False
+        self.first = np.zeros(self.n, bool)
         return S.take(self.out_rows, axis=1).transpose(2, 0, 1).astype(np.int32)
 
 

@@ -51,7 +51,7 @@ CONTROLLER_SEEDS = (0, 1, 2)
 #: over seconds (docs/design.md, "Anchoring"). Judged: over its last 15 strides actuator
 #: E_est <= LONG_RUN_E_EST_BOUND, leg-tip E_est <= LONG_RUN_TIP_BOUND, and the actuator
 #: E_est at most LONG_RUN_DRIFT_PP above its first window's
-LONG_RUN_S = 30.0     # its twin check replays one stream (~4,000 ticks/s): ~30 s in all
+LONG_RUN_S = 30.0     # its twin check runs in 1 s segments beside the short runs (run.twin_check)
 LONG_RUN_E_EST_BOUND = LONG_RUN_BOUNDS["E_est"]
 LONG_RUN_TIP_BOUND = LONG_RUN_BOUNDS["E_est_leg_tip"]
 LONG_RUN_DRIFT_PP = LONG_RUN_BOUNDS["drift_pp"]
@@ -164,11 +164,10 @@ def validate_whole(des, core, lib: Path, freqs_Hz=None, gaits=None,
                 raise
             return str(exc).splitlines()[0]     # a ground-range run that stopped: reported
 
-    long_done: list = []
-
     def check(runs: list, what: str) -> None:
         say(f"whole robot: twin check of every tick of the {what}")
-        for res, (bad, first) in zip(runs, twin_check(core, [r.stream[1] for r in runs])):
+        # the long runs in segments beside the short ones: one batch, its cost per step
+        for res, (bad, first) in zip(runs, twin_check(core, [r.stream[1] for r in runs], lib)):
             res.metrics.update(bit_exact=bad == 0, mismatched_ticks=bad, first_mismatch=first)
 
     def done(i, job, res):
@@ -178,20 +177,13 @@ def validate_whole(des, core, lib: Path, freqs_Hz=None, gaits=None,
         where = f"ground range, {end} end: " if end else ""
         say(f"whole robot: {where}{what} at {spec.freq_Hz:g} Hz{length}, seed {spec.seed} "
             f"({i} of {len(jobs)} done)")
-        if spec in long_specs and end is None:
-            long_done.append(res)
-            if len(long_done) == len(long_specs):
-                # the long runs' twin check (GIL-bound numpy) here, while the threads run
-                # the short ones (native loops, the GIL released): one batch, its cost
-                # per step
-                check(long_done, f"{len(long_done)} long runs, beside the short runs")
 
     out = parallel_map(one, jobs, WORKERS, done)
     n_long = len(long_specs)
     long_res, results = out[:n_long], out[n_long:len(long_specs) + len(specs)]
     ground_res = {(end, s.gait, s.freq_Hz): r for (end, s), r in zip(gspecs, out[n_long + len(specs):])}
     ran = [r for r in ground_res.values() if not isinstance(r, str)]
-    check(results + ran, f"{len(results) + len(ran)} other runs")
+    check(long_res + results + ran, f"{len(long_res) + len(results) + len(ran)} runs")
     long_doc = _long_run(long_res[0]) if long_res else None
     running_docs = tuple(_long_running(r) for r in long_res[1:])
     grouped = _grouped(results)

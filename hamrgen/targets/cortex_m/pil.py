@@ -76,33 +76,50 @@ def nominal_streams(des, core, lib: Path, replicas: int | None = None) -> list[S
     """The SIL validation's streams: every experiment (:func:`validation.validate`'s
     batches, same plant seed, so the very ticks the SIL stage ran) and the first
     ``replicas`` of its noise realisations (default: all)."""
+    return [s for f in des.reference_set.freqs_Hz for s in _nominal_batch(des, core, lib, f, replicas)]
+
+
+def _nominal_batch(des, core, lib: Path, f: float, replicas: int | None) -> list[Stream]:
+    """:func:`nominal_streams` of one stride frequency (one lockstep batch)."""
     keep = REPLICAS if replicas is None else min(int(replicas), REPLICAS)
     out: list[Stream] = []
-    for f in des.reference_set.freqs_Hz:
-        conditions = [Trial(f, c, g) for g in (None, *des.reference_set.gaits) for c in (False, True)]
-        trials = [t for t in conditions for _ in range(REPLICAS)]
-        n = trial_ticks(f, des.robot.loop_hz)
-        plant = make_plant(des, trials, SEED)
-        drive = open_loop_drive(plant, trials, n, des.u0_V)
-        host = HostCore(lib, len(trials))
-        refs = [ref_index(core, t.gait, t.freq_Hz) if t.gait else 0 for t in trials]
-        for b, t in enumerate(trials):
-            if t.gait is not None:
-                host.integral(t.integral, which=[b])
-                host.command(refs[b], True, which=[b])
-        plant.reset()
-        seg = Lockstep(plant, host).run(n, dac_override=drive)
-        for b, t in enumerate(trials):
-            r = b % REPLICAS
-            if r >= keep:
-                continue
-            ops = np.zeros(n, np.uint8)
-            if t.gait is not None:
-                ops[0] = OP_COMMAND
-            out.append(Stream(f"{t.label} #{r}", "nominal", ops, seg.vm_counts[:, b].copy(),
-                              seg.v_counts[:, b].copy(), seg.fw_dac[:, b].copy(),
-                              refs[b], int(t.gait is not None), r, f, integral=t.integral))
+    conditions = [Trial(f, c, g) for g in (None, *des.reference_set.gaits) for c in (False, True)]
+    trials = [t for t in conditions for _ in range(REPLICAS)]
+    n = trial_ticks(f, des.robot.loop_hz)
+    plant = make_plant(des, trials, SEED)
+    drive = open_loop_drive(plant, trials, n, des.u0_V)
+    host = HostCore(lib, len(trials))
+    refs = [ref_index(core, t.gait, t.freq_Hz) if t.gait else 0 for t in trials]
+    for b, t in enumerate(trials):
+        if t.gait is not None:
+            host.integral(t.integral, which=[b])
+            host.command(refs[b], True, which=[b])
+    plant.reset()
+    seg = Lockstep(plant, host).run(n, dac_override=drive)
+    for b, t in enumerate(trials):
+        r = b % REPLICAS
+        if r >= keep:
+            continue
+        ops = np.zeros(n, np.uint8)
+        if t.gait is not None:
+            ops[0] = OP_COMMAND
+        out.append(Stream(f"{t.label} #{r}", "nominal", ops, seg.vm_counts[:, b].copy(),
+                          seg.v_counts[:, b].copy(), seg.fw_dac[:, b].copy(),
+                          refs[b], int(t.gait is not None), r, f, integral=t.integral))
     return out
+
+
+def recorded_streams(des, core, lib: Path, replicas: int | None = None,
+                     fault_names: list[str] | None = None, after_s: float | None = None,
+                     workers: int = 2) -> list[Stream]:
+    """:func:`nominal_streams` then :func:`fault_streams`, in that order, their lockstep
+    runs on ``workers`` threads (the native loop releases the GIL, one core each)."""
+    jobs = [lambda f=f: _nominal_batch(des, core, lib, f, replicas) for f in des.reference_set.freqs_Hz]
+    jobs += [lambda nm=nm: fault_streams(des, core, lib, [nm], after_s)
+             for nm in (fault_names or list(faults.FAULTS))]
+    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+        parts = list(pool.map(lambda job: job(), jobs))
+    return [s for part in parts for s in part]
 
 
 def fault_streams(des, core, lib: Path, names: list[str] | None = None,
@@ -414,8 +431,7 @@ def run(des, core, lib: Path, fw: Path, replicas: int | None = None,
     fw = Path(fw)
     if streams is None:
         say("PIL: recording the SIL's input streams (nominal experiments, fault campaign)")
-        streams = nominal_streams(des, core, lib, replicas) + fault_streams(des, core, lib,
-                                                                             fault_names, after_s)
+        streams = recorded_streams(des, core, lib, replicas, fault_names, after_s)
     if not streams:
         raise UserError("PIL: no input streams to replay")
     if adversarial:
