@@ -15,6 +15,9 @@ from __future__ import annotations
 
 import json
 import math
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Callable
@@ -462,7 +465,19 @@ def design(identification: Identification, options: DesignOptions = DesignOption
         out.references.update(reuse.references)
         out.feedforward.update(reuse.feedforward)
         return out
-    for spec in reference_set.specs():
+    specs = list(reference_set.specs())
+    jobs = [(out.robot, out.board, out.ff_models, spec) for spec in specs]
+    workers = min(len(jobs), os.cpu_count() or 1)
+    if workers > 1 and multiprocessing.parent_process() is None:
+        # CasADi's solves hold the GIL: one process per core (a worker of the tuning
+        # search, which reuses the references anyway, solves its own in line)
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futs = [pool.submit(_solve_reference, *job) for job in jobs]
+            for spec, fut in zip(specs, futs):
+                out.references[spec.key], out.feedforward[spec.key] = fut.result()
+                say(f"reference and feed-forward {spec.key}")
+        return out
+    for spec in specs:
         say(f"reference and feed-forward {spec.key}")
         add_reference(out, spec)
     return out
@@ -470,14 +485,17 @@ def design(identification: Identification, options: DesignOptions = DesignOption
 
 def add_reference(des: Design, spec: GaitSpec) -> None:
     """Build a reference and its per-leg feed-forward into ``des``."""
-    robot = des.robot
-    board = des.board
+    des.references[spec.key], des.feedforward[spec.key] = _solve_reference(
+        des.robot, des.board, des.ff_models, spec)
+
+
+def _solve_reference(robot: Robot, board: Board, ff_models, spec: GaitSpec
+                     ) -> tuple[Reference, list[Feedforward]]:
     ref = build_reference(robot, spec)
     n = int(round(robot.loop_hz / spec.freq_Hz))
     ffs = [periodic_feedforward(ffm, ref.stride_ticks(i, n), board.v_min_V, board.v_max_V)
-           for i, ffm in enumerate(des.ff_models)]
-    des.references[spec.key] = ref
-    des.feedforward[spec.key] = ffs
+           for i, ffm in enumerate(ff_models)]
+    return ref, ffs
 
 
 def estimation_floor(des: Design) -> dict:
