@@ -18,8 +18,9 @@ import math
 import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
 from dataclasses import dataclass, field, replace
-from functools import cached_property
+from functools import cached_property, partial
 from typing import Callable
 
 import control
@@ -466,20 +467,15 @@ def design(identification: Identification, options: DesignOptions = DesignOption
         out.feedforward.update(reuse.feedforward)
         return out
     specs = list(reference_set.specs())
-    jobs = [(out.robot, out.board, out.ff_models, spec) for spec in specs]
-    workers = min(len(jobs), os.cpu_count() or 1)
-    if workers > 1 and multiprocessing.parent_process() is None:
-        # CasADi's solves hold the GIL: one process per core (a worker of the tuning
-        # search, which reuses the references anyway, solves its own in line)
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futs = [pool.submit(_solve_reference, *job) for job in jobs]
-            for spec, fut in zip(specs, futs):
-                out.references[spec.key], out.feedforward[spec.key] = fut.result()
-                say(f"reference and feed-forward {spec.key}")
-        return out
-    for spec in specs:
-        say(f"reference and feed-forward {spec.key}")
-        add_reference(out, spec)
+    solve = partial(_solve_reference, out.robot, out.board, out.ff_models)
+    workers = min(len(specs), os.cpu_count() or 1)
+    # CasADi's solves hold the GIL: one process per core (a worker of the tuning search,
+    # which reuses the references anyway, solves its own in line)
+    parallel = workers > 1 and multiprocessing.parent_process() is None
+    with ProcessPoolExecutor(max_workers=workers) if parallel else nullcontext() as pool:
+        for spec, (ref, ffs) in zip(specs, pool.map(solve, specs) if pool else map(solve, specs)):
+            out.references[spec.key], out.feedforward[spec.key] = ref, ffs
+            say(f"reference and feed-forward {spec.key}")
     return out
 
 

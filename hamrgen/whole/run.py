@@ -282,12 +282,10 @@ def twin_check(core: Core, streams: list[tuple], lib: Path | None = None,
     for j, (i, a, _) in enumerate(segs):
         if a == 0 and streams[i][4] is not None:
             twin.command(streams[i][4][0], streams[i][4][1], which=[j])
-    images: dict[tuple[int, int], int] = {}
     if cstate is not None:
         bounds = sorted({(i, a) for i, a, _ in segs if a > 0})
-        raw = _c_images(host, streams, bounds)
-        images = {ik: k for k, ik in enumerate(bounds)}
-        c_img = cstate.decode(raw)
+        images = {ik: k for k, ik in enumerate(bounds)}    # (stream, tick) -> its C image
+        c_img = cstate.decode(_c_images(host, streams, bounds))
         loaded = np.array([j for j, (_, a, _) in enumerate(segs) if a > 0])
         cstate.set_twin(twin, loaded, {k: v[[images[(segs[j][0], segs[j][1])] for j in loaded]]
                                        for k, v in c_img.items()})
@@ -307,20 +305,22 @@ def twin_check(core: Core, streams: list[tuple], lib: Path | None = None,
             ends.setdefault(b - a, []).append(j)
     bad = np.zeros(S, int)
     first: list[tuple[int, str] | None] = [None] * S
+    unnamed = np.ones(S, bool)
     for k in range(n):
         d = twin.step(vm[k], v[k])
         now = (np.any(d != fw[k], axis=1) | (twin.telemetry() != recs[k])) & valid[k]
         bad += now
-        for j in np.flatnonzero(now & np.array([f is None for f in first])):
+        for j in np.flatnonzero(now & unnamed):
+            unnamed[j] = False
             first[j] = (segs[j][1] + k, f"tick {segs[j][1] + k}: DAC {fw[k, j].tolist()} (C) vs "
                                         f"{d[j].tolist()} (twin)")
         for j in ends.get(k + 1, ()):
             i, a, b = segs[j]
-            mine = cstate.of_twin(twin, np.array([j]))
-            diff = differing(mine, c_img, 0, images[(i, b)])
+            diff = differing(cstate.of_twin(twin, np.array([j])), c_img, 0, images[(i, b)])
             if diff:
                 bad[j] += 1
-                if first[j] is None:
+                if unnamed[j]:
+                    unnamed[j] = False
                     first[j] = (b - 1, f"tick {b - 1}: the twin's state after it differs from the "
                                        f"C's ({', '.join(diff)})")
     out = []

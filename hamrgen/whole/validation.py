@@ -164,12 +164,6 @@ def validate_whole(des, core, lib: Path, freqs_Hz=None, gaits=None,
                 raise
             return str(exc).splitlines()[0]     # a ground-range run that stopped: reported
 
-    def check(runs: list, what: str) -> None:
-        say(f"whole robot: twin check of every tick of the {what}")
-        # the long runs in segments beside the short ones: one batch, its cost per step
-        for res, (bad, first) in zip(runs, twin_check(core, [r.stream[1] for r in runs], lib)):
-            res.metrics.update(bit_exact=bad == 0, mismatched_ticks=bad, first_mismatch=first)
-
     def done(i, job, res):
         end, spec = job
         what = "estimator" if spec.gait == "sine" else spec.gait
@@ -183,7 +177,11 @@ def validate_whole(des, core, lib: Path, freqs_Hz=None, gaits=None,
     long_res, results = out[:n_long], out[n_long:len(long_specs) + len(specs)]
     ground_res = {(end, s.gait, s.freq_Hz): r for (end, s), r in zip(gspecs, out[n_long + len(specs):])}
     ran = [r for r in ground_res.values() if not isinstance(r, str)]
-    check(long_res + results + ran, f"{len(long_res) + len(results) + len(ran)} runs")
+    checked = long_res + results + ran
+    say(f"whole robot: twin check of every tick of the {len(checked)} runs")
+    # the long runs in segments beside the short ones: one batch, its cost per step
+    for res, (bad, first) in zip(checked, twin_check(core, [r.stream[1] for r in checked], lib)):
+        res.metrics.update(bit_exact=bad == 0, mismatched_ticks=bad, first_mismatch=first)
     long_doc = _long_run(long_res[0]) if long_res else None
     running_docs = tuple(_long_running(r) for r in long_res[1:])
     grouped = _grouped(results)

@@ -24,6 +24,7 @@ take, not the worst of nice inputs. Mean and median stay those of the realistic 
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import tempfile
@@ -111,15 +112,15 @@ def _nominal_batch(des, core, lib: Path, f: float, replicas: int | None) -> list
 
 def recorded_streams(des, core, lib: Path, replicas: int | None = None,
                      fault_names: list[str] | None = None, after_s: float | None = None,
-                     workers: int = 2) -> list[Stream]:
+                     workers: int | None = None) -> list[Stream]:
     """:func:`nominal_streams` then :func:`fault_streams`, in that order, their lockstep
-    runs on ``workers`` threads (the native loop releases the GIL, one core each)."""
-    jobs = [lambda f=f: _nominal_batch(des, core, lib, f, replicas) for f in des.reference_set.freqs_Hz]
-    jobs += [lambda nm=nm: fault_streams(des, core, lib, [nm], after_s)
-             for nm in (fault_names or list(faults.FAULTS))]
-    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        parts = list(pool.map(lambda job: job(), jobs))
-    return [s for part in parts for s in part]
+    runs on ``workers`` threads (default: one per core; the native loop releases the GIL)."""
+    with ThreadPoolExecutor(max_workers=max(1, workers or os.cpu_count() or 1)) as pool:
+        parts = [pool.submit(_nominal_batch, des, core, lib, f, replicas)
+                 for f in des.reference_set.freqs_Hz]
+        parts += [pool.submit(fault_streams, des, core, lib, [nm], after_s)
+                  for nm in (fault_names or list(faults.FAULTS))]
+        return [s for part in parts for s in part.result()]
 
 
 def fault_streams(des, core, lib: Path, names: list[str] | None = None,
