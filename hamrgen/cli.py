@@ -148,6 +148,12 @@ def _design_options(args: argparse.Namespace, base=None):
                                 "or 'derived'")
     if getattr(args, "learning", None) is not None:
         over["learning"] = args.learning
+    cut = getattr(args, "learn_cut", None)
+    if cut is not None:
+        if not (np.isfinite(cut) and cut >= 0):
+            raise UserError(f"--learn-cut {cut:g}: give the learned harmonics' cut in Hz, >= 0 "
+                            "(0: the stride's mean alone)")
+        over["learn_cut_Hz"] = float(cut)
     if getattr(args, "integral", None) is not None:
         over["integral"] = args.integral
     return replace(opts, **over)
@@ -552,9 +558,13 @@ def _design_option_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--process-noise-scale", type=float, default=None,
                    help="multiplier of the identified process noise W^p")
     p.add_argument("--learning", default=None, choices=("off", "lift", "both"),
-                   help="a stride-phase learning feed-forward on the running robot: the lift "
-                        "actuators (which carry the body), both, or off (default: off; "
+                   help="a stride-phase learning feed-forward on the running robot, on the "
+                        "references whose body never flies (the trot): the lift actuators "
+                        "(which carry the body; the default), both, or off (the paper's law; "
                         "docs/design.md 'A stride-phase learning feed-forward')")
+    p.add_argument("--learn-cut", type=float, default=None, metavar="HZ",
+                   help="the learned harmonics' cut, Hz (default: the body's slowest "
+                        "floating-base mode, from the description)")
 
 
 def _design_input_args(p: argparse.ArgumentParser) -> None:

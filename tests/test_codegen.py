@@ -34,8 +34,8 @@ STRICT = "-std=c99 -Wall -Wextra -Wconversion -Wsign-conversion -Wshadow -pedant
 
 @pytest.fixture(scope="module")
 def des(default_ident):
-    """The paper's law (k_i = 0); built_i and built_l add integral action."""
-    return design(default_ident, DesignOptions(k_i=0.0),
+    """The paper's law (k_i = 0, no learned term); built_i and built_l add integral action."""
+    return design(default_ident, DesignOptions(k_i=0.0, learning="off"),
                   ReferenceSet(freqs_Hz=(20.0, 50.0), gaits=("trot", "pronk")))
 
 

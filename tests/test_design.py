@@ -36,8 +36,9 @@ ROBOT = load()
 
 @pytest.fixture(scope="module")
 def des(default_ident):
-    """The paper's law (k_i = 0; the default derives integral action on the lifts)."""
-    return design(default_ident, DesignOptions(k_i=0.0),
+    """The paper's law (k_i = 0, no learned term; the default derives integral action on
+    the lifts and learns on the trot)."""
+    return design(default_ident, DesignOptions(k_i=0.0, learning="off"),
                   ReferenceSet(freqs_Hz=(20.0,), gaits=("trot", "pronk")))
 
 

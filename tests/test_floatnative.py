@@ -51,7 +51,8 @@ def test_native_and_numpy_float_loops_agree_on_closed_loop_experiments():
 def test_native_and_numpy_agree_on_the_learning_terms_statements():
     des = load_design()
     des = dataclasses.replace(des, options=dataclasses.replace(
-        des.options, learning="lift", innovation_gate_V=2000.0))   # a gate random counts pass
+        des.options, learning="lift", learn_cut_Hz=100.0,        # harmonics at 30 Hz
+        innovation_gate_V=2000.0))   # a gate random counts pass
     core = build_core(des)
     n = 4
     fa, fb = FloatCore(des, core, n), FloatCore(des, core, n)

@@ -6,6 +6,7 @@ the compiled firmware's weights move and its tracking error falls (trot 30 Hz: 3
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import numpy as np
@@ -13,15 +14,19 @@ import pytest
 
 from conftest import adc_counts, run_main
 from hamrgen.checks.fuzz import load_design
-from hamrgen.codegen.firmware import build_host
+from hamrgen.codegen.firmware import LIBRARY, build_host
 from hamrgen.codegen.floatloop import FloatCore
-from hamrgen.codegen.render import build_core, write
+from hamrgen.codegen.render import _shared_context, build_core, c_names, learn_names, write
 from hamrgen.codegen.twin import CoreTwin
 from hamrgen.design.learning import DECIMATION, closed_loop_T
-from hamrgen.design.pipeline import DesignOptions
-from hamrgen.errors import DesignError
+from hamrgen.design.pipeline import DesignOptions, slowest_body_mode_Hz
+from hamrgen.design.references import GaitSpec, build_reference
+from hamrgen.design.stance import supported_fraction
+from hamrgen.errors import CodegenError, DesignError
 from hamrgen.sil.host import HostCore, as_records
+from hamrgen.sil.snapshot import CoreState
 from hamrgen.whole.locomotion import window_cycle_metric
+import hamrgen.whole.run as whole_run
 from hamrgen.whole.run import RunSpec, run
 
 
@@ -31,7 +36,8 @@ def _with(des, **options):
 
 @pytest.fixture(scope="module")
 def des():
-    return _with(load_design(), learning="lift")
+    # the cut above the default (the body's slowest mode, 20.3 Hz): harmonics at 30 Hz
+    return _with(load_design(), learning="lift", learn_cut_Hz=100.0)
 
 
 @pytest.fixture(scope="module")
@@ -69,15 +75,36 @@ def test_every_learned_harmonic_converges_on_every_checked_loop(des):
     ffm = des.ff_models[0]
     w = 2 * np.pi * 30.0 * np.arange(plan.harmonics + 1) / des.robot.loop_hz
     T = closed_loop_T(des.models[0].A, des.models[0].B, des.controllers[0].L, ffm.lag_a, ffm.lag_b, w)
-    hold = np.mean([np.exp(-1j * w * d) for d in range(DECIMATION)], axis=0)   # the held drive
+    # the drive, computed at the end of a learning tick, holds for the DECIMATION ticks after it
+    hold = np.mean([np.exp(-1j * w * d) for d in range(1, DECIMATION + 1)], axis=0)
     assert np.allclose(np.angle(plan.gain[0, 1] * T[:, 1, 1] * hold), 0.0, atol=1e-9)
+
+
+def test_the_default_learns_on_the_trot_cut_at_the_bodys_slowest_mode():
+    """The default options learn on the lifts, their harmonics cut at the description's
+    slowest floating-base mode; a reference whose body flies (the pronk) learns nothing."""
+    assert DesignOptions().learning == "lift" and DesignOptions().learn_cut_Hz is None
+    base = load_design()
+    assert base.options.learning == "off"          # a design file from before the default
+    d = _with(base, learning="lift", learn_cut_Hz=None)
+    f_b = slowest_body_mode_Hz(d.robot)
+    assert d.learning_cut_Hz == f_b and 15.0 < f_b < 30.0
+    plan = d.learning_plan("trot-30Hz")
+    assert plan.learned and plan.harmonics == int(f_b // 30.0) and plan.rho < 1.0
+    pronk = build_reference(d.robot, GaitSpec("pronk", 30.0))
+    assert supported_fraction(d.references["trot-30Hz"]) == 1.0
+    assert supported_fraction(pronk) < 1.0
 
 
 def test_bad_learning_option_is_refused():
     with pytest.raises(DesignError, match="learning"):
         DesignOptions(learning="legs")
+    with pytest.raises(DesignError, match="learn_cut_Hz"):
+        DesignOptions(learn_cut_Hz=-1.0)
     r = run_main("design", "--learning", "legs")
     assert r.returncode == 2 and "--learning" in r.stderr and "Traceback" not in r.stderr
+    r = run_main("design", "--learn-cut", "-5", "--out", "x.json")
+    assert r.returncode == 2 and "--learn-cut" in r.stderr and "Traceback" not in r.stderr
 
 
 @pytest.mark.parametrize("which", ["built", "built_open"])
@@ -151,3 +178,49 @@ def test_float_loop_learns_the_same_term(des, built):
     du_f, du_x = np.array(du_f), np.array(du_x)
     assert np.abs(du_x).max() > 5.0                         # it learned something
     assert np.abs(du_f - du_x).max() < 0.02 * des.board.headroom_V * 2, np.abs(du_f - du_x).max()
+
+
+def test_the_segmented_twin_check_sees_the_learning_state(des, tmp_path, monkeypatch):
+    """The twin check in segments (each twin started from the compiled core's state) on a
+    learning run: nothing on the run, and a learned weight or a leg's pending restart
+    the twin does not reach (one bit of the C's image at a segment's start) is found at the
+    end of the segment before it (or, once it moved the drive, at that tick)."""
+    r = run(des, RunSpec("trot", 10.0, seconds=0.45), cache=tmp_path, check_twin=False)
+    core, stream = r.stream
+    lib = next(tmp_path.rglob(LIBRARY))
+    assert whole_run.twin_check(core, [stream], lib, segment_ticks=128) == [(0, None)]
+    real = whole_run._c_images
+    for field, where in (("lwl", "tx"), ("lpend", "ctrl")):
+        def corrupted(host, streams, at, field=field, where=where):
+            out = real(host, streams, at)
+            cs = CoreState(core, host, lib.parent / f"{host.prefix}_ctrl.h")
+            if where == "tx":
+                off = cs.layout.ctrl.tx.offset + getattr(cs.layout.tx, field).offset
+            else:
+                off = getattr(cs.layout.ctrl, field).offset
+            out[at.index((0, 768)), off] ^= 1
+            return out
+
+        monkeypatch.setattr(whole_run, "_c_images", corrupted)
+        bad = whole_run.twin_check(core, [stream], lib, segment_ticks=128)
+        assert bad[0][0] >= 1, (field, bad)
+        assert bad[0][1].startswith("tick 767: the twin's state after it differs") or \
+            int(bad[0][1].split(":")[0].split()[1]) >= 768, (field, bad)
+
+
+def test_the_learning_routine_reads_only_what_it_can_see(built):
+    """The learning section prints as its own routine, after the tick stored its state: a
+    carried state's source is read from that state (rec0 -> t->rec_p[0]), and a statement
+    that reads a carried state itself (by then the next tick's) is refused."""
+    core, _ = built
+    p = core.programs[0]
+    names = learn_names(p, c_names(p))
+    assert names["rec0"] == "t->rec_p[0]" and names["du1"] == "t->du[1]"
+    ctx = _shared_context(core.programs)
+    assert ctx["learn_stmts"] and all("la != 0" not in e["guard"] for e in ctx["learn_stmts"])
+    assert not any(e["dst"].startswith("t->lw") for e in ctx["stmts"])   # weights: in the routine
+    bad = [copy.deepcopy(q) for q in core.programs]
+    for q in bad:
+        q.pick("lqp1", "free_p1", "lq1", None)
+    with pytest.raises(CodegenError, match="free_p1"):
+        _shared_context(bad)

@@ -122,8 +122,11 @@ class FloatLoop:
             if extra is None:
                 raise ValueError("this design learns: FloatLoop.step needs the learning inputs "
                                  "(FloatCore forms them)")
+            shape = (self.batch, N_LEGS)
             for name in self.extra_names:
-                s[name] = np.broadcast_to(np.asarray(extra[name], float), (self.batch, N_LEGS))
+                v = extra[name]
+                s[name] = v if getattr(v, "shape", None) == shape else np.broadcast_to(
+                    np.asarray(v, float), shape)
         vm = np.asarray(vm_counts, float).reshape(self.batch, N_LEGS, 2)
         v = np.asarray(v_counts, float).reshape(self.batch, N_LEGS, 2)
         xr = np.broadcast_to(x_ref, (self.batch, N_LEGS, 4))
@@ -210,8 +213,9 @@ class FloatCore:
         if self.learn is not None:
             extra, changed = self.learn.inputs(seq, self.ticks)
             self.learn_in, self.learn_zeroed = extra, changed
-            for name in self.learn.weights:   # a new reference starts from zero weights
-                self.loop.sig[name] = np.where(changed[:, None], 0.0, self.loop.sig[name])
+            if changed.any():
+                for name in self.learn.weights:   # a new reference starts from zero weights
+                    self.loop.sig[name] = np.where(changed[:, None], 0.0, self.loop.sig[name])
         dac = self.loop.step(vm_counts, v_counts, xr, uf, feedback=True, resync=seq.resync,
                              run=seq.run, anchor_m=self.anchor_m, extra=extra)
         self.ticks = self.ticks + 1
@@ -252,16 +256,24 @@ class PhaseLearning:
                               np.zeros((N_LEGS, len(self.tags), 2 * self.H + 1)) for k in keys])
         self.prev = np.full((B, N_LEGS), -1.0)
         self.pending = np.zeros((B, N_LEGS), bool)
+        self._gains: dict | None = None
 
     def inputs(self, k: int, t_s: float) -> dict[str, np.ndarray]:
         phase = np.mod(self.freq[:, None] * t_s + self.offsets, 1.0)
-        wrap = phase < self.prev
-        self.prev = phase
         act = self.active[:, None]
         la = np.broadcast_to(learning_ticks(np.array([k]), N_LEGS), phase.shape)
+        # a wrap: the phase fell since the leg's last learning tick
+        wrap = la & (phase < self.prev)
+        self.prev = np.where(la, phase, self.prev)
         lw, self.pending = restart_flags(self.pending, wrap, act, la)
         out = {"lb0": np.where(la, 1.0, 0.0), "lu": (wrap & act).astype(float),
                "la": la.astype(float), "lw": lw.astype(float)}
-        out.update({n: np.where(la, v, 0.0) for n, v in learning_basis(phase, self.H).items()})
-        out.update(learning_gain_inputs(self.gain, self.tags, self.H))
+        if la.any():
+            out.update({n: np.where(la, v, 0.0) for n, v in learning_basis(phase, self.H).items()})
+        else:   # no learning tick: the basis is read by no statement that runs
+            z = np.zeros(phase.shape)
+            out.update({f"lb{j}": z for j in range(1, 2 * self.H + 1)})
+        if self._gains is None:   # (the references do not change during the run)
+            self._gains = learning_gain_inputs(self.gain, self.tags, self.H)
+        out.update(self._gains)
         return out

@@ -145,6 +145,11 @@ class Program:
     persistent: tuple[str, ...] = ()
     #: C expressions of inputs that are not of the fixed kinds (the learning term's)
     c_inputs: dict[str, str] = field(default_factory=dict)
+    #: index of the first statement of the learning section (None: no learning term): the
+    #: statements from it on run on the leg's learning tick only, after the tick's carried
+    #: state is stored, and read only inputs, persistent states and the sources of carried
+    #: states (the C prints them as a routine of their own, hamrgen.codegen.render)
+    learn_from: int | None = None
 
     def add(self, name: str, bound: float, unit: str, doc: str = "", scale: float | None = None) -> Signal:
         if not np.isfinite(bound):
@@ -661,7 +666,7 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     learned = des.learned_actuators
     du_max = board.headroom_V
     if learned:
-        _learning_synthesis(p, des, leg_index, learned, du_max)
+        shifts = _learning_synthesis(p, des, leg_index, learned, du_max)
     for a in range(2):
         p.add(f"uf{a}", uf_bound_V, "V", "feed-forward table")
         cmd_bound = (uf_bound_V + np.abs(ctl.L[a]) @ eb + np.abs(ctl.Li[a]) @ zb
@@ -684,7 +689,7 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
                    doc="the command is inside the drive limits")
             p.signals[f"free_p{a}"] = Signal(f"free_p{a}", 1.0, 1.0, "1", "free, previous tick")
     if learned:
-        _learning_update(p, des, leg_index, learned, du_max)
+        _learning_update(p, des, leg_index, learned, du_max, shifts)
     p.dac_limits = (lo, hi)
     p.u0_counts = board.u0_counts
     p.dac_lsb_V, p.dac_max = dac_lsb, board.dac_max
@@ -745,15 +750,17 @@ def learning_inputs(p: Program) -> tuple[str, ...]:
     return tuple(n for n in p.c_inputs)
 
 
-def _learning_synthesis(p: Program, des, leg: int, learned: tuple[int, ...], du_max: float) -> None:
-    """The learned weights' stride update (on the tick the leg's stride wraps, from the
-    sums of the stride that ended) and the learned drive du = sum W_k b_k of this tick."""
+def _learning_synthesis(p: Program, des, leg: int, learned: tuple[int, ...],
+                        du_max: float) -> dict[int, tuple[int, int]]:
+    """The learning term's signals, declared before the law that adds the learned drive
+    (its statements are the learning section, :func:`_learning_section`)."""
+    shifts: dict[int, tuple[int, int]] = {}
     H = learning_harmonics(des)
     K = 2 * H + 1
     for k in range(K):
         p.add(f"lb{k}", 1.0 / HEADROOM, "1", "learning basis: 1, cos h phi, sin h phi", scale=2.0 ** -BASIS_BITS)
         p.c_inputs[f"lb{k}"] = f"lb[{k}]"
-    for flag, doc in (("lu", "the leg's stride wrapped while enabled: update the weights"),
+    for flag, doc in (("lu", "the leg's stride wrapped since its last learning tick, enabled: update the weights"),
                       ("la", "this leg's learning tick (one in DECIMATION, round robin)"),
                       ("lw", "restart the sums (the first learning tick after a wrap, or disabled)")):
         p.add(flag, 1.0 / HEADROOM, "1", doc, scale=1.0)
@@ -791,6 +798,50 @@ def _learning_synthesis(p: Program, des, leg: int, learned: tuple[int, ...], du_
                 nm = f"lg{part}{tag}{h}"
                 p.signals[nm] = Signal(nm, s_g, g_max * HEADROOM, "V/m", "learning gain Re/Im G_h")
                 p.c_inputs[nm] = f"lg{tag}[{h if part == 'c' else H + h}]"
+        p.add(f"du{a}", du_max / HEADROOM, "V", "learned drive (held)", scale=s_w)
+        shifts[a] = (sh, natural)
+        p.persistent += (tuple(f"lw{tag}{k}" for k in range(K)) + tuple(f"le{tag}{k}" for k in range(K))
+                         + (f"du{a}", f"lep{a}"))
+    return shifts
+
+
+def _learning_update(p: Program, des, leg: int, learned: tuple[int, ...], du_max: float,
+                     shifts: dict[int, tuple[int, int]]) -> None:
+    """The tick's learning error, stored for the learning section, then the learning
+    section (:attr:`Program.learn_from`): on the leg's learning tick, the weights' stride
+    update (after a wrap, from the sums of the stride that ended), the stride sums
+    (restarted on lw) and the learned drive du = sum W_k b_k, held from the next tick."""
+    H = learning_harmonics(des)
+    K = 2 * H + 1
+    n_samples = stride_samples(des)
+    for a in learned:
+        # conditional learning: a tick after one whose command sat on a drive rail teaches
+        # nothing but the leak (more learned drive could not move it), as the integrator's
+        # anti-windup; stored every tick (one word), as the section runs after the tick
+        e = p.signals[f"e{2 * a}"]
+        p.signals[f"lep{a}"] = Signal(f"lep{a}", e.scale, e.bound, "m", "position error of a free tick")
+        p.pick(f"lep{a}", f"free_p{a}", f"e{2 * a}", None)
+    p.learn_from = len(p.stmts)
+    for a in learned:
+        tag = LEARN_TAGS[a]
+        c = float(des.learning_leak_m_per_V[leg, a])
+        # the learning error e - c du, du the drive this tick held
+        p.lin(f"ler{a}", [(1.0, f"lep{a}"), (-c, f"du{a}")], guard=("la", True))
+        # the learning error in 16 bits: its products with the 14-bit basis and their
+        # stride sums then stay in 32-bit arithmetic (the learning needs no more resolution
+        # than 2^-15 of the error's proven bound)
+        p.lin(f"lq{a}", [(1.0, f"ler{a}")], guard=("la", True))
+        # nor does a tick whose estimate is not trusted teach: the innovation gate closed,
+        # or the recovery after it still running (a sensing fault would otherwise be
+        # learned as a load, and unlearned only over many strides)
+        if f"ltr{a}" not in p.signals:
+            p.flag(f"ltr{a}", [("rec0", 0.0)], doc="no recovery running: the estimate may teach")
+        lq = p.signals[f"lq{a}"]
+        p.signals[f"lqp{a}"] = Signal(f"lqp{a}", lq.scale, lq.bound, "m", "learning error of a trusted tick")
+        p.pick(f"lqp{a}", f"ltr{a}", f"lq{a}", None)
+        # the weights' update reads the sums of the stride that ended, before they restart
+        sh, natural = shifts[a]
+        key = f"lw{tag}0"
         for k in range(K):
             h = (k + 1) // 2
             if k == 0:
@@ -802,40 +853,10 @@ def _learning_synthesis(p: Program, des, leg: int, learned: tuple[int, ...], du_
             p.mac(f"lw{tag}{k}", pairs, du_max, "V", base=f"lw{tag}{k}", guard=("lu", True),
                   shift=sh, natural=natural)
             p.stmts[-1].resid = key if k else None   # one shared shift for the group
-        # the learned drive, computed on the leg's learning tick and held until the next
-        p.add(f"du{a}", du_max / HEADROOM, "V", "learned drive (held)", scale=s_w)
-        p.mac(f"du{a}", [(1, f"lw{tag}{k}", f"lb{k}") for k in range(K)], du_max, "V",
-              base=None, guard=("la", True), shift=BASIS_BITS, doc="learned drive")
-        p.persistent += (tuple(f"lw{tag}{k}" for k in range(K)) + tuple(f"le{tag}{k}" for k in range(K))
-                         + (f"du{a}",))
-
-
-def _learning_update(p: Program, des, leg: int, learned: tuple[int, ...], du_max: float) -> None:
-    """The learning error of this tick and the stride sums (restarted on lw)."""
-    K = 2 * learning_harmonics(des) + 1
-    for a in learned:
-        tag = LEARN_TAGS[a]
-        c = float(des.learning_leak_m_per_V[leg, a])
-        # (on the leg's learning ticks only, as everything the stride sums read)
-        p.lin(f"ler{a}", [(1.0, f"e{2 * a}"), (-c, f"du{a}")], guard=("la", True))
-        n_samples = stride_samples(des)
-        # the learning error in 16 bits: its products with the 14-bit basis and their
-        # stride sums then stay in 32-bit arithmetic (the learning needs no more resolution
-        # than 2^-15 of the error's proven bound)
-        p.lin(f"lq{a}", [(1.0, f"ler{a}")], guard=("la", True))
-        # conditional learning: a tick after one whose command sat on a drive rail teaches
-        # nothing (more learned drive could not move it), as the integrator's anti-windup
-        lq = p.signals[f"lq{a}"]
-        p.signals[f"lqr{a}"] = Signal(f"lqr{a}", lq.scale, lq.bound, "m", "learning error, 0 after a railed tick")
-        p.pick(f"lqr{a}", f"free_p{a}", f"lq{a}", None)
-        # nor does a tick whose estimate is not trusted: the innovation gate closed, or the
-        # recovery after it still running (a sensing fault would otherwise be learned as a
-        # load, and unlearned only over many strides)
-        if f"ltr{a}" not in p.signals:
-            p.flag(f"ltr{a}", [("rec0", 0.0)], doc="no recovery running: the estimate may teach")
-        p.signals[f"lqp{a}"] = Signal(f"lqp{a}", lq.scale, lq.bound, "m", "learning error of a trusted, free tick")
-        p.pick(f"lqp{a}", f"ltr{a}", f"lqr{a}", None)
         for k in range(K):
-            p.mac(f"le{tag}{k}", [(1, f"lqp{a}", f"lb{k}")], n_samples * p.signals[f"lq{a}"].bound, "m",
+            p.mac(f"le{tag}{k}", [(1, f"lqp{a}", f"lb{k}")], n_samples * lq.bound, "m",
                   base=f"le{tag}{k}", reset="lw", guard=("la", True),
                   doc="stride sum of the learning error x basis")
+        # the learned drive from the new weights, held until the leg's next learning tick
+        p.mac(f"du{a}", [(1, f"lw{tag}{k}", f"lb{k}") for k in range(K)], du_max, "V",
+              base=None, guard=("la", True), shift=BASIS_BITS, doc="learned drive")

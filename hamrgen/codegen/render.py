@@ -285,22 +285,50 @@ def anchor_counts(progs: list[Program], threshold_m: np.ndarray) -> list[int]:
     return out
 
 
+def learn_names(prog: Program, names: dict[str, str]) -> dict[str, str]:
+    """C expressions in the learning section's routine, which runs after the tick stored its
+    carried state: a carried state's source is read from that state; the carried states
+    themselves (the previous tick's values, overwritten by then) are not readable."""
+    out = dict(names)
+    carried = {state for state, _ in prog.carried}
+    for state, src in prog.carried:
+        out[src] = names[state]
+    section = prog.stmts[prog.learn_from:]
+    written = {st.target for st in section}
+    for st in section:
+        reads = [s_ for _, s_ in st.terms] + [g for g, _ in st.gate]
+        reads += [x for _, a, b in st.pairs for x in (a, b)]
+        reads += [o for o in (st.operands or ()) if o is not None]
+        for r in reads:
+            if r in carried or not (r in out or r in written):
+                raise CodegenError(f"learning statement {prog.leg}.{st.target} reads {r}, which its "
+                                   "routine cannot see (hamrgen.codegen.plan.Program.learn_from)")
+    return out
+
+
 def _shared_context(progs: list[Program]) -> dict:
     """One routine for all transmissions: code from the common statement structure, the
-    per-leg coefficients and constants in a table (``hamr_coef[leg]``)."""
+    per-leg coefficients and constants in a table (``hamr_coef[leg]``); a learning section
+    (:attr:`Program.learn_from`) as a second routine, ``learn_stmts``."""
     names = c_names(progs[0])
-
-    def c_name(sig: str) -> str:
-        return names.get(sig, sig)
-
-    stmts, locals_ = [], []
+    cut = progs[0].learn_from if progs[0].learn_from is not None else len(progs[0].stmts)
+    lnames = learn_names(progs[0], names) if cut < len(progs[0].stmts) else names
     n_k = n_c = 0
     coef_k: list[list[int]] = [[] for _ in progs]
     coef_c: list[list[int]] = [[] for _ in progs]
-    for sts in zip(*(p.stmts for p in progs)):
+    main, main_locals = [], []
+    learn, learn_locals = [], []
+    for j, sts in enumerate(zip(*(p.stmts for p in progs))):
+        section = j >= cut
+        stmts, locals_ = (learn, learn_locals) if section else (main, main_locals)
+        table = lnames if section else names
+
+        def c_name(sig: str) -> str:
+            return table.get(sig, sig)
+
         st0 = sts[0]
         dst = c_name(st0.target)
-        if st0.target not in names and st0.target not in locals_:
+        if st0.target not in table and st0.target not in locals_:
             locals_.append(st0.target)
         sigs = [p.signals[st0.target] for p in progs]
         note = (f"{st0.target} [{sigs[0].unit}]: F = {st0.shift}, bound {max(s.bound for s in sigs):.6g}, "
@@ -309,8 +337,10 @@ def _shared_context(progs: list[Program]) -> dict:
                 f"headroom >= {min(s.headroom_bits for s in sigs):.2f} bit")
         if st0.carry:
             note += ", error feedback"
-        if st0.guard:
-            note += f", only if {st0.guard[0]} {'!=' if st0.guard[1] else '=='} 0"
+        # (the learning section's routine runs on the learning tick alone)
+        guard = None if section and st0.guard == ("la", True) else st0.guard
+        if guard:
+            note += f", only if {guard[0]} {'!=' if guard[1] else '=='} 0"
         if st0.clamp:
             lim = "DAC limits" if st0.target in progs[0].outputs else "limits"
             note += f", {lim} [{st0.clamp[0]}, {st0.clamp[1]}]"
@@ -321,8 +351,7 @@ def _shared_context(progs: list[Program]) -> dict:
         entry = {"comment": note, "kind": st0.kind, "dst": dst, "shift": st0.shift,
                  "narrow": narrow, "carry": st0.carry, "clamp": st0.clamp,
                  "resid": f"r_{rbase}[{ridx}]" if st0.carry else "",
-                 "guard": (f"{c_name(st0.guard[0])} {'!=' if st0.guard[1] else '=='} 0"
-                           if st0.guard else ""),
+                 "guard": f"{c_name(guard[0])} {'!=' if guard[1] else '=='} 0" if guard else "",
                  "first_tick": [c_name(f) for f in progs[0].first_tick.get(st0.target, ())]}
         if st0.kind == "flag":
             entry["veto"] = c_name(st0.operands[0]) if st0.operands else ""
@@ -385,17 +414,21 @@ def _shared_context(progs: list[Program]) -> dict:
                 entry["const_slot"] = None
         stmts.append(entry)
     # consecutive statements under the same guard share one block (one test)
-    for i, e in enumerate(stmts):
-        prev = stmts[i - 1]["guard"] if i else ""
-        nxt = stmts[i + 1]["guard"] if i + 1 < len(stmts) else ""
-        e["open"] = bool(e["guard"]) and (prev != e["guard"] or stmts[i - 1]["kind"] in ("flag", "pick", "count"))
-        e["close"] = bool(e["guard"]) and (nxt != e["guard"] or stmts[i + 1]["kind"] in ("flag", "pick", "count"))
-    guarded = sorted({st.target for st in progs[0].stmts if st.guard})
-    carried = [(c_name(state), c_name(src)) for state, src in progs[0].carried]
-    outputs = [c_name(o) for o in progs[0].outputs]
+    for stmts in (main, learn):
+        for i, e in enumerate(stmts):
+            prev = stmts[i - 1]["guard"] if i else ""
+            nxt = stmts[i + 1]["guard"] if i + 1 < len(stmts) else ""
+            e["open"] = bool(e["guard"]) and (not i or prev != e["guard"]
+                                              or stmts[i - 1]["kind"] in ("flag", "pick", "count"))
+            e["close"] = bool(e["guard"]) and (i + 1 == len(stmts) or nxt != e["guard"]
+                                               or stmts[i + 1]["kind"] in ("flag", "pick", "count"))
+    guarded = sorted({st.target for st in progs[0].stmts[:cut] if st.guard})
+    carried = [(names.get(state, state), names.get(src, src)) for state, src in progs[0].carried]
+    outputs = [names.get(o, o) for o in progs[0].outputs]
     gate = next(st.target for st in progs[0].stmts if st.kind == "flag")
-    return {"gate_flag": c_name(gate), "stmts": stmts, "locals": locals_, "guarded": guarded, "coef_k": coef_k, "coef_c": coef_c,
-            "carried": carried, "outputs": outputs,
+    return {"gate_flag": names.get(gate, gate), "stmts": main, "locals": main_locals, "guarded": guarded,
+            "learn_stmts": learn, "learn_locals": learn_locals,
+            "coef_k": coef_k, "coef_c": coef_c, "carried": carried, "outputs": outputs,
             "n_k": max(n_k, 1), "n_c": max(n_c, 1), "legs": [p.leg for p in progs]}
 
 

@@ -67,13 +67,17 @@ class TransmissionTwin:
             s[f"uf{a}"] = uf[:, a].astype(np.int32)
         for i in range(4):
             s[f"xr{i}"] = xr[:, i].astype(np.int32)
-        for st in self.prog.stmts:
+        lf = self.prog.learn_from if self.prog.learn_from is not None else len(self.prog.stmts)
+        for j, st in enumerate(self.prog.stmts):
             if st.guard is None:
                 s[st.target] = self._eval(st)
             else:  # runs where the guard holds; elsewhere target and residual stay
                 run = (s[st.guard[0]] != 0) == st.guard[1]
                 old = s.get(st.target, np.zeros(self.n, np.int32))
-                s[st.target] = np.where(run, self._eval(st, run), old)
+                if j < lf or run.any():
+                    s[st.target] = np.where(run, self._eval(st, run), old)
+                else:   # the learning section, running nowhere: not computed, as in the C
+                    s[st.target] = old
             if self.first:
                 # first tick: the previous samples are taken equal to the current ones
                 for prev in self.prog.first_tick.get(st.target, ()):
@@ -149,6 +153,9 @@ class _Group:
     alias_dst: np.ndarray | None = None  # first tick: rows set to ...
     alias_src: np.ndarray | None = None  # ... these rows, right after the group
     check: bool = False              # range-check here (else once per tick, from S)
+    #: the learning section's (one tick in DECIMATION per leg): not computed on a tick
+    #: where its guard holds on no instance, as the C does not compute it
+    sparse: bool = False
     msign: np.ndarray | None = None  # mac: (P, g, 1) signs of the products (src: (P, 2, g))
     base: np.ndarray | None = None   # mac: (g,) base rows, None: no base
     reset: int | None = None         # mac: row of the reset flag
@@ -168,7 +175,8 @@ class StackedTwin:
     as 16 grouped evaluations instead of 54 per leg. Integer sums are exact (and, were a
     bound wrong, wrap modulo 2^64 in any order alike), so the grouping cannot change a
     result: this computes what :class:`TransmissionTwin` computes leg by leg, including its
-    int32 range assertion on every rounded value (before a guard discards it; an
+    int32 range assertion on every rounded value (before a guard discards it; a learning
+    section's statement whose guard holds on no instance is not computed, as in the C; an
     OverflowError is raised at the end of the tick rather than at the statement) and its
     guard semantics.
     """
@@ -243,6 +251,8 @@ class StackedTwin:
         kw: dict = {"kind": kind, "rows": np.array([row(st.target) for st in st0s])}
         if st0s[0].guard is not None:
             kw["guard"] = (row(st0s[0].guard[0]), bool(st0s[0].guard[1]))
+            lf = self.progs[0].learn_from
+            kw["sparse"] = lf is not None and min(idx) >= lf
         first = self.progs[0].first_tick
         dst = [row(prev) for st in st0s for prev in first.get(st.target, ())]
         src = [row(st.target) for st in st0s for _ in first.get(st.target, ())]
@@ -347,6 +357,10 @@ class StackedTwin:
         first = self.first if self.first.any() else None
         for g in self.groups:
             kind = g.kind
+            if g.guard is not None:
+                run = ((S[:, g.guard[0]] != 0) == g.guard[1])[:, None, :]
+                if g.sparse and g.alias_dst is None and not run.any():
+                    continue   # runs nowhere: targets and residuals stay, as the mask keeps them
             if kind == "lin" or kind == "mul":
                 if kind == "lin":
                     acc = np.matmul(g.K, S.take(g.src, axis=1)) + g.const
@@ -386,7 +400,6 @@ class StackedTwin:
                 down = np.maximum(S.take(g.ops[1], axis=1) - 1, 0)
                 out = np.where(S.take(g.ops[0], axis=1) != 0, down, g.const)
             if g.guard is not None:  # runs where the guard holds; elsewhere target and residual stay
-                run = ((S[:, g.guard[0]] != 0) == g.guard[1])[:, None, :]
                 out = np.where(run, out, S.take(g.rows, axis=1))
                 if g.res is not None:
                     resid = np.where(run, resid, R.take(g.res, axis=1))
@@ -609,6 +622,7 @@ class LearnSeq:
         self.lph = np.zeros((self.n, N_LEGS), np.uint64)
         self.pending = np.zeros((self.n, N_LEGS), bool)
         self.lref = np.zeros(self.n, np.int64)
+        self._gains: tuple[np.ndarray, dict] | None = None
 
     def inputs(self, seq: "Sequencer", ticks: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
         """(name -> (n, legs) values, (n,) instances whose weights restart at zero);
@@ -616,23 +630,30 @@ class LearnSeq:
         mask = np.uint64(2 ** 32 - 1)
         ph = (seq.phase[:, None] + seq.offsets[seq.ref]) & mask
         idx = (ph >> np.uint64(32 - self.bits)).astype(np.int64)
-        wrap = ph < self.lph
-        self.lph = ph
         en = seq.enabled[:, None]
         la = learning_ticks(ticks, N_LEGS)
+        # a wrap: the phase fell since the leg's last learning tick
+        wrap = la & (ph < self.lph)
+        self.lph = np.where(la, ph, self.lph)
         lw, self.pending = restart_flags(self.pending, wrap, en, la)
         one = 1.0 if self.real else 2 ** BASIS_BITS
         out: dict[str, np.ndarray] = {"lb0": np.where(la, one, 0), "lu": (wrap & en).astype(np.int64),
                                       "la": la.astype(np.int64), "lw": lw.astype(np.int64)}
         P = self.P
-        if self.real:
+        if not la.any():   # no learning tick: the basis is read by no statement that runs
+            z = np.zeros(la.shape, float if self.real else np.int64)
+            out.update({f"lb{k}": z for k in range(1, 2 * self.H + 1)})
+        elif self.real:
             out.update({k: np.where(la, v, 0.0) for k, v in learning_basis(idx / P, self.H).items()})
         else:
             for h in range(1, self.H + 1):
                 j = (h * idx) & (P - 1)
                 out[f"lb{2 * h - 1}"] = np.where(la, self.cos[j], 0)
                 out[f"lb{2 * h}"] = np.where(la, self.cos[(j + 3 * P // 4) & (P - 1)], 0)
-        out.update(learning_gain_inputs(self.gain[seq.ref], self.tags, self.H))
+        # the running references' gains (formed again only when a reference changes)
+        if self._gains is None or not np.array_equal(self._gains[0], seq.ref):
+            self._gains = (seq.ref.copy(), learning_gain_inputs(self.gain[seq.ref], self.tags, self.H))
+        out.update(self._gains[1])
         changed = seq.ref != self.lref
         self.lref = seq.ref.copy()
         return out, changed

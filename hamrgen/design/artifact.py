@@ -101,7 +101,8 @@ def _electronics(d: dict, b: Board) -> dict[str, Any]:
 
 
 def _split_options(opts: dict) -> tuple[IdentOptions, DesignOptions, ReferenceSet]:
-    vals = {k: tuple(v) if isinstance(v, list) else v for k, v in opts.items()}
+    # (written before the learned term became the default: it did not learn)
+    vals = {"learning": "off", **{k: tuple(v) if isinstance(v, list) else v for k, v in opts.items()}}
     sets = []
     for cls in (IdentOptions, DesignOptions, ReferenceSet):
         names = {f.name for f in dataclasses.fields(cls)}
@@ -157,8 +158,9 @@ def load(path: str | Path) -> tuple[Design, dict]:
         ident_opts, requested, refset = _split_options(doc["options"])
         tuning = dict(doc.get("tuning", {}))
         resolved = tuning.pop("resolved", None)
-        options = (DesignOptions(**{"k_i": 0.0, **resolved}) if resolved is not None
-                   else requested)
+        # designs written before the learned term became the default did not learn
+        options = (DesignOptions(**{"k_i": 0.0, "learning": "off", **resolved})
+                   if resolved is not None else requested)
         cal = tuple(_build(ChannelCalibration, c) for c in doc["calibration"])
         models = tuple(_build(TransmissionModel, m, ("A", "B", "W")) for m in doc["models"])
         ests = tuple(_build(Estimator, e, ("A", "B", "H", "D", "K", "W", "N", "P")) for e in doc["estimators"])

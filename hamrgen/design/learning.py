@@ -9,7 +9,7 @@ first H harmonics of the stride, indexed by the leg's reference phase:
     du(phi) = sum_{k} W_k b_k(phi),   b = [1, cos phi, sin phi, cos 2 phi, ...]
 
 and learned from the firmware's own signals once per stride of each leg (at its phase
-wrap), from the stride's Fourier sums of the learning error e - c du (e = q_r - q_hat,
+wrap, on its first learning tick after it), from the stride's Fourier sums of the learning error e - c du (e = q_r - q_hat,
 the position error of the estimate; ticks on a drive rail teach nothing):
 
     W_h <- W_h + G_h E_h,    G_h = (2 for h > 0) gamma exp(j theta_h) / N
@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sl
 
+from hamrgen.errors import DesignError
 from hamrgen.plant.body_modes import floating_base_modes
 
 #: the learning's time constant against the body's slowest mode
@@ -49,12 +50,14 @@ RESIDUAL = 0.05
 CONTACT_FAMILY = tuple((r, z) for r in (0.5, 1.0, 3.0) for z in (0.0, 0.2, 0.5))
 #: which actuators learn: "lift" (the transmissions that carry the body's weight) or "both"
 LEARNED = {"lift": (1,), "both": (0, 1)}
-#: the learning's work (stride sums and the learned drive) runs on one tick in this many
-#: for each leg, the legs staggered: on no tick does more than one leg do it. The drive is
-#: held between (its zero-order hold is part of the loop the lead and the check see) and
-#: the stride sums are taken over every DECIMATION-th tick (312 Hz at 2.5 kHz: above twice
-#: the learned harmonics). It keeps the per-tick cost within a quarter of the core's
-#: (PIL, docs/design.md); measured against the full-rate term it learns the same.
+#: the learning's work (stride sums, weights and the learned drive) runs on one tick in
+#: this many for each leg, the legs staggered: on no tick does more than one leg do it. It
+#: runs after the tick (the firmware's learning routine, once per tick for at most one
+#: leg, outside the transmissions' code), so the drive it computes is held from the next
+#: tick for DECIMATION ticks (that zero-order hold is part of the loop the lead and the
+#: check see), and the stride sums are taken over every DECIMATION-th tick (312 Hz at
+#: 2.5 kHz: above twice the learned harmonics). It keeps the per-tick cost within a
+#: quarter of the core's (PIL, docs/design.md).
 DECIMATION = 8
 
 
@@ -134,6 +137,13 @@ class LearningPlan:
     ticks_per_stride: float        # N
     gain: np.ndarray               # (legs, 2, H + 1) complex G_h per actuator (0 where not learned)
     rho: float                     # worst |1 - gamma e^{j theta} (T + c)| over the checked loops
+    learned: bool = True           # False: the reference's body flies; nothing is learned
+
+
+def drive_hold(w: np.ndarray) -> np.ndarray:
+    """The learned drive's zero-order hold at ``w`` rad/tick: computed at the end of the
+    leg's learning tick, it drives the DECIMATION ticks after it."""
+    return np.mean([np.exp(-1j * w * d) for d in range(1, DECIMATION + 1)], axis=0)
 
 
 def learning_g(freq_Hz: float, tau_body_s: float) -> float:
@@ -141,13 +151,23 @@ def learning_g(freq_Hz: float, tau_body_s: float) -> float:
 
 
 def plan_reference(des, freq_Hz: float, cut_Hz: float, actuators: tuple[int, ...],
-                   tau_body_s: float, loops: list) -> LearningPlan:
-    """Harmonics, gains and the convergence figure of the learned term at ``freq_Hz``."""
+                   tau_body_s: float, loops: list, supported: bool = True) -> LearningPlan:
+    """Harmonics, gains and the convergence figure of the learned term at ``freq_Hz``.
+    ``supported`` False (the reference's body flies part of the stride): no term, zero
+    gains (the checked loops, one leg's in air or in contact, do not hold the flight's
+    stride-to-stride coupling: the takeoff the learned drive changes sets the next
+    landing; docs/design.md)."""
     h = des.robot.period_s
-    H = max(0, int(math.floor(cut_Hz / freq_Hz + 1e-9)))
     N = des.robot.loop_hz / freq_Hz
-    g = learning_g(freq_Hz, tau_body_s)
+    if DECIMATION >= N:
+        raise DesignError(f"a {freq_Hz:g} Hz stride is not longer than {DECIMATION} ticks: "
+                         "the learning tick cannot see its wraps; lower the reference's frequency or "
+                          "design with learning off")
     legs = len(des.models)
+    if not supported:
+        return LearningPlan(0, N, np.zeros((legs, 2, 1), complex), 0.0, learned=False)
+    H = max(0, int(math.floor(cut_Hz / freq_Hz + 1e-9)))
+    g = learning_g(freq_Hz, tau_body_s)
     w = 2 * math.pi * freq_Hz * np.arange(H + 1) * h
     gain = np.zeros((legs, 2, H + 1), complex)
     ok = np.ones(H + 1, bool)
@@ -155,8 +175,7 @@ def plan_reference(des, freq_Hz: float, cut_Hz: float, actuators: tuple[int, ...
     for leg in range(legs):
         L = des.controllers[leg].L
         ffm = des.ff_models[leg]
-        # the drive held for DECIMATION ticks after it is computed
-        hold = np.mean([np.exp(-1j * w * d) for d in range(DECIMATION)], axis=0)
+        hold = drive_hold(w)
         Ts = [closed_loop_T(A, B, L, ffm.lag_a, ffm.lag_b, w) * hold[:, None, None]
               for A, B in loops[leg]]
         for a in actuators:

@@ -30,7 +30,7 @@ from hamrgen.design.controller import Controller, design_controller
 from hamrgen.design.estimator import Estimator, design_estimator
 from hamrgen.design.anchor import idle_threshold_m, innovation_limit_V, reference_threshold_m
 from hamrgen.design.landing import landing_innovation_V, landing_ticks
-from hamrgen.design.stance import stance_load_V
+from hamrgen.design.stance import stance_load_V, supported_fraction
 from hamrgen.design.learning import (LEARNED, LearningPlan, body_time_constant_s, checked_loops, dc_gain_m_per_V,
                                      leak_m_per_V, plan_reference)
 from hamrgen.design.feedforward import Feedforward, periodic_feedforward
@@ -95,10 +95,11 @@ class DesignOptions:
     landing_clip: bool = True
     # A stride-phase learning feed-forward on the running robot (hamrgen.design.learning,
     # docs/design.md): "off", "lift" (the lift actuators, which carry the body) or "both";
-    # learned harmonics up to ``learn_cut_Hz`` and only those that converge on every
-    # checked loop (in air and in contact)
-    learning: str = "off"
-    learn_cut_Hz: float = 100.0
+    # learned harmonics up to ``learn_cut_Hz`` (None: the body's slowest floating-base
+    # mode, :func:`slowest_body_mode_Hz`) and only those that converge on every checked
+    # loop (in air and in contact); learned on the references whose body never flies
+    learning: str = "lift"
+    learn_cut_Hz: float | None = None
     # Which actuators integral action (k_i > 0) integrates: "lift" (the lifts, which carry
     # the body's weight in stance: half the integrators, the same running robot) or "both"
     # (docs/design.md, "Integral action")
@@ -111,8 +112,11 @@ class DesignOptions:
         if self.integral not in INTEGRATED:
             raise DesignError(f"design option integral = {self.integral!r}: give "
                               f"{', '.join(repr(k) for k in INTEGRATED)}")
-        if not (np.isfinite(self.learn_cut_Hz) and self.learn_cut_Hz >= 0):
-            raise DesignError(f"design option learn_cut_Hz = {self.learn_cut_Hz!r}: must be >= 0 Hz")
+        if self.learn_cut_Hz is not None and not (
+                isinstance(self.learn_cut_Hz, (int, float)) and np.isfinite(self.learn_cut_Hz)
+                and self.learn_cut_Hz >= 0):
+            raise DesignError(f"design option learn_cut_Hz = {self.learn_cut_Hz!r}: must be >= 0 Hz "
+                              "(or null: the body's slowest floating-base mode)")
 
     @property
     def resolved(self) -> bool:
@@ -382,7 +386,16 @@ class Design:
 
     @property
     def learning(self) -> bool:
-        return self.options.learning != "off"
+        """The design has a learned term: the option is on and a reference learns (its
+        body never flies); a design whose references all fly has no learning code."""
+        if self.options.learning == "off":
+            return False
+        # (cached per reference set: references are added as the design is made)
+        keys = tuple(sorted(self.references))
+        cache = self.__dict__.setdefault("_learns", {})
+        if keys not in cache:
+            cache[keys] = any(supported_fraction(self.references[k]) >= 1.0 for k in keys)
+        return cache[keys]
 
     @property
     def learned_actuators(self) -> tuple[int, ...]:
@@ -392,13 +405,22 @@ class Design:
     def learning_tau_body_s(self) -> float:
         return body_time_constant_s(self.robot)
 
+    @cached_property
+    def learning_cut_Hz(self) -> float:
+        """The learned harmonics' cut: the option, or the body's slowest floating-base mode."""
+        cut = self.options.learn_cut_Hz
+        return float(cut) if cut is not None else slowest_body_mode_Hz(self.robot)
+
     def learning_plan(self, key: str) -> LearningPlan:
-        """The learned term of reference ``key`` (hamrgen.design.learning)."""
+        """The learned term of reference ``key`` (hamrgen.design.learning): none where the
+        reference's body flies part of the stride (no leg down)."""
         cache = self.__dict__.setdefault("_learning_plans", {})
         if key not in cache:
-            cache[key] = plan_reference(self, self.references[key].spec.freq_Hz,
-                                        self.options.learn_cut_Hz, self.learned_actuators,
-                                        self.learning_tau_body_s, self.learning_loops)
+            ref = self.references[key]
+            cache[key] = plan_reference(self, ref.spec.freq_Hz, self.learning_cut_Hz,
+                                        LEARNED.get(self.options.learning, ()), self.learning_tau_body_s,
+                                        self.learning_loops,
+                                        supported=supported_fraction(ref) >= 1.0)
         return cache[key]
 
     @cached_property

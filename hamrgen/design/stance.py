@@ -52,6 +52,12 @@ def stance_mask(ref: Reference, n: int) -> np.ndarray:
                       for j in range(len(off))] for i in range(len(off))])
 
 
+def supported_fraction(ref: Reference, n: int = 1000) -> float:
+    """The fraction of the stride with a leg down (1: the body never flies, the trot;
+    about S3 for the pronk)."""
+    return float(stance_mask(ref, n)[0].any(axis=0).mean())
+
+
 def stance_forces_N(robot, ref: Reference, n: int) -> np.ndarray:
     """(4, n): each leg's vertical foot force at the ``n`` ticks of its own stride, N."""
     b = robot.data["body"]
@@ -59,7 +65,7 @@ def stance_forces_N(robot, ref: Reference, n: int) -> np.ndarray:
     x_com = float(b["chassis_com_m"][0])
     mask = stance_mask(ref, n)
     # the gait's fraction of the stride with a leg down (the same from every leg's phase)
-    f_down = float(mask[0].any(axis=0).mean())
+    f_down = supported_fraction(ref, n)
     if f_down == 0.0:
         return np.zeros((len(robot.legs), n))
     weight = total_mass_kg(robot) * G_M_PER_S2 / f_down

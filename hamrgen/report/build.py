@@ -525,9 +525,11 @@ def learning_document(des) -> dict | None:
     feed-forward"): per reference its harmonics and worst convergence figure."""
     if not getattr(des, "learning", False):
         return None
-    return {"actuators": des.options.learning, "cut_Hz": des.options.learn_cut_Hz,
+    return {"actuators": des.options.learning, "cut_Hz": round(des.learning_cut_Hz, 3),
+            "cut_from": "option" if des.options.learn_cut_Hz is not None else "the body's slowest mode",
             "tau_body_s": round(des.learning_tau_body_s, 4),
-            "references": {k: {"harmonics": des.learning_plan(k).harmonics,
+            "references": {k: {"learned": des.learning_plan(k).learned,
+                               "harmonics": des.learning_plan(k).harmonics,
                                "rho": round(des.learning_plan(k).rho, 4)}
                            for k in sorted(des.references)}}
 
@@ -607,14 +609,19 @@ def tuning_lines(tuning: dict) -> list[str]:
                      if anc.get("latch_ticks") else "")]
     lrn = tuning.get("learning")
     if lrn:
-        refs = lrn["references"]
-        lines += ["", f"Learning (docs/design.md, \"A stride-phase learning feed-forward\"): the "
-                  f"{lrn['actuators']} actuators learn the stride's harmonics up to "
-                  f"{lrn['cut_Hz']:g} Hz that converge on the identified loop in air and in "
-                  f"contact (H {min(r['harmonics'] for r in refs.values())}-"
-                  f"{max(r['harmonics'] for r in refs.values())} over the references, worst "
-                  f"|1 - gamma e^(j theta) (T + c)| {max(r['rho'] for r in refs.values()):.3f}), "
-                  f"at one fifth of the body's slowest mode (tau {lrn['tau_body_s'] * 1e3:.0f} ms)."]
+        refs = {k: r for k, r in lrn["references"].items() if r.get("learned", True)}
+        skipped = sorted(k for k in lrn["references"] if k not in refs)
+        cut = (f"{lrn['cut_Hz']:g} Hz" + (f" ({lrn['cut_from']})" if lrn.get("cut_from") else ""))
+        lines += ["", "Learning (docs/design.md, \"A stride-phase learning feed-forward\"): "
+                  + (f"on {', '.join(sorted(refs))}, the {lrn['actuators']} actuators learn the "
+                     f"stride's harmonics up to {cut} that converge on the identified loop in air "
+                     f"and in contact (H {min(r['harmonics'] for r in refs.values())}-"
+                     f"{max(r['harmonics'] for r in refs.values())}, worst "
+                     f"|1 - gamma e^(j theta) (T + c)| {max(r['rho'] for r in refs.values()):.3f}), "
+                     f"at one fifth of the body's slowest mode (tau {lrn['tau_body_s'] * 1e3:.0f} ms)."
+                     if refs else "no reference learns.")
+                  + (f" Not learned: {', '.join(skipped)} (the body flies part of the stride)."
+                     if skipped else "")]
     search = tuning.get("search") or []
     if search:
         lines += ["", f"Search ({len(search)} evaluations of the float loop's validation metrics, "

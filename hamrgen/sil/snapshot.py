@@ -83,18 +83,22 @@ class CoreLayout:
         return cls(ctrl, tx)
 
 
+#: the learning term's variables of ``<prefix>_ctrl_t`` and of the twin's LearnSeq
+LEARN_FIELDS = (("lph", "lph"), ("lpend", "pending"), ("lref", "lref"))
+
+
 class CoreState:
     """Decodes raw ``<prefix>_ctrl_t`` images into the twin's variables, and reads and
-    sets those variables in a :class:`CoreTwin` (stacked, without the learning term)."""
+    sets those variables in a :class:`CoreTwin` (stacked)."""
 
     def __init__(self, core: Core, host: HostCore, header: Path):
-        if core.learn:
-            raise SnapshotError("the learning term's state is not read by the snapshot reader")
         self.core = core
         self.layout = CoreLayout.read(header, host.prefix, host.size)
         p = core.programs[0]
         names = c_names(p)
-        self.carried = [s for s, _ in p.carried]
+        # the carried states and those updated in place (the learning term's)
+        self.carried = [s for s, _ in p.carried] + list(p.persistent)
+        self.learn = bool(core.learn)
         self.res_keys = [st.key for st in p.stmts if st.carry]
         # (field, index) in hamr_tx_state_t of each carried signal and residual
         self.s_at = [self._at(names[s], "t->") for s in self.carried]
@@ -110,8 +114,14 @@ class CoreState:
         """Raw images (m, sizeof) bytes -> the twin's variables, one entry per image."""
         recs = [self.layout.ctrl.from_buffer_copy(bytes(r)) for r in np.asarray(raw, np.uint8)]
         legs = len(self.core.programs)
-        out: dict[str, list] = {k: [] for k in ("S", "R", "ticks", "clamped", "first", *SEQ_FIELDS)}
+        keys = ("S", "R", "ticks", "clamped", "first", *SEQ_FIELDS,
+                *(f for f, _ in LEARN_FIELDS if self.learn))
+        out: dict[str, list] = {k: [] for k in keys}
         for c in recs:
+            if self.learn:
+                for f, _ in LEARN_FIELDS:
+                    v = getattr(c, f)
+                    out[f].append(list(v) if f != "lref" else v)
             out["S"].append([[getattr(c.tx[l], f)[i] for f, i in self.s_at] for l in range(legs)])
             out["R"].append([[getattr(c.tx[l], f)[i] for f, i in self.r_at] for l in range(legs)])
             word = int(c.mailbox)
@@ -137,6 +147,8 @@ class CoreState:
                "ticks": twin.ticks[which], "clamped": twin.clamped[which],
                "first": st.first[which]}
         out.update({k: getattr(twin.seq, k)[which] for k in SEQ_FIELDS})
+        if self.learn:
+            out.update({f: getattr(twin.learn, a)[which] for f, a in LEARN_FIELDS})
         return out
 
     def set_twin(self, twin: CoreTwin, which: np.ndarray, state: dict[str, np.ndarray]) -> None:
@@ -152,6 +164,10 @@ class CoreState:
         for k in SEQ_FIELDS:
             arr = getattr(twin.seq, k)
             arr[which] = state[k].astype(arr.dtype)
+        if self.learn:
+            for f, a in LEARN_FIELDS:
+                arr = getattr(twin.learn, a)
+                arr[which] = state[f].astype(arr.dtype)
 
 
 def differing(a: dict[str, np.ndarray], b: dict[str, np.ndarray], i: int, j: int) -> list[str]:

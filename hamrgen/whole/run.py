@@ -272,7 +272,7 @@ def twin_check(core: Core, streams: list[tuple], lib: Path | None = None,
     lens = [len(st[0]) for st in streams]
     segs = [(i, 0, n) for i, n in enumerate(lens)]
     cstate = host = None
-    if lib is not None and not core.learn and max(lens) > segment_ticks:
+    if lib is not None and max(lens) > segment_ticks:
         segs = [(i, a, min(a + segment_ticks, n)) for i, n in enumerate(lens)
                 for a in range(0, n, segment_ticks)]
         host = HostCore(lib, B)
