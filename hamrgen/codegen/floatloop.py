@@ -257,23 +257,30 @@ class PhaseLearning:
         self.prev = np.full((B, N_LEGS), -1.0)
         self.pending = np.zeros((B, N_LEGS), bool)
         self._gains: dict | None = None
+        self._idle: dict | None = None
 
     def inputs(self, k: int, t_s: float) -> dict[str, np.ndarray]:
+        if self._gains is None:   # (the references do not change during the run)
+            self._gains = learning_gain_inputs(self.gain, self.tags, self.H)
+        la1 = learning_ticks(np.array([k]), N_LEGS)
+        if not la1.any():
+            # no leg's learning tick: every flag and the basis are 0 (the pending restarts
+            # take the disabled robots on the next learning tick, as restart_flags does)
+            if self._idle is None:
+                z = np.zeros(self.prev.shape)
+                z.setflags(write=False)   # shared by every input: read only
+                self._idle = {"lb0": z, "lu": z, "la": z, "lw": z,
+                              **{f"lb{j}": z for j in range(1, 2 * self.H + 1)}, **self._gains}
+            return self._idle
         phase = np.mod(self.freq[:, None] * t_s + self.offsets, 1.0)
         act = self.active[:, None]
-        la = np.broadcast_to(learning_ticks(np.array([k]), N_LEGS), phase.shape)
+        la = np.broadcast_to(la1, phase.shape)
         # a wrap: the phase fell since the leg's last learning tick
         wrap = la & (phase < self.prev)
         self.prev = np.where(la, phase, self.prev)
         lw, self.pending = restart_flags(self.pending, wrap, act, la)
         out = {"lb0": np.where(la, 1.0, 0.0), "lu": (wrap & act).astype(float),
                "la": la.astype(float), "lw": lw.astype(float)}
-        if la.any():
-            out.update({n: np.where(la, v, 0.0) for n, v in learning_basis(phase, self.H).items()})
-        else:   # no learning tick: the basis is read by no statement that runs
-            z = np.zeros(phase.shape)
-            out.update({f"lb{j}": z for j in range(1, 2 * self.H + 1)})
-        if self._gains is None:   # (the references do not change during the run)
-            self._gains = learning_gain_inputs(self.gain, self.tags, self.H)
+        out.update({n: np.where(la, v, 0.0) for n, v in learning_basis(phase, self.H).items()})
         out.update(self._gains)
         return out

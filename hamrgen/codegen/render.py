@@ -428,6 +428,8 @@ def _shared_context(progs: list[Program]) -> dict:
     gate = next(st.target for st in progs[0].stmts if st.kind == "flag")
     return {"gate_flag": names.get(gate, gate), "stmts": main, "locals": main_locals, "guarded": guarded,
             "learn_stmts": learn, "learn_locals": learn_locals,
+            "learn_guarded": sorted({st.target for st in progs[0].stmts[cut:]
+                                     if st.guard and st.guard != ("la", True)}),
             "coef_k": coef_k, "coef_c": coef_c, "carried": carried, "outputs": outputs,
             "n_k": max(n_k, 1), "n_c": max(n_c, 1), "legs": [p.leg for p in progs]}
 

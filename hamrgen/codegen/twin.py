@@ -623,15 +623,31 @@ class LearnSeq:
         self.pending = np.zeros((self.n, N_LEGS), bool)
         self.lref = np.zeros(self.n, np.int64)
         self._gains: tuple[np.ndarray, dict] | None = None
+        self._idle: tuple[np.ndarray, dict] | None = None
 
     def inputs(self, seq: "Sequencer", ticks: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
         """(name -> (n, legs) values, (n,) instances whose weights restart at zero);
         ``ticks`` (n,): the core's tick count before this tick."""
+        en = seq.enabled[:, None]
+        la = learning_ticks(ticks, N_LEGS)
+        # the running references' gains (formed again only when a reference changes)
+        if self._gains is None or not np.array_equal(self._gains[0], seq.ref):
+            self._gains = (seq.ref.copy(), learning_gain_inputs(self.gain[seq.ref], self.tags, self.H))
+        changed = seq.ref != self.lref
+        self.lref = seq.ref.copy()
+        if not la.any():
+            # no leg's learning tick: every flag and the basis are 0; a disabled core's
+            # restart waits for the leg's next learning tick (restart_flags)
+            self.pending |= ~en
+            if self._idle is None or self._idle[0].shape != la.shape:
+                z = np.zeros(la.shape, float if self.real else np.int64)
+                z.setflags(write=False)   # shared by every input: read only
+                self._idle = (z, {n: z for n in ("lb0", "lu", "la", "lw",
+                                                  *(f"lb{k}" for k in range(1, 2 * self.H + 1)))})
+            return {**self._idle[1], **self._gains[1]}, changed
         mask = np.uint64(2 ** 32 - 1)
         ph = (seq.phase[:, None] + seq.offsets[seq.ref]) & mask
         idx = (ph >> np.uint64(32 - self.bits)).astype(np.int64)
-        en = seq.enabled[:, None]
-        la = learning_ticks(ticks, N_LEGS)
         # a wrap: the phase fell since the leg's last learning tick
         wrap = la & (ph < self.lph)
         self.lph = np.where(la, ph, self.lph)
@@ -640,22 +656,14 @@ class LearnSeq:
         out: dict[str, np.ndarray] = {"lb0": np.where(la, one, 0), "lu": (wrap & en).astype(np.int64),
                                       "la": la.astype(np.int64), "lw": lw.astype(np.int64)}
         P = self.P
-        if not la.any():   # no learning tick: the basis is read by no statement that runs
-            z = np.zeros(la.shape, float if self.real else np.int64)
-            out.update({f"lb{k}": z for k in range(1, 2 * self.H + 1)})
-        elif self.real:
+        if self.real:
             out.update({k: np.where(la, v, 0.0) for k, v in learning_basis(idx / P, self.H).items()})
         else:
             for h in range(1, self.H + 1):
                 j = (h * idx) & (P - 1)
                 out[f"lb{2 * h - 1}"] = np.where(la, self.cos[j], 0)
                 out[f"lb{2 * h}"] = np.where(la, self.cos[(j + 3 * P // 4) & (P - 1)], 0)
-        # the running references' gains (formed again only when a reference changes)
-        if self._gains is None or not np.array_equal(self._gains[0], seq.ref):
-            self._gains = (seq.ref.copy(), learning_gain_inputs(self.gain[seq.ref], self.tags, self.H))
         out.update(self._gains[1])
-        changed = seq.ref != self.lref
-        self.lref = seq.ref.copy()
         return out, changed
 
 
