@@ -58,6 +58,11 @@ def test_the_clipped_innovation_is_a_plain_clamp_in_its_own_scale(pronk50):
         assert prog.signals["inc1"].scale == inn.scale
         assert st.limit == math.floor(gate / inn.scale)
         assert st.real_limit == pytest.approx(gate, rel=1e-6) and st.real_limit <= gate
+    # the default learns only where the body never flies: a pronk-only design has no
+    # learning code (no learning section, no learned drive in the law)
+    assert pronk50.options.learning == "lift" and not pronk50.learning
+    assert core.learn is None
+    assert all(p.learn_from is None and "du1" not in p.signals for p in core.programs)
 
 
 def test_the_whole_robots_pronk_at_50_hz_keeps_its_estimate_through_its_landings(pronk50):
