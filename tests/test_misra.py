@@ -13,6 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from hamrgen.codegen.render import build_core, write
@@ -29,11 +30,16 @@ pytestmark = pytest.mark.skipif(shutil.which("cppcheck") is None,
 
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory):
-    # the test design with the learning term on: its C is the default core's plus the
-    # learning statements and sequencing (the templates only add them), so one folder
-    # covers both and every deviation is used
+    # the test design with the learning term on and integral action on the lifts (the
+    # default core's parts; the test design predates both): the templates only add them,
+    # so one folder covers every part and every deviation is used. The integral gains
+    # are stand-ins (a hundredth of the position gain): the gate reads the code's shape.
     des = load_design(TEST_DESIGN)
-    des = dataclasses.replace(des, options=dataclasses.replace(des.options, learning="lift"))
+    ctls = tuple(dataclasses.replace(c, Li=np.array([[0.0, 0.0], [0.0, 0.01 * c.L[1, 2]]]))
+                 for c in des.controllers)
+    des = dataclasses.replace(des, controllers=ctls,
+                              options=dataclasses.replace(des.options, learning="lift"))
+    assert des.controllers[0].integrated == (1,)
     out = tmp_path_factory.mktemp("misra") / "firmware"
     write(build_core(des), des, out)
     return out
