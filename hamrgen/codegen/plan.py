@@ -753,7 +753,8 @@ def learning_inputs(p: Program) -> tuple[str, ...]:
 def _learning_synthesis(p: Program, des, leg: int, learned: tuple[int, ...],
                         du_max: float) -> dict[int, tuple[int, int]]:
     """The learning term's signals, declared before the law that adds the learned drive
-    (its statements are the learning section, :func:`_learning_section`)."""
+    (its statements are the learning section, :func:`_learning_update`); returns each
+    learned actuator's weight-update shift (and its natural value)."""
     shifts: dict[int, tuple[int, int]] = {}
     H = learning_harmonics(des)
     K = 2 * H + 1
@@ -775,10 +776,10 @@ def _learning_synthesis(p: Program, des, leg: int, learned: tuple[int, ...],
         p.add(f"lq{a}", lep.bound / HEADROOM, "m", "learning error, 16 bits",
               scale=lep.bound / 2 ** 15)
         lq = p.signals[f"lq{a}"]
-        p.signals[f"lqp{a}"] = Signal(f"lqp{a}", lq.scale, lq.bound, "m", "learning error, 0 after a railed tick")
+        p.signals[f"lqp{a}"] = Signal(f"lqp{a}", lq.scale, lq.bound, "m", "learning error of a trusted tick")
         for k in range(K):
             # the stride's sum of lqp b_k: its scale follows from lq's and the basis' (the
-            # weight updates below read it; it is computed after the command)
+            # learning section updates it and the weights from it)
             p.mac(f"le{tag}{k}", [(1, f"lqp{a}", f"lb{k}")], n_samples * lq.bound,
                   "m", doc="stride sum", declare=True)
         s_e = p.signals[f"le{tag}0"].scale

@@ -8,9 +8,10 @@ first H harmonics of the stride, indexed by the leg's reference phase:
 
     du(phi) = sum_{k} W_k b_k(phi),   b = [1, cos phi, sin phi, cos 2 phi, ...]
 
-and learned from the firmware's own signals once per stride of each leg (at its phase
-wrap, on its first learning tick after it), from the stride's Fourier sums of the learning error e - c du (e = q_r - q_hat,
-the position error of the estimate; ticks on a drive rail teach nothing):
+and learned from the firmware's own signals once per stride of each leg (on its first
+learning tick after its phase wraps), from the stride's Fourier sums of the learning
+error e - c du (e = q_r - q_hat, the position error of the estimate; a tick after one on
+a drive rail teaches only the leak, and an untrusted one nothing):
 
     W_h <- W_h + G_h E_h,    G_h = (2 for h > 0) gamma exp(j theta_h) / N
 
@@ -161,8 +162,8 @@ def plan_reference(des, freq_Hz: float, cut_Hz: float, actuators: tuple[int, ...
     N = des.robot.loop_hz / freq_Hz
     if DECIMATION >= N:
         raise DesignError(f"a {freq_Hz:g} Hz stride is not longer than {DECIMATION} ticks: "
-                         "the learning tick cannot see its wraps; lower the reference's frequency or "
-                          "design with learning off")
+                          "the learning tick cannot see its wraps; lower the reference's "
+                          "frequency or design with learning off")
     legs = len(des.models)
     if not supported:
         return LearningPlan(0, N, np.zeros((legs, 2, 1), complex), 0.0, learned=False)
