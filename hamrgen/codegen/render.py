@@ -129,7 +129,9 @@ def _source_dir(name: str) -> Path:
     raise CodegenError(f"hamrgen's {name}/ folder is missing from this installation; reinstall hamrgen")
 
 
-def _split(name: str) -> tuple[str, str]:
+def split_index(name: str) -> tuple[str, str]:
+    """A signal name's base and trailing index ("rec_p0" -> ("rec_p", "0")): the C array
+    and element that hold it."""
     i = len(name)
     while i and name[i - 1].isdigit():
         i -= 1
@@ -143,10 +145,10 @@ def c_names(prog: Program) -> dict[str, str]:
         if name in prog.c_inputs:
             out[name] = prog.c_inputs[name]
             continue
-        base, idx = _split(name)
+        base, idx = split_index(name)
         out[name] = INPUT_C[base].format(idx)
     for state in (*(st for st, _ in prog.carried), *prog.persistent):
-        base, idx = _split(state)
+        base, idx = split_index(state)
         out[state] = f"t->{base}[{idx}]"
     return out
 
@@ -347,7 +349,7 @@ def _shared_context(progs: list[Program]) -> dict:
         narrow = all(st.kind == "lin" and st.shift == 0 and not st.carry and st.acc_bound < 2 ** 31
                      and st.terms == st0.terms and all(abs(k) == 1 for k, _ in st.terms)
                      and st.const == st0.const for st in sts)
-        rbase, ridx = _split(st0.key)
+        rbase, ridx = split_index(st0.key)
         entry = {"comment": note, "kind": st0.kind, "dst": dst, "shift": st0.shift,
                  "narrow": narrow, "carry": st0.carry, "clamp": st0.clamp,
                  "resid": f"r_{rbase}[{ridx}]" if st0.carry else "",

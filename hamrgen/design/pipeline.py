@@ -388,14 +388,8 @@ class Design:
     def learning(self) -> bool:
         """The design has a learned term: the option is on and a reference learns (its
         body never flies); a design whose references all fly has no learning code."""
-        if self.options.learning == "off":
-            return False
-        # (cached per reference set: references are added as the design is made)
-        keys = tuple(sorted(self.references))
-        cache = self.__dict__.setdefault("_learns", {})
-        if keys not in cache:
-            cache[keys] = any(supported_fraction(self.references[k]) >= 1.0 for k in keys)
-        return cache[keys]
+        return self.options.learning != "off" and any(
+            self.learning_plan(k).learned for k in self.references)
 
     @property
     def learned_actuators(self) -> tuple[int, ...]:

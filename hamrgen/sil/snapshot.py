@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hamrgen.codegen.render import Core, _split, c_names
+from hamrgen.codegen.render import Core, c_names, split_index
 from hamrgen.codegen.twin import CoreTwin
 from hamrgen.sil.host import HostCore
 
@@ -102,7 +102,7 @@ class CoreState:
         self.res_keys = [st.key for st in p.stmts if st.carry]
         # (field, index) in hamr_tx_state_t of each carried signal and residual
         self.s_at = [self._at(names[s], "t->") for s in self.carried]
-        self.r_at = [self._at("r_{}[{}]".format(*_split(k)), "") for k in self.res_keys]
+        self.r_at = [self._at("r_{}[{}]".format(*split_index(k)), "") for k in self.res_keys]
 
     def _at(self, expr: str, strip: str) -> tuple[str, int]:
         m = re.fullmatch(re.escape(strip) + r"(\w+)\[(\d+)\]", expr)
@@ -121,7 +121,7 @@ class CoreState:
             if self.learn:
                 for f, _ in LEARN_FIELDS:
                     v = getattr(c, f)
-                    out[f].append(list(v) if f != "lref" else v)
+                    out[f].append(v[:] if isinstance(v, ctypes.Array) else v)
             out["S"].append([[getattr(c.tx[l], f)[i] for f, i in self.s_at] for l in range(legs)])
             out["R"].append([[getattr(c.tx[l], f)[i] for f, i in self.r_at] for l in range(legs)])
             word = int(c.mailbox)
