@@ -370,10 +370,9 @@ def cmd_pil(args: argparse.Namespace) -> int:
     say = _say(args.quiet)
     with tempfile.TemporaryDirectory() as tmp:
         fw = compiled_firmware(des, args.firmware, Path(tmp))
-        say("PIL: recording the SIL's input streams (nominal experiments, fault campaign)")
-        streams = pil.recorded_streams(des, fw.core, fw.library, args.replicas)
-        res = pil.run(des, fw.core, fw.library, fw.folder, replicas=args.replicas, streams=streams,
-                      progress=say)
+        # the streams are recorded while the images build
+        res = pil.run(des, fw.core, fw.library, fw.folder, replicas=args.replicas, progress=say)
+        streams = list(res.inputs)
         cas = None
         if args.casadi and res.ok:
             # every replayed stream; the fixed-point rows from this run's -O2 images

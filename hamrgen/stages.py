@@ -34,6 +34,7 @@ import json
 import shutil
 import subprocess
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Callable
@@ -47,7 +48,7 @@ from hamrgen.design.pipeline import Design, DesignOptions, ReferenceSet
 from hamrgen.errors import UserError
 from hamrgen.ident.identification import IdentOptions
 from hamrgen.plant.standing import check_standing
-from hamrgen.report.build import write_report
+from hamrgen.report.build import measured_frequency_response, needs_frequency_response, write_report
 from hamrgen.robot.ground import ground_range
 from hamrgen.robot.load import Robot, load
 from hamrgen.report.whole import FIGURE as FIGURE_WHOLE
@@ -215,9 +216,8 @@ def stage_pil(des, core, lib: Path, paths: BuildPaths, say) -> tuple[dict, str]:
         return doc, "skipped"
     reproduce = f"`hamrgen pil --casadi --design {paths.design} --firmware {paths.firmware}`"
     try:
-        say("PIL: recording the SIL's input streams (nominal experiments, fault campaign)")
-        streams = pil.recorded_streams(des, core, lib)
-        res = CORTEX_M_TARGET.run_pil(des, core, lib, paths.firmware, streams, progress=say)
+        res = CORTEX_M_TARGET.run_pil(des, core, lib, paths.firmware, progress=say)
+        streams = list(res.inputs)     # the SIL's streams, recorded there
         if not res.ok:
             raise pil.PilMismatch(f"processor-in-the-loop: {res.first_failure()}; reproduce with "
                                   f"{reproduce}")
@@ -307,11 +307,20 @@ def run(robot: Robot | str | None, out: Path | None, options: DesignOptions = De
         lib = timed("compile", HOST_TARGET.library, paths.firmware)
         sil_doc, how["sil"] = timed("sil", stage_sil, des, core, lib, paths, say, replicas)
         bench, how["bench"] = timed("bench", stage_bench, des, core, paths, say)
-        pil_doc, how["pil"] = timed("pil", stage_pil, des, core, lib, paths, say)
-        whole_doc, how["whole"] = timed("whole", stage_whole, des, core, lib, paths, say)
-        bench = {**bench, "pil": pil_doc, "whole": whole_doc}
-        say("report: report.json, report.md, figures")
-        timed("report", write_report, des, core, ident, sil_doc, bench, paths, how)
+        # the report's frequency-response measurement reads only the description: a process
+        # of its own beside the PIL stage, whose QEMU and gcc runs leave a core part idle
+        side = ProcessPoolExecutor(max_workers=1) if needs_frequency_response(paths, how) else None
+        try:
+            fr = side.submit(measured_frequency_response, des.robot) if side else None
+            pil_doc, how["pil"] = timed("pil", stage_pil, des, core, lib, paths, say)
+            whole_doc, how["whole"] = timed("whole", stage_whole, des, core, lib, paths, say)
+            bench = {**bench, "pil": pil_doc, "whole": whole_doc}
+            say("report: report.json, report.md, figures")
+            timed("report", write_report, des, core, ident, sil_doc, bench, paths, how,
+                  fr.result if fr else None)
+        finally:
+            if side:
+                side.shutdown(wait=False, cancel_futures=True)
         doc = json.loads((stage / "report.json").read_text())
         doc["stages"] = {k: {"seconds": timings[k], "status": how.get(k, "ran")} for k in timings}
         doc["build_seconds"] = round(time.perf_counter() - t_start, 1)

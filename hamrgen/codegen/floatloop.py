@@ -15,6 +15,8 @@ yardstick the fixed-point firmware is measured against.
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 from hamrgen.codegen.floatnative import NativeTick
@@ -48,10 +50,27 @@ def stack(progs: list[Program]) -> list[Stmt]:
     return out
 
 
+#: float_programs by design (id, with a weak reference that tells a reused id): a design's
+#: loops (one per stride frequency in the tuning's evaluation and the SIL) share them, and
+#: building them costs about 0.4 s
+_PROGRAMS: dict[int, tuple[weakref.ref, list[Program]]] = {}
+
+
 def float_programs(des: Design) -> list[Program]:
     """The tick IR of ``des`` for float evaluation: the generated core's statements (their
     real parts do not depend on the bounds, so integer ranges are not enforced here, and
-    a design without references takes the drive range as its table bounds)."""
+    a design without references takes the drive range as its table bounds). Built once
+    per design object; the programs are read, never changed."""
+    hit = _PROGRAMS.get(id(des))
+    if hit is not None and hit[0]() is des:
+        return hit[1]
+    progs = _float_programs(des)
+    key = id(des)
+    _PROGRAMS[key] = (weakref.ref(des, lambda _, key=key: _PROGRAMS.pop(key, None)), progs)
+    return progs
+
+
+def _float_programs(des: Design) -> list[Program]:
     if des.references:
         ref_bound = np.max([np.abs(r.x_ref).max(axis=(0, 1)) for r in des.references.values()],
                            axis=0)

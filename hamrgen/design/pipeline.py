@@ -13,7 +13,6 @@ changes the references and their feed-forward only.
 
 from __future__ import annotations
 
-import json
 import math
 import multiprocessing
 import os
@@ -156,17 +155,11 @@ def derived_k_d(k_p: float, robot: Robot) -> float:
     return k_p / w ** 2
 
 
-_BODY_MODE_HZ: dict[str, float] = {}
-
-
 def slowest_body_mode_Hz(robot: Robot) -> float:
     """The lowest of the description's floating-base modes (heave, roll, pitch of the body
-    standing on its floor: :func:`hamrgen.plant.body_modes.floating_base_modes`), Hz;
-    computed once per description."""
-    key = json.dumps(robot.data, sort_keys=True, default=str)
-    if key not in _BODY_MODE_HZ:
-        _BODY_MODE_HZ[key] = min(m.freq_Hz for m in floating_base_modes(robot).modes)
-    return _BODY_MODE_HZ[key]
+    standing on its floor: :func:`hamrgen.plant.body_modes.floating_base_modes`, computed
+    once per description), Hz."""
+    return min(m.freq_Hz for m in floating_base_modes(robot).modes)
 
 
 #: Integral action's time constant T_i, the larger of two floors: INTEGRAL_TIME_RATIO x the

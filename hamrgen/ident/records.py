@@ -4,6 +4,9 @@ validation record, either simulated rig sessions of the robot or a lab's traject
 
 from __future__ import annotations
 
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,16 +29,26 @@ class Records:
     validation: Trajectory
 
 
-def simulated_records(robot: Robot, ident_seconds: float, seed: int) -> Records:
-    """Rig sessions on the simulated robot: rest, identification and validation multisines."""
+def simulated_records(robot: Robot, ident_seconds: float, seed: int,
+                      workers: int | None = None) -> Records:
+    """Rig sessions on the simulated robot: rest, identification and validation multisines.
+    Each session is its own plant and seed, so with ``workers`` > 1 (default: the machine's
+    cores) they run in processes side by side, the records the same either way (the
+    plant's per-tick loop holds the GIL: threads would not use a second core)."""
     u0 = Board.of(robot).u0_V
     n_rest = int(round(0.5 * robot.loop_hz))
-    rest = record_drive(robot, np.full((n_rest, N_CHANNELS), u0), seed=seed + 100,
-                        experiment={"kind": "rest"})
-    ident = record_drive(robot, identification_drive(robot, ident_seconds, seed),
-                         seed=seed, experiment={"kind": "multisine-identification"})
-    val = record_drive(robot, identification_drive(robot, ident_seconds / 2, seed + 1),
-                       seed=seed + 1, experiment={"kind": "multisine-validation"})
+    jobs = [  # the longest first: the other worker takes the two shorter ones
+        (identification_drive(robot, ident_seconds, seed), seed, {"kind": "multisine-identification"}),
+        (np.full((n_rest, N_CHANNELS), u0), seed + 100, {"kind": "rest"}),
+        (identification_drive(robot, ident_seconds / 2, seed + 1), seed + 1,
+         {"kind": "multisine-validation"})]
+    workers = (os.cpu_count() or 1) if workers is None else workers
+    if workers > 1 and multiprocessing.parent_process() is None:
+        with ProcessPoolExecutor(max_workers=min(workers, 2)) as pool:
+            futs = [pool.submit(record_drive, robot, d, seed=s, experiment=e) for d, s, e in jobs]
+            ident, rest, val = (f.result() for f in futs)
+    else:
+        ident, rest, val = (record_drive(robot, d, seed=s, experiment=e) for d, s, e in jobs)
     return Records(rest, ident, val)
 
 

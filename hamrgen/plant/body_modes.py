@@ -14,6 +14,7 @@ The paper calls 15-35 Hz the "body dynamics" regime, where open-loop trotting do
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 
@@ -79,8 +80,21 @@ def _eps(n_chassis: int) -> np.ndarray:
                            chassis * 100.0])
 
 
+#: floating_base_modes by description: every design of one robot (each tuning candidate, the
+#: learned term's gain and cut, the derived velocity weight) asks for the same modes
+_MODES: dict[str, BodyModes] = {}
+
+
 def floating_base_modes(robot: Robot) -> BodyModes:
-    """Heave, roll and pitch of ``robot`` standing at u_0 (a deterministic computation)."""
+    """Heave, roll and pitch of ``robot`` standing at u_0 (a deterministic computation,
+    made once per description: about 0.4 s)."""
+    key = json.dumps(robot.data, sort_keys=True, default=str)
+    if key not in _MODES:
+        _MODES[key] = _floating_base_modes(robot)
+    return _MODES[key]
+
+
+def _floating_base_modes(robot: Robot) -> BodyModes:
     pl = make_plant(robot, "whole", noise=False)
     m = pl.model
     u = u0_volts(pl)

@@ -6,6 +6,7 @@ import dataclasses
 import json
 import re
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -693,14 +694,21 @@ def _plt():
     return plt
 
 
-def fig_frequency_response(des, path: Path) -> None:
+def measured_frequency_response(robot) -> np.ndarray:
+    """The nonlinear plant's V -> q response of ``robot`` at FR_PERIODS_TICKS (the figure's
+    dots): about 6 s of simulation on one core, and it reads only the description, so the
+    build starts it in a process of its own beside an earlier stage (stages.run)."""
+    return voltage_frequency_response(robot_params(robot), robot.period_s,
+                                      robot.data["loop"]["plant_substeps"], FR_PERIODS_TICKS)
 
+
+def fig_frequency_response(des, path: Path, measured: np.ndarray | None = None) -> None:
+    """The identified models' V -> q response against the nonlinear plant's (``measured``:
+    :func:`measured_frequency_response` of the design's robot, computed here when None)."""
     plt = _plt()
     robot = des.robot
     h = robot.period_s
-    p = robot_params(robot)
-    measured = voltage_frequency_response(p, h, robot.data["loop"]["plant_substeps"],
-                                          FR_PERIODS_TICKS)
+    measured = measured_frequency_response(robot) if measured is None else measured
     f_meas = 1.0 / (np.array(FR_PERIODS_TICKS) * h)
     f = np.geomspace(f_meas.min(), f_meas.max(), 300)
     fig, axes = plt.subplots(2, len(des.models), figsize=(4 * len(des.models), 6), sharex=True)
@@ -788,13 +796,24 @@ def design_limits(design_file: Path) -> list | None:
     return limits if isinstance(limits, list) and limits else None
 
 
-def write_report(des, core, ident: dict, sil: dict, bench: dict, paths, how: dict) -> None:
+FIGURE_FREQUENCY_RESPONSE = "frequency_response.png"
+
+
+def needs_frequency_response(paths, how: dict) -> bool:
+    """Whether :func:`write_report` draws the frequency-response figure anew."""
+    return how.get("design") != "reused" or not (Path(paths.root) / FIGURE_FREQUENCY_RESPONSE).exists()
+
+
+def write_report(des, core, ident: dict, sil: dict, bench: dict, paths, how: dict,
+                 measured_fr: Callable[[], np.ndarray] | None = None) -> None:
+    """report.json, report.md and the figures. ``measured_fr``: gives the frequency-response
+    figure's measurement (:func:`measured_frequency_response`) when it was started earlier."""
     doc = report_document(des, core, ident, sil, bench, how, design_limits(paths.design))
     root = Path(paths.root)
-    figures = ["frequency_response.png", "estimator_traces.png", "E_est_vs_frequency.png",
+    figures = [FIGURE_FREQUENCY_RESPONSE, "estimator_traces.png", "E_est_vs_frequency.png",
                "E_cont_vs_frequency.png"]
-    if how.get("design") != "reused" or not (root / figures[0]).exists():
-        fig_frequency_response(des, root / figures[0])
+    if needs_frequency_response(paths, how):
+        fig_frequency_response(des, root / figures[0], measured_fr() if measured_fr else None)
     if how.get("sil") != "reused" or not (root / figures[1]).exists():
         fig_traces(paths.traces, root / figures[1])
     fig_vs_frequency(doc, "E_est", root / figures[2])

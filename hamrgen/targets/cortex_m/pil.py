@@ -368,6 +368,7 @@ class PilResult:
     subsample: str
     seconds: float
     instructions: dict = field(default_factory=dict, repr=False, compare=False)  # label -> (N,)
+    inputs: tuple = field(default=(), repr=False, compare=False)   # the given or recorded Streams
 
     @property
     def ticks(self) -> int:
@@ -426,30 +427,35 @@ def run(des, core, lib: Path, fw: Path, replicas: int | None = None,
         progress: Callable[[str], None] | None = None) -> PilResult:
     """Record (unless ``streams`` are given), replay on the host and on every image, compare.
     ``adversarial``: append :func:`adversarial_streams` (after the given streams, so a
-    position in the realistic ones is the same either way)."""
+    position in the realistic ones is the same either way). The harness and the images
+    are cross-compiled (gcc processes, in threads) while the streams are recorded."""
     say = progress or (lambda s: None)
     t_start = time.perf_counter()
     fw = Path(fw)
-    if streams is None:
-        say("PIL: recording the SIL's input streams (nominal experiments, fault campaign)")
-        streams = recorded_streams(des, core, lib, replicas, fault_names, after_s)
-    if not streams:
+    if streams is not None and not streams:
         raise UserError("PIL: no input streams to replay")
-    if adversarial:
-        say("PIL: adversarial streams (rails, 16-bit noise, missed ticks, first ticks) and their twin output")
-        streams = [*streams, *adversarial_streams(core)]
-    with tempfile.TemporaryDirectory(prefix="hamr-pil-") as tmp:
+    jobs = [(t, o) for t in targets for o in opts]
+    with tempfile.TemporaryDirectory(prefix="hamr-pil-") as tmp, \
+            ThreadPoolExecutor(max_workers=2) as builds:
         work = Path(tmp)
+        say(f"PIL: building the harness for the host and {len(jobs)} Cortex-M images")
+        host_exe = builds.submit(build_host_harness, fw, core, work)
+        elf_futs = {j: builds.submit(build_image, fw, core, j[0], j[1], work) for j in jobs}
+        if streams is None:
+            say("PIL: recording the SIL's input streams (nominal experiments, fault campaign)")
+            streams = recorded_streams(des, core, lib, replicas, fault_names, after_s)
+        if not streams:
+            raise UserError("PIL: no input streams to replay")
+        inputs = tuple(streams)
+        if adversarial:
+            say("PIL: adversarial streams (rails, 16-bit noise, missed ticks, first ticks) and their twin output")
+            streams = [*streams, *adversarial_streams(core)]
         inp = work / "streams.bin"
         with open(inp, "wb") as fh:
             for s in streams:
                 fh.write(s.records())
-        say(f"PIL: building the harness for the host and {len(targets) * len(opts)} Cortex-M images")
-        jobs = [(t, o) for t in targets for o in opts]
-        with ThreadPoolExecutor(max_workers=2) as ex:
-            host_exe = ex.submit(build_host_harness, fw, core, work)
-            elfs = dict(zip(jobs, ex.map(lambda j: build_image(fw, core, j[0], j[1], work), jobs)))
-            host_exe = host_exe.result()
+        elfs = {j: f.result() for j, f in elf_futs.items()}
+        host_exe = host_exe.result()
         host = run_host(host_exe, inp, work / "host")
         sil_dac = np.concatenate([s.sil_dac for s in streams]).astype(np.uint16)
         n_sil, first_sil = 0, None
@@ -517,7 +523,7 @@ def run(des, core, lib: Path, fw: Path, replicas: int | None = None,
     sub += (f"; fault runs up to {CHECK_SECONDS if after_s is None else after_s:g} s after the "
             "fault (the campaign's twin/sanitizer window)")
     return PilResult(tuple((s.name, s.kind, len(s.ops), s.steps) for s in streams), n_sil, first_sil,
-                     tuple(images), sub, time.perf_counter() - t_start, arrays)
+                     tuple(images), sub, time.perf_counter() - t_start, arrays, inputs)
 
 
 def format_table(res: PilResult) -> str:

@@ -54,10 +54,10 @@ class CortexMTarget:
 
     # what only this target has --------------------------------------------------------
 
-    def run_pil(self, des, core: Core, lib: Path, folder: Path, streams: list[Stream],
+    def run_pil(self, des, core: Core, lib: Path, folder: Path, streams: list[Stream] | None = None,
             progress=None) -> pil.PilResult:
-        """The build's PIL: ``streams`` on the host harness and every image, compared
-        (:func:`hamrgen.targets.cortex_m.pil.run`)."""
+        """The build's PIL: ``streams`` (None: the SIL's, recorded while the images build) on
+        the host harness and every image, compared (:func:`hamrgen.targets.cortex_m.pil.run`)."""
         return pil.run(des, core, lib, folder, streams=streams, targets=self.cpus,
                        opts=self.opts, progress=progress)
 
