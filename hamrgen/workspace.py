@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Callable
 
 from hamrgen.codegen.firmware import Firmware, generate, open_folder
-from hamrgen.codegen.render import Core, build_core, core_sources, sources_hash, write
+from hamrgen.codegen.render import Core, as_generated, build_core, sources_hash, write
 from hamrgen.design import artifact
 from hamrgen.design.pipeline import Design, DesignOptions, ReferenceSet, drive_limit, estimation_floor
 from hamrgen.errors import UserError
@@ -134,14 +134,20 @@ def design_for_run(robot: Robot, say: Say | None) -> tuple[Design, Path | None]:
 
 def build_firmware(des: Design, folder: Path, say: Say) -> tuple[Core, str]:
     """The generated core of ``des`` in a build folder's ``folder``: (core, 'reused' |
-    'generated'), reused when its ``core.json`` names this design and generator."""
+    'generated'), reused when the folder is as this generator made it from ``des``
+    (``core.json`` names this design and generator, and no file listed there was edited
+    or removed: :func:`hamrgen.codegen.render.as_generated`)."""
     core = build_core(des)
-    meta = _read_json(folder / "core.json") or {}
-    if (meta.get("design_sha256") == core.design_hash
-            and meta.get("sources_sha256") == sources_hash()
-            and all(f.exists() for f in core_sources(folder))):
+    if as_generated(folder, core):
         say("codegen: up to date (firmware/)")
         return core, "reused"
+    meta = _read_json(folder / "core.json") or {}
+    if meta.get("design_sha256") == core.design_hash and meta.get("sources_sha256") == sources_hash():
+        # the build folder is the generator's output (each file says "Do not edit"): a file
+        # edited or removed since is written again, so the stages that follow (and the
+        # twin check, which reads the core's state through the header) see what was validated
+        say("codegen: firmware/ was edited or a file removed since it was generated; "
+            "regenerating it (a lab's own changes belong in a copy)")
     say("codegen: fixed-point core -> firmware/")
     write(core, des, folder)
     return core, "generated"

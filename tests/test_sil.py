@@ -277,6 +277,15 @@ def test_a_different_robot_builds_and_validates_on_one_reference(tmp_path, monke
     doc2 = run()
     assert all(s["status"] == "reused" for k, s in doc2["stages"].items()
                if k in ("design", "codegen", "sil", "bench", "pil")), doc2["stages"]
+    # a generated file edited in the build folder (a field added to the core's state, which
+    # the whole robot's twin check reads through this header) is written again, not reused
+    meta = json.loads((out / "firmware" / "core.json").read_text())
+    header = out / "firmware" / next(n for n in meta["files"] if n.endswith(f"{meta['prefix']}_ctrl.h"))
+    text = header.read_text()
+    header.write_text(text.replace("typedef struct {", "typedef struct {\n    int32_t lab_extra;", 1))
+    doc3 = run()
+    assert doc3["stages"]["codegen"]["status"] == "generated" and header.read_text() == text
+    assert all(doc3["stages"][k]["status"] == "reused" for k in ("design", "sil", "pil")), doc3["stages"]
     (out / "design.json").write_text("{ not json")
     before = snapshot(out)
     with pytest.raises(UserError, match="design.json"):
