@@ -156,6 +156,8 @@ def _design_options(args: argparse.Namespace, base=None):
         over["learn_cut_Hz"] = float(cut)
     if getattr(args, "integral", None) is not None:
         over["integral"] = args.integral
+    if getattr(args, "stop_guard", None) is not None:
+        over["stop_guard"] = args.stop_guard
     return replace(opts, **over)
 
 
@@ -564,6 +566,11 @@ def _design_option_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--learn-cut", type=float, default=None, metavar="HZ",
                    help="the learned harmonics' cut, Hz (default: the body's slowest "
                         "floating-base mode, from the description)")
+    p.add_argument("--stop-guard", default=None, choices=("off", "lift", "both"),
+                   help="outside the references' envelope, push an actuator back from its "
+                        "hard stop with the whole drive range at the nearer stop: the lifts, "
+                        "which a landing pushes, both, or off (the default, the paper's law; "
+                        "docs/design.md 'The stop guard')")
 
 
 def _design_input_args(p: argparse.ArgumentParser) -> None:

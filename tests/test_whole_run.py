@@ -580,3 +580,31 @@ def test_a_run_records_its_tip_over(des, trot, tmp_path):
     tip = r.metrics["tipped_over"]
     assert tip is not None and tip["edge"] == "rear" and tip["t_s"] < 0.2, tip
     assert tip["limit_deg"] == pytest.approx(6.1, abs=0.1) and tip["tilt_deg"] > tip["limit_deg"]
+
+
+def test_the_stop_guard_pushes_a_landed_lift_back_from_its_stop(default_ident):
+    """Issue 23, a test of the mechanism: on the pronk at 10 Hz the rear feet land while
+    their lifts are still raised, and the floor pushes a lift past its hard stop; under the
+    paper's law it stays there for about the 10 ms the verdict allows. With the stop guard
+    (``stop_guard="lift"``: outside the references' envelope, the whole drive range at the
+    nearer stop) the same gains let go in half the time, and the lifts track closer
+    (docs/design.md, "The stop guard")."""
+    from hamrgen.design.guard import stop_guards
+    from hamrgen.design.pipeline import DesignOptions, ReferenceSet, design
+    refs = ReferenceSet(gaits=("pronk",), freqs_Hz=(10.0,))
+    paper = design(default_ident, DesignOptions(), refs)
+    guarded = design(default_ident, DesignOptions(stop_guard="lift"), refs, reuse=paper)
+    (g,) = stop_guards(guarded, 3)
+    assert g.actuator == 1 and g.hi_m < g.stop_m and -g.lo_m < g.stop_m
+    assert g.gain_V_per_m == pytest.approx(
+        (paper.board.v_max_V - paper.board.v_min_V) / (g.stop_m - max(g.hi_m, -g.lo_m)))
+    assert stop_guards(paper, 3) == ()          # off by default
+    got = {}
+    for name, d in (("paper", paper), ("guarded", guarded)):
+        r = run(d, RunSpec("pronk", 10.0, seconds=0.6, seed=2), allow_hard_stop=True)
+        hold = r.metrics["hard_stop"]
+        got[name] = (hold["held_s"] if hold else 0.0, r.metrics["E_track_max"], r.metrics["bit_exact"])
+    # measured: held 8.8 -> 4.0 ms, E_track 24.2 -> 14.9 % (the build's tuned design, seed 2:
+    # 14.8 ms under the law)
+    assert got["guarded"][0] <= 0.010 and got["paper"][0] >= 2 * got["guarded"][0] > 0, got
+    assert got["guarded"][1] < got["paper"][1] - 5.0 and got["guarded"][2] and got["paper"][2], got

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hamrgen.codegen.fixedpoint import ACC_LIMIT, INT32_MAX, SIGNAL_LIMIT, quantize
+from hamrgen.design.guard import stop_guards
 from hamrgen.design.learning import DECIMATION
 from hamrgen.errors import CodegenError
 
@@ -667,14 +668,20 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     du_max = board.headroom_V
     if learned:
         shifts = _learning_synthesis(p, des, leg_index, learned, du_max)
+    guards = {g.actuator: g for g in stop_guards(des, leg_index)}
+    for a, g in guards.items():
+        _stop_guard(p, a, g)
     for a in range(2):
         p.add(f"uf{a}", uf_bound_V, "V", "feed-forward table")
+        g = guards.get(a)
         cmd_bound = (uf_bound_V + np.abs(ctl.L[a]) @ eb + np.abs(ctl.Li[a]) @ zb
-                     + (du_max if a in learned else 0.0))
+                     + (du_max if a in learned else 0.0)
+                     + (g.gain_V_per_m * p.signals[f"sg{a}"].bound if g else 0.0))
         p.add(f"cmd{a}", cmd_bound, "V", "DAC command", scale=dac_lsb)
         p.lin(f"cmd{a}", [(1.0, f"uf{a}")] + [(ctl.L[a, i], f"e{i}") for i in range(4)]
               + [(ctl.Li[a, b], f"zi{b}") for b in ints]
-              + ([(1.0, f"du{a}")] if a in learned else []),
+              + ([(1.0, f"du{a}")] if a in learned else [])
+              + ([(-g.gain_V_per_m, f"sg{a}")] if g else []),
               clamp=(lo, hi), real_clamp=(board.v_min_V, board.v_max_V))
     # the actuators whose rail state the next tick needs: the integrators' and the learned
     free = tuple(sorted(set(ints) | set(learned)))
@@ -706,9 +713,31 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
                  *((f"free_p{a}", f"free{a}") for a in free))
     p.first_tick = {f"{src}{a}": tuple(f"{st}{a}" for st in sts) for a in range(2)
                     for src, sts in (("vm", ("vm_p",)), ("v", ("v_p", "vlp_p")), ("cb", ("cb_p",)))}
-    p.feedback = tuple(f"e{i}" for i in range(4))
+    # the feedback terms (0 in a feed-forward-only float run): the errors and the stop
+    # guard, which acts on the estimate too
+    p.feedback = tuple(f"e{i}" for i in range(4)) + tuple(f"sg{a}" for a in sorted(guards))
     p.outputs = ("cmd0", "cmd1")
     return p
+
+
+def _stop_guard(p: Program, a: int, g) -> None:
+    """The stop guard of actuator ``a`` (:mod:`hamrgen.design.guard`): ``sg{a}``, the
+    estimate's distance beyond the references' envelope, limited to the stop margin, in
+    the estimate's own scale. Exact integer steps: the estimate about the envelope's centre
+    (a whole constant), limited to the envelope's half width and to it plus the margin (two
+    per-leg limits), and the difference of the two; the command's sum takes -K sg{a}."""
+    x = f"xn{2 * a}"
+    xs = p.signals[x]
+    n = int(round(g.centre_m / xs.scale))      # the centre in whole counts: no rounding
+    p.signals[f"sgs{a}"] = Signal(f"sgs{a}", xs.scale, xs.bound + abs(n) * xs.scale, "m",
+                                  "estimate about the references' envelope centre")
+    p.stmts.append(Stmt(f"sgs{a}", [(1, x)], 0, -n, acc_bound=xs.int_bound + abs(n),
+                        real_terms=((1.0, x),), real_const=-n * xs.scale))
+    p.clip(f"sgi{a}", f"sgs{a}", g.half_m, "estimate within the references' envelope")
+    p.clip(f"sgo{a}", f"sgs{a}", g.half_m + g.margin_m, "estimate within the envelope and the stop margin")
+    p.signals[f"sg{a}"] = Signal(f"sg{a}", xs.scale, g.margin_m, "m",
+                                 "stop guard: the estimate beyond the references' envelope")
+    p.lin(f"sg{a}", [(1.0, f"sgo{a}"), (-1.0, f"sgi{a}")])
 
 
 # -- the stride-phase learning feed-forward (hamrgen.design.learning) -----------------------

@@ -102,7 +102,9 @@ def _electronics(d: dict, b: Board) -> dict[str, Any]:
 
 def _split_options(opts: dict) -> tuple[IdentOptions, DesignOptions, ReferenceSet]:
     # (written before the learned term became the default: it did not learn)
-    vals = {"learning": "off", **{k: tuple(v) if isinstance(v, list) else v for k, v in opts.items()}}
+    # (and before the stop guard: it had none)
+    vals = {"learning": "off", "stop_guard": "off",
+            **{k: tuple(v) if isinstance(v, list) else v for k, v in opts.items()}}
     sets = []
     for cls in (IdentOptions, DesignOptions, ReferenceSet):
         names = {f.name for f in dataclasses.fields(cls)}
@@ -159,7 +161,7 @@ def load(path: str | Path) -> tuple[Design, dict]:
         tuning = dict(doc.get("tuning", {}))
         resolved = tuning.pop("resolved", None)
         # designs written before the learned term became the default did not learn
-        options = (DesignOptions(**{"k_i": 0.0, "learning": "off", **resolved})
+        options = (DesignOptions(**{"k_i": 0.0, "learning": "off", "stop_guard": "off", **resolved})
                    if resolved is not None else requested)
         cal = tuple(_build(ChannelCalibration, c) for c in doc["calibration"])
         models = tuple(_build(TransmissionModel, m, ("A", "B", "W")) for m in doc["models"])

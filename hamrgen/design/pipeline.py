@@ -30,6 +30,7 @@ from hamrgen.design.estimator import Estimator, design_estimator
 from hamrgen.design.anchor import idle_threshold_m, innovation_limit_V, reference_threshold_m
 from hamrgen.design.landing import landing_innovation_V, landing_ticks
 from hamrgen.design.stance import stance_load_V, supported_fraction
+from hamrgen.design.guard import GUARDED
 from hamrgen.design.learning import (LEARNED, LearningPlan, body_time_constant_s, checked_loops, dc_gain_m_per_V,
                                      leak_m_per_V, plan_reference)
 from hamrgen.design.feedforward import Feedforward, periodic_feedforward
@@ -103,8 +104,17 @@ class DesignOptions:
     # the body's weight in stance: half the integrators, the same running robot) or "both"
     # (docs/design.md, "Integral action")
     integral: str = "lift"
+    # The stop guard (hamrgen.design.guard, docs/design.md): outside the references'
+    # envelope the command pushes an actuator back from its hard stop, with the whole drive
+    # range at the nearer stop: "lift" (the transmissions a landing pushes), "both", or
+    # "off" (the default: its engaged loop is not stable, and it costs more than the
+    # per-tick budget leaves; docs/design.md "The stop guard")
+    stop_guard: str = "off"
 
     def __post_init__(self) -> None:
+        if self.stop_guard not in ("off", *GUARDED):
+            raise DesignError(f"design option stop_guard = {self.stop_guard!r}: give 'off', "
+                              f"{', '.join(repr(k) for k in GUARDED)}")
         if self.learning not in ("off", *LEARNED):
             raise DesignError(f"design option learning = {self.learning!r}: give 'off', "
                               f"{', '.join(repr(k) for k in LEARNED)}")

@@ -11,6 +11,7 @@ from typing import Callable
 import numpy as np
 
 from hamrgen._version import __version__
+from hamrgen.design.guard import stop_guards
 from hamrgen.plant.from_robot import robot_params
 from hamrgen.plant.drives import voltage_frequency_response
 from hamrgen.report.whole import leg_tip_over_bound, whole_lines, whole_verdict_lines
@@ -340,6 +341,7 @@ def report_document(des, core, ident: dict, sil: dict, bench: dict, how: dict,
         "identification": ident,
         "tuning": {**des.tuning, "resolved": dataclasses.asdict(des.options),
                    "anchor": anchor_document(des), "learning": learning_document(des),
+                   "stop_guard": stop_guard_document(des),
                    "landing": (getattr(des, "landing_ticks", None)
                                if getattr(getattr(des, "options", None), "landing_clip", False)
                                else None)},
@@ -535,6 +537,21 @@ def learning_document(des) -> dict | None:
                            for k in sorted(des.references)}}
 
 
+def stop_guard_document(des) -> dict | None:
+    """The stop guard's derived constants (docs/design.md, "The stop guard"), per leg and
+    guarded actuator: the references' envelope, the stop margin and the gain."""
+    if not hasattr(des, "robot") or getattr(getattr(des, "options", None), "stop_guard", "off") == "off":
+        return None
+    legs = {}
+    for i, leg in enumerate(des.robot.legs):
+        for g in stop_guards(des, i):
+            legs[f"{leg}.{'swing' if g.actuator == 0 else 'lift'}"] = {
+                "envelope_um": [round(g.lo_m * 1e6, 1), round(g.hi_m * 1e6, 1)],
+                "stop_um": round(g.stop_m * 1e6, 1), "margin_um": round(g.margin_m * 1e6, 2),
+                "gain_V_per_um": round(g.gain_V_per_m * 1e-6, 3)}
+    return {"actuators": des.options.stop_guard, "guards": legs}
+
+
 def validated_worst(doc: dict) -> tuple[float, str] | None:
     """The validation's worst metric / bound over E_est and E_cont (the fixed-point SIL,
     every realisation), as the tuning search scores its candidates."""
@@ -623,6 +640,19 @@ def tuning_lines(tuning: dict) -> list[str]:
                      if refs else "no reference learns.")
                   + (f" Not learned: {', '.join(skipped)} (the body flies part of the stride)."
                      if skipped else "")]
+    sg = tuning.get("stop_guard")
+    if sg:
+        gs = sg["guards"]
+        lines += ["", "Stop guard (docs/design.md, \"The stop guard\"): "
+                  + (f"outside the references' envelope the {sg['actuators']} actuators' command "
+                     f"pushes back from the hard stop, with the whole drive range at the nearer "
+                     f"stop: {', '.join(sorted(gs))}; margins "
+                     f"{min(g['margin_um'] for g in gs.values()):.1f}-"
+                     f"{max(g['margin_um'] for g in gs.values()):.1f} um, gains "
+                     f"{min(g['gain_V_per_um'] for g in gs.values()):.2f}-"
+                     f"{max(g['gain_V_per_um'] for g in gs.values()):.2f} V/um: from the "
+                     "references and the description's stops."
+                     if gs else "no actuator: every reference reaches its stop.")]
     search = tuning.get("search") or []
     if search:
         lines += ["", f"Search ({len(search)} evaluations of the float loop's validation metrics, "
