@@ -16,9 +16,10 @@ it, and there with all the drive the actuator has before the stop:
   smaller gap between the envelope and the stops (the description's ``hard_stop_m``): at
   the nearer stop the guard asks for the whole drive range. Its drive is limited to that
   range (K margin), so its fixed-point bounds hold whatever the estimate does.
-* **Which actuators.** "lift" (the default: the transmissions the floor pushes at a
-  landing), "both", or "off". An actuator whose reference reaches its stop (margin <= 0)
-  gets no guard.
+* **Which actuators.** "lift" (the transmissions the floor pushes at a landing), "both",
+  or "off" (the default: the loop with the guard engaged is not stable, and it costs more
+  than the per-tick budget leaves). An actuator whose reference reaches its stop (margin
+  <= 0) gets no guard.
 
 No constant here is tuned: the envelope is the references', the gain the drive range over
 the description's stop margin.
@@ -54,14 +55,6 @@ class StopGuard:
     @property
     def half_m(self) -> float:
         return 0.5 * (self.hi_m - self.lo_m)
-
-    def drive_V(self, q_m: np.ndarray) -> np.ndarray:
-        """The guard's drive (subtracted from the command) at estimated position ``q_m``:
-        K times the distance beyond the envelope, limited to K margin."""
-        s = np.asarray(q_m, float) - self.centre_m
-        beyond = np.clip(s, -self.half_m - self.margin_m, self.half_m + self.margin_m) \
-            - np.clip(s, -self.half_m, self.half_m)
-        return self.gain_V_per_m * beyond
 
 
 def stop_guards(des, leg_index: int) -> tuple[StopGuard, ...]:

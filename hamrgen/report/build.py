@@ -540,7 +540,7 @@ def learning_document(des) -> dict | None:
 def stop_guard_document(des) -> dict | None:
     """The stop guard's derived constants (docs/design.md, "The stop guard"), per leg and
     guarded actuator: the references' envelope, the stop margin and the gain."""
-    if not hasattr(des, "robot") or getattr(getattr(des, "options", None), "stop_guard", "off") == "off":
+    if getattr(getattr(des, "options", None), "stop_guard", "off") == "off":
         return None
     legs = {}
     for i, leg in enumerate(des.robot.legs):

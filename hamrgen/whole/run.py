@@ -250,8 +250,7 @@ def hard_stop_hold(q_m: np.ndarray, stops_m: np.ndarray, period_s: float) -> dic
 
 #: the twin check's segment of a longer stream (0.25 s at 2.5 kHz), when the C's state can be
 #: read: the check's cost is per step (numpy's per-operation overhead) and per instance, so
-#: shorter segments side by side cost less (390k ticks of whole-robot runs in two processes:
-#: 6.0 s at 2500 ticks, 4.5 s at 1250, 4.0 s at 625; validation.parallel_twin_check)
+#: shorter segments side by side cost less (figures: validation.parallel_twin_check)
 SEGMENT_TICKS = 625
 
 
