@@ -587,3 +587,20 @@ def test_regeneration_replaces_only_what_it_generated(des, tmp_path):
     with pytest.raises(UserError, match=r"hamr_meta\.h that hamrgen did not generate"):
         write(build_core(des), des, out)
     assert all((out / n).read_bytes() == b for n, b in before.items() if n != "hamr_ctrl.c")
+
+
+@pytest.mark.parametrize("module", ["learning.py", "guard.py"])
+def test_the_firmware_cache_key_sees_the_derivations_made_at_generation(module, monkeypatch):
+    """The stop guard's envelope and gain and the learning term's constants are derived
+    when the core is generated, not stored in the design: a change to either module must
+    change the key under which compiled firmware is cached and a build folder reused."""
+    from hamrgen.codegen import render as render_mod
+    before = render_mod.sources_hash()
+    real = Path.read_bytes
+
+    def edited(self):
+        data = real(self)
+        return data + b"\n# edited\n" if self.name == module and self.parent.name == "design" else data
+
+    monkeypatch.setattr(Path, "read_bytes", edited)
+    assert render_mod.sources_hash() != before

@@ -183,9 +183,10 @@ def sources_hash() -> str:
                 h.update(str(f.relative_to(root)).encode() + b"\0" + f.read_bytes())
     for f in sorted(Path(__file__).parent.glob("*.py")):
         h.update(f.name.encode() + b"\0" + f.read_bytes())
-    # the learning term's constants and derivation are printed into the tables too
-    learning = Path(__file__).parents[1] / "design" / "learning.py"
-    h.update(b"design/learning.py\0" + learning.read_bytes())
+    # the learning term's and the stop guard's derivations are printed into the code and
+    # the tables too
+    for name in ("learning.py", "guard.py"):
+        h.update(f"design/{name}".encode() + b"\0" + (Path(__file__).parents[1] / "design" / name).read_bytes())
     return h.hexdigest()
 
 
