@@ -500,10 +500,27 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
         xpb, innb, xb = np.full(6, 1e-3), np.full(2, 1e3), np.full(6, 1e-3)
     # both candidate updates share the estimate's scale (the pick copies integers)
     xcand = np.maximum(np.abs(est.K), np.abs(k_rec)) @ np.full(2, gate_V) + xpb
+    # A delayed position (x4 = q_s(k-1), x5 = q_l(k-1): its row of A a unit vector, no input)
+    # takes the scale of the position it copies, so that its prediction is that integer:
+    # no product, no rounding, no residual (about 24 instructions a row on a Cortex-M)
+    copies = {i: int(np.flatnonzero(est.A[i])[0]) for i in range(6)
+              if np.count_nonzero(est.A[i]) == 1 and est.A[i][np.flatnonzero(est.A[i])[0]] == 1.0
+              and not np.any(est.B[i]) and np.flatnonzero(est.A[i])[0] < i}
+    xbound = [max(xb[i], xcand[i]) for i in range(6)]
+    for i, j in copies.items():
+        xbound[i] = xbound[j] = max(xbound[i], xbound[j])
     for i in range(6):
         unit = "m" if i in (0, 2, 4, 5) else "m/s"
-        p.add(f"x{i}", max(xb[i], xcand[i]), unit, "estimate")
+        p.add(f"x{i}", xbound[i], unit, "estimate")
     for i in range(6):
+        if i in copies:
+            j = copies[i]
+            p.signals[f"xp{i}"] = Signal(f"xp{i}", p.signals[f"x{j}"].scale, p.signals[f"x{j}"].bound,
+                                         p.signals[f"x{i}"].unit, "prediction (a copy)")
+            p.signals[f"x{i}"] = Signal(f"x{i}", p.signals[f"x{j}"].scale, p.signals[f"x{j}"].bound,
+                                        p.signals[f"x{i}"].unit, "estimate")
+            p.lin(f"xp{i}", [(1.0, f"x{j}")])
+            continue
         p.add(f"xp{i}", xpb[i], p.signals[f"x{i}"].unit, "prediction")
         # The estimate's slowest error mode is within 1e-4 of the unit circle: rounding
         # errors would random-walk in it. Error feedback (the residual of each rounding
