@@ -59,7 +59,7 @@ from hamrgen.targets.cortex_m.target import CORTEX_M_TARGET
 from hamrgen.targets.host.target import HOST_TARGET
 from hamrgen.whole import validation as whole_validation
 from hamrgen import workspace
-from hamrgen.sil.validation import REPLICAS, SEED, validate
+from hamrgen.sil.validation import REPLICAS, SEED, Validation, validate
 
 MARKER = "build.json"   # identifies a folder written by `hamrgen build`
 SIL_SEED = SEED
@@ -134,13 +134,15 @@ def _sil_key(core, replicas: int) -> dict:
             "replicas": replicas, "seed": SIL_SEED}
 
 
-def stage_sil(des, core, lib: Path, paths: BuildPaths, say, replicas: int) -> tuple[dict, str]:
-    """SIL results (JSON-able) and traces (saved beside)."""
+def stage_sil(des, core, lib: Path, paths: BuildPaths, say, replicas: int
+              ) -> tuple[dict, str, Validation | None]:
+    """SIL results (JSON-able) and traces (saved beside), and the validation itself when it
+    ran (the PIL stage replays the streams it kept)."""
     key = _sil_key(core, replicas)
     prev = _read_json(paths.sil)
     if prev and prev.get("key") == key and paths.traces.exists():
         say("SIL: up to date (sil.json)")
-        return prev, "reused"
+        return prev, "reused", None
     t0 = time.perf_counter()
     v = validate(des, core, lib, seed=SIL_SEED, replicas=replicas, progress=say)
     doc = {"key": key, **v.document(), "replicas": replicas,
@@ -157,7 +159,7 @@ def stage_sil(des, core, lib: Path, paths: BuildPaths, say, replicas: int) -> tu
     write_json(paths.sil, doc)
     say(f"SIL: {v.ticks} robot-ticks in {doc['seconds']} s, "
         f"{'bit-exact' if v.bit_exact else f'{v.mismatched_ticks} ticks differ from the twin'}")
-    return doc, "ran"
+    return doc, "ran", v
 
 
 def _tool(name: str) -> bool:
@@ -200,8 +202,11 @@ def stage_bench(des, core, paths: BuildPaths, say) -> tuple[dict, str]:
     return doc, "ran"
 
 
-def stage_pil(des, core, lib: Path, paths: BuildPaths, say) -> tuple[dict, str]:
-    """Processor-in-the-loop on the SIL's streams (see :mod:`hamrgen.targets.cortex_m.pil`)."""
+def stage_pil(des, core, lib: Path, paths: BuildPaths, say,
+              sil: Validation | None = None) -> tuple[dict, str]:
+    """Processor-in-the-loop on the SIL's streams (see :mod:`hamrgen.targets.cortex_m.pil`):
+    the nominal ones taken from ``sil``, the SIL stage's run, when it has them (else
+    recorded again, the same ticks), the fault campaign's recorded here."""
     key = {"design_sha256": core.design_hash, "sources_sha256": sources_hash(), "seed": SIL_SEED,
            "icount_shift": pil.ICOUNT_SHIFT, "casadi_subset": casadi_pil.build_subset_text(),
            "adversarial": [pil.ADV_SEED, pil.ADV_TICKS]}
@@ -216,7 +221,8 @@ def stage_pil(des, core, lib: Path, paths: BuildPaths, say) -> tuple[dict, str]:
         return doc, "skipped"
     reproduce = f"`hamrgen pil --casadi --design {paths.design} --firmware {paths.firmware}`"
     try:
-        res = CORTEX_M_TARGET.run_pil(des, core, lib, paths.firmware, progress=say)
+        nominal = pil.sil_streams(des, core, sil) if sil is not None else None
+        res = CORTEX_M_TARGET.run_pil(des, core, lib, paths.firmware, progress=say, nominal=nominal)
         streams = list(res.inputs)     # the SIL's streams, recorded there
         if not res.ok:
             raise pil.PilMismatch(f"processor-in-the-loop: {res.first_failure()}; reproduce with "
@@ -305,14 +311,15 @@ def run(robot: Robot | str | None, out: Path | None, options: DesignOptions = De
         core, how["codegen"] = timed("codegen", stage_codegen, des, paths, say)
         say("compile: host library (make)")
         lib = timed("compile", HOST_TARGET.library, paths.firmware)
-        sil_doc, how["sil"] = timed("sil", stage_sil, des, core, lib, paths, say, replicas)
+        sil_doc, how["sil"], sil_run = timed("sil", stage_sil, des, core, lib, paths, say, replicas)
         bench, how["bench"] = timed("bench", stage_bench, des, core, paths, say)
         # the report's frequency-response measurement reads only the description: a process
         # of its own beside the PIL stage, whose QEMU and gcc runs leave a core part idle
         side = ProcessPoolExecutor(max_workers=1) if needs_frequency_response(paths, how) else None
         try:
             fr = side.submit(measured_frequency_response, des.robot) if side else None
-            pil_doc, how["pil"] = timed("pil", stage_pil, des, core, lib, paths, say)
+            pil_doc, how["pil"] = timed("pil", stage_pil, des, core, lib, paths, say, sil_run)
+            del sil_run   # its kept streams (tens of MB) are not needed past the PIL
             whole_doc, how["whole"] = timed("whole", stage_whole, des, core, lib, paths, say)
             bench = {**bench, "pil": pil_doc, "whole": whole_doc}
             say("report: report.json, report.md, figures")

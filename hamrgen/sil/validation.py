@@ -68,6 +68,9 @@ class TrialResult:
     mismatches: int                 # ticks where the twin differed from the C
     dac_in_range: bool
     gated_ticks: int = 0            # ticks where the innovation gate held a transmission
+    #: what the firmware read and wrote, (vm, v, fw_dac) counts (T, 8) each: the PIL stage
+    #: replays these very streams (hamrgen.targets.cortex_m.pil.sil_streams)
+    counts: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 @dataclass
@@ -209,7 +212,8 @@ def run_batch(des, core, lib_path, trials: list[Trial], seed: int = 11) -> list[
             tr, t_s, {"fixed": seg.q_m[:, b], "float": q_f[:, b]},
             {"fixed": q_hat_fixed[:, b], "float": qh_f[:, b]},
             {"fixed": q_ref_fixed[:, b], "float": qr_f[:, b]},
-            dq[:, b], int(mismatch[b]), in_range, int(gated[b])))
+            dq[:, b], int(mismatch[b]), in_range, int(gated[b]),
+            (seg.vm_counts[:, b].copy(), seg.v_counts[:, b].copy(), seg.fw_dac[:, b].copy())))
     return out
 
 
@@ -241,6 +245,16 @@ def max_dq_percent(r: TrialResult) -> float:
     return float(100 * np.max(np.abs(r.dq_shadow_m[sel]).max(axis=0) / ptp))
 
 
+#: Independent noise realisations per experiment (the paper averages its metrics over
+#: cycles of several transmissions and robots). The estimate's slow position error is a
+#: random walk of signal-dependent ADC quantisation, so one 15-cycle trial's E_cont moves
+#: by ~1 percentage point when a single DAC count differs; averaging replicas measures the
+#: loop, not one realisation.
+#: The noise seed of the SIL validation (the build's, and the PIL streams').
+SEED = 11
+REPLICAS = 8
+
+
 @dataclass(frozen=True)
 class Validation:
     """Results of :func:`validate` (trees keyed like report.json)."""
@@ -257,6 +271,11 @@ class Validation:
     shadow: dict = field(default_factory=dict)
     #: 3 standard errors of the paired fixed - float closed-loop difference, points
     spread: dict = field(default_factory=dict)
+    #: {freq: [(trial, (vm, v, fw_dac)), ...]} in each batch's order (the PIL's streams)
+    counts: dict = field(default_factory=dict)
+    #: noise realisations per experiment and the plant seed these ran with
+    replicas: int = REPLICAS
+    seed: int = SEED
 
     @property
     def bit_exact(self) -> bool:
@@ -278,15 +297,6 @@ def _put(tree: dict, path: tuple, value) -> None:
         tree = tree.setdefault(p, {})
     tree[path[-1]] = value
 
-
-#: Independent noise realisations per experiment (the paper averages its metrics over
-#: cycles of several transmissions and robots). The estimate's slow position error is a
-#: random walk of signal-dependent ADC quantisation, so one 15-cycle trial's E_cont moves
-#: by ~1 percentage point when a single DAC count differs; averaging replicas measures the
-#: loop, not one realisation.
-#: The noise seed of the SIL validation (the build's, and the PIL streams').
-SEED = 11
-REPLICAS = 8
 
 
 def validate(des, core, lib_path, freqs_Hz=None, gaits=None, seed: int = 11,
@@ -310,6 +320,7 @@ def validate(des, core, lib_path, freqs_Hz=None, gaits=None, seed: int = 11,
                  f"x {replicas} noise realisations in lockstep (fixed, twin check, float)"
                  + (f" on {_workers(freqs)} cores" if _workers(freqs) > 1 else ""))
     by_freq = _run_batches(des, core, lib_path, batches, seed, progress)
+    counts = {f: [(r.trial, r.counts) for r in by_freq[f]] for f in freqs}
     for f in freqs:
         conditions = conditions_of[f]
         results = by_freq[f]
@@ -338,7 +349,7 @@ def validate(des, core, lib_path, freqs_Hz=None, gaits=None, seed: int = 11,
             if f == freqs[len(freqs) // 2] and cond.contact:
                 traces[cond.gait or "estimator"] = group[0]
     return Validation(fixed, flt, ticks, mismatched, in_range, max_dq, gated, traces, shadow,
-                      spread)
+                      spread, counts, replicas, seed)
 
 
 def _workers(freqs) -> int:

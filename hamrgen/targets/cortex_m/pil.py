@@ -82,8 +82,6 @@ def nominal_streams(des, core, lib: Path, replicas: int | None = None) -> list[S
 
 def _nominal_batch(des, core, lib: Path, f: float, replicas: int | None) -> list[Stream]:
     """:func:`nominal_streams` of one stride frequency (one lockstep batch)."""
-    keep = REPLICAS if replicas is None else min(int(replicas), REPLICAS)
-    out: list[Stream] = []
     conditions = [Trial(f, c, g) for g in (None, *des.reference_set.gaits) for c in (False, True)]
     trials = [t for t in conditions for _ in range(REPLICAS)]
     n = trial_ticks(f, des.robot.loop_hz)
@@ -97,30 +95,53 @@ def _nominal_batch(des, core, lib: Path, f: float, replicas: int | None) -> list
             host.command(refs[b], True, which=[b])
     plant.reset()
     seg = Lockstep(plant, host).run(n, dac_override=drive)
-    for b, t in enumerate(trials):
+    return _streams_of(core, [(t, (seg.vm_counts[:, b], seg.v_counts[:, b], seg.fw_dac[:, b]))
+                              for b, t in enumerate(trials)], replicas)
+
+
+def _streams_of(core, batch: list, replicas: int | None) -> list[Stream]:
+    """The streams of one batch's trials [(trial, (vm, v, fw_dac)), ...] (``REPLICAS`` of
+    each experiment in a row), the first ``replicas`` realisations of each."""
+    keep = REPLICAS if replicas is None else min(int(replicas), REPLICAS)
+    out: list[Stream] = []
+    for b, (t, (vm, v, dac)) in enumerate(batch):
         r = b % REPLICAS
         if r >= keep:
             continue
-        ops = np.zeros(n, np.uint8)
+        ops = np.zeros(len(vm), np.uint8)
         if t.gait is not None:
             ops[0] = OP_COMMAND
-        out.append(Stream(f"{t.label} #{r}", "nominal", ops, seg.vm_counts[:, b].copy(),
-                          seg.v_counts[:, b].copy(), seg.fw_dac[:, b].copy(),
-                          refs[b], int(t.gait is not None), r, f, integral=t.integral))
+        ref = ref_index(core, t.gait, t.freq_Hz) if t.gait else 0
+        out.append(Stream(f"{t.label} #{r}", "nominal", ops, np.array(vm), np.array(v), np.array(dac),
+                          ref, int(t.gait is not None), r, t.freq_Hz, integral=t.integral))
     return out
+
+
+def sil_streams(des, core, validation, replicas: int | None = None) -> list[Stream] | None:
+    """:func:`nominal_streams` taken from the SIL stage's own runs (``validation``: its
+    :class:`hamrgen.sil.validation.Validation`, which keeps what the firmware read and
+    wrote), so the build does not run them twice; None if that validation is not the one
+    the PIL replays (other realisations, seed or frequencies)."""
+    counts = getattr(validation, "counts", None)
+    if (not counts or validation.replicas != REPLICAS or validation.seed != SEED
+            or sorted(counts) != sorted(des.reference_set.freqs_Hz)):
+        return None
+    return [s for f in des.reference_set.freqs_Hz for s in _streams_of(core, counts[f], replicas)]
 
 
 def recorded_streams(des, core, lib: Path, replicas: int | None = None,
                      fault_names: list[str] | None = None, after_s: float | None = None,
-                     workers: int | None = None) -> list[Stream]:
-    """:func:`nominal_streams` then :func:`fault_streams`, in that order, their lockstep
-    runs on ``workers`` threads (default: one per core; the native loop releases the GIL)."""
+                     workers: int | None = None, nominal: list[Stream] | None = None) -> list[Stream]:
+    """:func:`nominal_streams` (or ``nominal``, those streams recorded already:
+    :func:`sil_streams`) then :func:`fault_streams`, in that order, their lockstep runs on
+    ``workers`` threads (default: one per core; the native loop releases the GIL)."""
     with ThreadPoolExecutor(max_workers=max(1, workers or os.cpu_count() or 1)) as pool:
-        parts = [pool.submit(_nominal_batch, des, core, lib, f, replicas)
-                 for f in des.reference_set.freqs_Hz]
+        parts = ([] if nominal is not None else
+                 [pool.submit(_nominal_batch, des, core, lib, f, replicas)
+                  for f in des.reference_set.freqs_Hz])
         parts += [pool.submit(fault_streams, des, core, lib, [nm], after_s)
                   for nm in (fault_names or list(faults.FAULTS))]
-        return [s for part in parts for s in part.result()]
+        return [*(nominal or []), *(s for part in parts for s in part.result())]
 
 
 def fault_streams(des, core, lib: Path, names: list[str] | None = None,
@@ -424,8 +445,11 @@ def run(des, core, lib: Path, fw: Path, replicas: int | None = None,
         fault_names: list[str] | None = None, after_s: float | None = None,
         targets: tuple[str, ...] = ("cortex-m3", "cortex-m4"), opts: tuple[str, ...] = OPT_LEVELS,
         streams: list[Stream] | None = None, adversarial: bool = True,
-        progress: Callable[[str], None] | None = None) -> PilResult:
+        progress: Callable[[str], None] | None = None,
+        nominal: list[Stream] | None = None) -> PilResult:
     """Record (unless ``streams`` are given), replay on the host and on every image, compare.
+    ``nominal``: the nominal streams taken from the SIL stage's runs (:func:`sil_streams`;
+    only the fault campaign's are then recorded here).
     ``adversarial``: append :func:`adversarial_streams` (after the given streams, so a
     position in the realistic ones is the same either way). The harness and the images
     are cross-compiled (gcc processes, in threads) while the streams are recorded."""
@@ -442,8 +466,11 @@ def run(des, core, lib: Path, fw: Path, replicas: int | None = None,
         host_exe = builds.submit(build_host_harness, fw, core, work)
         elf_futs = {j: builds.submit(build_image, fw, core, j[0], j[1], work) for j in jobs}
         if streams is None:
-            say("PIL: recording the SIL's input streams (nominal experiments, fault campaign)")
-            streams = recorded_streams(des, core, lib, replicas, fault_names, after_s)
+            say("PIL: recording the SIL's input streams (nominal experiments, fault campaign)"
+                if nominal is None else
+                f"PIL: the SIL stage's {len(nominal)} nominal streams; recording the fault campaign's")
+            streams = recorded_streams(des, core, lib, replicas, fault_names, after_s,
+                                       nominal=nominal)
         if not streams:
             raise UserError("PIL: no input streams to replay")
         inputs = tuple(streams)

@@ -55,11 +55,12 @@ class CortexMTarget:
     # what only this target has --------------------------------------------------------
 
     def run_pil(self, des, core: Core, lib: Path, folder: Path, streams: list[Stream] | None = None,
-            progress=None) -> pil.PilResult:
-        """The build's PIL: ``streams`` (None: the SIL's, recorded while the images build) on
-        the host harness and every image, compared (:func:`hamrgen.targets.cortex_m.pil.run`)."""
+            progress=None, nominal: list[Stream] | None = None) -> pil.PilResult:
+        """The build's PIL: ``streams`` (None: the SIL's, recorded while the images build;
+        ``nominal``: its nominal streams, taken from the SIL stage's runs) on the host
+        harness and every image, compared (:func:`hamrgen.targets.cortex_m.pil.run`)."""
         return pil.run(des, core, lib, folder, streams=streams, targets=self.cpus,
-                       opts=self.opts, progress=progress)
+                       opts=self.opts, progress=progress, nominal=nominal)
 
     def casadi(self, des, core: Core, folder: Path, streams: list[Stream], **kw
                ) -> casadi_pil.CasadiResult:
