@@ -14,8 +14,8 @@ Stages (each reuses an up-to-date artefact of a previous run in the same folder)
    and noise seed (:mod:`hamrgen.sil.validation`).
 5. **benchmarks** (``bench.json``): the firmware's flash/RAM (``arm-none-eabi-size``);
    skipped with a note when the cross tools are not installed.
-6. **PIL** (``pil.json``, ``pil_instructions.png``): the SIL's recorded input streams
-   replayed through Cortex-M3/M4 images at -O2 and -Os under QEMU, every DAC count and
+6. **PIL** (``pil.json``, ``pil_instructions.png``): the SIL's input streams (the SIL
+   stage's own when it ran, the fault campaign's recorded here) replayed through Cortex-M3/M4 images at -O2 and -Os under QEMU, every DAC count and
    telemetry byte compared with the host, per-tick instruction counts
    (:mod:`hamrgen.targets.cortex_m.pil`); a mismatch fails the build (exit 1), naming the first. Then
    the CasADi comparison on a documented subset of the same streams
