@@ -561,3 +561,19 @@ def test_the_report_shows_where_the_search_and_the_validation_disagree():
     line, = [x for x in search_vs_validation(doc) if x]
     assert "E_cont.contact.pronk.30.swing = 16.40 %" in line and "they disagree on the bounds" in line
     assert search_vs_validation({"tuning": {}}) == []
+
+
+def test_a_hold_past_a_stop_names_the_opt_in_that_pushes_it_back():
+    """The verdict's limits: a reference that held a lift past its hard stop, built without
+    the stop guard, names ``--stop-guard lift``; one built with it, or one without a hold,
+    does not."""
+    from hamrgen.report.build import limits_met
+    c = {"over_bounds": [
+        "E_cont.whole.pronk.10Hz.lift = 26.15 % > 16 % (by 10.15 points; RL.lift, seed 2, the worst of 3)",
+        "hard_stop.whole.pronk.10Hz = 14.0 ms > 10 ms (FR.lift held past its hard stop from t = 1.079 s, seed 2)",
+        "E_cont.whole.pronk.20Hz.lift = 20.31 % > 16 % (by 4.31 points; RL.lift, seed 0, the worst of 3)"]}
+    off = limits_met(c, [], "off")
+    assert len(off) == 2
+    assert "--stop-guard lift" in off[0] and off[0].startswith("E_cont.whole.pronk.10Hz.lift, hard_stop.")
+    assert "--stop-guard" not in off[1]
+    assert not any("--stop-guard" in x for x in limits_met(c, [], "lift") + limits_met(c, []))

@@ -178,7 +178,8 @@ def verdict_lines(doc: dict) -> list[str]:
     limits = doc.get("limits")
     if limits:
         lines += ["", "### Physical limits", ""] + [f"* {_limit_line(e)}" for e in limits]
-        lines += [f"* **{x}**" for x in limits_met(c, limits)]
+        guard = ((doc.get("tuning") or {}).get("resolved") or {}).get("stop_guard")
+        lines += [f"* **{x}**" for x in limits_met(c, limits, guard)]
     return lines
 
 
@@ -187,11 +188,13 @@ def verdict_lines(doc: dict) -> list[str]:
 DRIVE_SATURATED = 0.95
 
 
-def limits_met(checks: dict, limits: list) -> list[str]:
+def limits_met(checks: dict, limits: list, stop_guard: str | None = None) -> list[str]:
     """For a failed verdict: which physical limit each failing metric ran into. E_est
     fails on the sensing (signal per tick against its noise); E_cont on the drive when the
     feed-forward of that metric's own reference already uses the whole range; anything
-    else is named as a shortfall of the design, not of the physics."""
+    else is named as a shortfall of the design, not of the physics. ``stop_guard``: the
+    design's option; "off" adds to a reference that held a lift past its stop the opt-in
+    that pushes it back."""
     by = {e.get("name", "").split(" (")[0]: e for e in limits if isinstance(e, dict)}
     sensing = next((e for k, e in by.items() if k.startswith("sensing")), None)
     floor = next((e for k, e in by.items() if k.startswith("estimation floor")), None)
@@ -247,7 +250,10 @@ def limits_met(checks: dict, limits: list) -> list[str]:
                        f"{100 * ref['use']:.0f} % of the drive range): a shortfall of the design")
         elif sensing:
             out.append(f"{metric}: limited by the estimate it tracks, {sensing.get('text', '')}")
+    hint = ("; a lift held past its stop: `--stop-guard lift` pushes it back (opt-in; "
+            "docs/design.md, \"The stop guard\", measured on the default robot and its variants)")
     out += [_running_robot_limit(metrics, gait, freq, kind, per_ref)
+            + (hint if stop_guard == "off" and any(m.startswith("hard_stop.") for m in metrics) else "")
             for (gait, freq, kind), metrics in running.items()]
     return out
 
