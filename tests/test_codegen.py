@@ -604,3 +604,22 @@ def test_the_firmware_cache_key_sees_the_derivations_made_at_generation(module, 
 
     monkeypatch.setattr(Path, "read_bytes", edited)
     assert render_mod.sources_hash() != before
+
+
+def test_the_delayed_positions_are_integer_copies(des):
+    """x4 = q_s(k-1) and x5 = q_l(k-1) take the scale of the position they copy, so their
+    prediction is that integer (no product, no shift, no residual); an estimator whose rows
+    are not those copies is refused rather than printed as one."""
+    from hamrgen.errors import CodegenError
+    core = build_core(des)
+    for p in core.programs:
+        for i, j in ((4, 0), (5, 2)):
+            assert p.signals[f"x{i}"].scale == p.signals[f"x{j}"].scale
+            (st,) = [s for s in p.stmts if s.target == f"xp{i}"]
+            assert st.shift == 0 and not st.carry and [n for _, n in st.terms] == [f"x{j}"]
+    est = des.estimators[0]
+    A = est.A.copy()
+    A[4, 0] = 0.999
+    bad = replace(des, estimators=(replace(est, A=A), *des.estimators[1:]))
+    with pytest.raises(CodegenError, match="not a copy"):
+        build_core(bad)

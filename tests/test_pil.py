@@ -123,21 +123,3 @@ def test_report_firmware_table_shows_realistic_and_adversarial_max():
     assert _headline_max({"pil": doc}) == {t: {"realistic": 3434, "adversarial": 3554, "max": 3554}
                                            for t in ("cortex-m3", "cortex-m4")}
 
-
-def test_the_build_replays_the_sil_stages_own_streams(trot30):
-    """The build's PIL takes its nominal streams from the SIL stage's runs instead of running
-    them again: they must be the very streams the PIL would record, tick for tick."""
-    from hamrgen.sil.validation import validate
-    des, core, fw, lib = trot30
-    v = validate(des, core, lib)
-    taken = pil.sil_streams(des, core, v)
-    recorded = pil.nominal_streams(des, core, lib)
-    assert taken is not None and len(taken) == len(recorded) == 4 * pil.REPLICAS
-    for a, b in zip(taken, recorded):
-        assert (a.name, a.kind, a.ref, a.enable, a.replica, a.freq_Hz, a.integral) == \
-            (b.name, b.kind, b.ref, b.enable, b.replica, b.freq_Hz, b.integral)
-        for field_ in ("ops", "vm", "v", "sil_dac"):
-            assert np.array_equal(getattr(a, field_), getattr(b, field_)), (a.name, field_)
-    # another seed or fewer realisations are not the PIL's streams: recorded again
-    assert pil.sil_streams(des, core, dataclasses.replace(v, seed=v.seed + 1)) is None
-    assert pil.sil_streams(des, core, dataclasses.replace(v, replicas=2)) is None

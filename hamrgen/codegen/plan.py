@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hamrgen.codegen.fixedpoint import ACC_LIMIT, INT32_MAX, SIGNAL_LIMIT, quantize
+from hamrgen.design.estimator import DELAYED
 from hamrgen.design.guard import stop_guards
 from hamrgen.design.learning import DECIMATION
 from hamrgen.errors import CodegenError
@@ -503,9 +504,15 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     # A delayed position (x4 = q_s(k-1), x5 = q_l(k-1): its row of A a unit vector, no input)
     # takes the scale of the position it copies, so that its prediction is that integer:
     # no product, no rounding, no residual (about 24 instructions a row on a Cortex-M)
-    copies = {i: int(np.flatnonzero(est.A[i])[0]) for i in range(6)
-              if np.count_nonzero(est.A[i]) == 1 and est.A[i][np.flatnonzero(est.A[i])[0]] == 1.0
-              and not np.any(est.B[i]) and np.flatnonzero(est.A[i])[0] < i}
+    # The set is the estimator's structure (DELAYED), the same on every leg (the legs share
+    # one code); a leg whose rows are not those copies is refused, not printed wrongly.
+    copies = dict(DELAYED)
+    for i, j in copies.items():
+        row = np.zeros(6)
+        row[j] = 1.0
+        if not (np.array_equal(est.A[i], row) and not np.any(est.B[i])) or j in copies:
+            raise CodegenError(f"transmission {p.leg}: estimate state {i} is not a copy of "
+                               f"state {j} (its row of A, B); the tick prints it as one")
     xbound = [max(xb[i], xcand[i]) for i in range(6)]
     for i, j in copies.items():
         xbound[i] = xbound[j] = max(xbound[i], xbound[j])

@@ -75,11 +75,16 @@ class Estimator:
         return (np.eye(6) - self.K @ self.H) @ self.A
 
 
+#: the delayed positions of the estimate and the states they copy: q_s(k-1) <- q_s,
+#: q_l(k-1) <- q_l (the code generator gives each its source's scale: an integer copy)
+DELAYED = {4: 0, 5: 2}
+
+
 def _augment(model: TransmissionModel, cal_s: ChannelCalibration, cal_l: ChannelCalibration):
     A = np.zeros((6, 6))
     A[:4, :4] = model.A
-    A[4, 0] = 1.0  # q_s(k-1) <- q_s
-    A[5, 2] = 1.0  # q_l(k-1) <- q_l
+    for i, j in DELAYED.items():
+        A[i, j] = 1.0
     B = np.zeros((6, 2))
     B[:4] = model.B
     H = np.zeros((2, 6))

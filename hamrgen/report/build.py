@@ -250,10 +250,14 @@ def limits_met(checks: dict, limits: list, stop_guard: str | None = None) -> lis
                        f"{100 * ref['use']:.0f} % of the drive range): a shortfall of the design")
         elif sensing:
             out.append(f"{metric}: limited by the estimate it tracks, {sensing.get('text', '')}")
-    hint = ("; a lift held past its stop: `--stop-guard lift` pushes it back (opt-in; "
-            "docs/design.md, \"The stop guard\", measured on the default robot and its variants)")
+    def hint(kind: str | None) -> str:
+        # "lift" guards the lifts, "both" the swings too (design/guard.py's GUARDED)
+        opt = {"lift": "lift", "swing": "both"}.get(kind or "")
+        return (f"; a {kind} held past its stop: `--stop-guard {opt}` pushes it back (opt-in; "
+                "docs/design.md, \"The stop guard\", measured on the default robot and its "
+                "variants)") if opt else ""
     out += [_running_robot_limit(metrics, gait, freq, kind, per_ref)
-            + (hint if stop_guard == "off" and any(m.startswith("hard_stop.") for m in metrics) else "")
+            + (hint(kind) if stop_guard == "off" and any(m.startswith("hard_stop.") for m in metrics) else "")
             for (gait, freq, kind), metrics in running.items()]
     return out
 

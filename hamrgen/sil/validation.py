@@ -272,7 +272,7 @@ class Validation:
     #: 3 standard errors of the paired fixed - float closed-loop difference, points
     spread: dict = field(default_factory=dict)
     #: {freq: [(trial, (vm, v, fw_dac)), ...]} in each batch's order (the PIL's streams)
-    counts: dict = field(default_factory=dict)
+    counts: dict = field(default_factory=dict, repr=False)
     #: noise realisations per experiment and the plant seed these ran with
     replicas: int = REPLICAS
     seed: int = SEED

@@ -126,6 +126,10 @@ def sil_streams(des, core, validation, replicas: int | None = None) -> list[Stre
     if (not counts or validation.replicas != REPLICAS or validation.seed != SEED
             or sorted(counts) != sorted(des.reference_set.freqs_Hz)):
         return None
+    for f in des.reference_set.freqs_Hz:   # the very experiments, in the batch's order
+        conditions = [Trial(f, c, g) for g in (None, *des.reference_set.gaits) for c in (False, True)]
+        if [t for t, _ in counts[f]] != [t for t in conditions for _ in range(REPLICAS)]:
+            return None
     return [s for f in des.reference_set.freqs_Hz for s in _streams_of(core, counts[f], replicas)]
 
 
