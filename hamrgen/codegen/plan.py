@@ -29,7 +29,7 @@ w (each at its own bound), summed until its tail is below 1e-12.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -510,7 +510,7 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     for i, j in copies.items():
         row = np.zeros(6)
         row[j] = 1.0
-        if not (np.array_equal(est.A[i], row) and not np.any(est.B[i])) or j in copies:
+        if not np.array_equal(est.A[i], row) or np.any(est.B[i]):
             raise CodegenError(f"transmission {p.leg}: estimate state {i} is not a copy of "
                                f"state {j} (its row of A, B); the tick prints it as one")
     xbound = [max(xb[i], xcand[i]) for i in range(6)]
@@ -522,10 +522,8 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     for i in range(6):
         if i in copies:
             j = copies[i]
-            p.signals[f"xp{i}"] = Signal(f"xp{i}", p.signals[f"x{j}"].scale, p.signals[f"x{j}"].bound,
-                                         p.signals[f"x{i}"].unit, "prediction (a copy)")
-            p.signals[f"x{i}"] = Signal(f"x{i}", p.signals[f"x{j}"].scale, p.signals[f"x{j}"].bound,
-                                        p.signals[f"x{i}"].unit, "estimate")
+            # x{i} has x{j}'s bound, so its scale too: the copy is exact
+            p.signals[f"xp{i}"] = replace(p.signals[f"x{i}"], name=f"xp{i}", doc="prediction (a copy)")
             p.lin(f"xp{i}", [(1.0, f"x{j}")])
             continue
         p.add(f"xp{i}", xpb[i], p.signals[f"x{i}"].unit, "prediction")

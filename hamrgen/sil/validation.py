@@ -255,6 +255,17 @@ SEED = 11
 REPLICAS = 8
 
 
+def experiments(freq_Hz: float, gaits) -> list[Trial]:
+    """The validation's experiments at one stride frequency, in its batches' order: the
+    estimator, then each gait; each in air, then in contact."""
+    return [Trial(freq_Hz, c, g) for g in (None, *gaits) for c in (False, True)]
+
+
+def batch_trials(freq_Hz: float, gaits, replicas: int = REPLICAS) -> list[Trial]:
+    """One frequency's lockstep batch: every experiment, ``replicas`` times in a row."""
+    return [t for t in experiments(freq_Hz, gaits) for _ in range(replicas)]
+
+
 @dataclass(frozen=True)
 class Validation:
     """Results of :func:`validate` (trees keyed like report.json)."""
@@ -312,9 +323,8 @@ def validate(des, core, lib_path, freqs_Hz=None, gaits=None, seed: int = 11,
     traces: dict = {}
     ticks = mismatched = gated = 0
     in_range, max_dq = True, 0.0
-    conditions_of = {f: [Trial(f, c, g) for g in (None, *gaits) for c in (False, True)]
-                     for f in freqs}
-    batches = {f: [t for t in conditions_of[f] for _ in range(replicas)] for f in freqs}
+    conditions_of = {f: experiments(f, gaits) for f in freqs}
+    batches = {f: batch_trials(f, gaits, replicas) for f in freqs}
     if progress:
         progress(f"SIL: {len(freqs)} frequencies x {len(conditions_of[freqs[0]])} experiments "
                  f"x {replicas} noise realisations in lockstep (fixed, twin check, float)"

@@ -43,8 +43,8 @@ from hamrgen.sil import faults
 from hamrgen.sil.faults import CHECK_SECONDS
 from hamrgen.sil.host import HostCore
 from hamrgen.sil.lockstep import Lockstep
-from hamrgen.sil.validation import (REPLICAS, SEED, Trial, make_plant, open_loop_drive, ref_index,
-                                    trial_ticks)
+from hamrgen.sil.validation import (REPLICAS, SEED, batch_trials, make_plant, open_loop_drive,
+                                    ref_index, trial_ticks)
 from hamrgen.robot.shape import N_CHANNELS
 # the stream format is every target's (targets/streams.py); its names stay readable here
 from hamrgen.targets.streams import (OP_COMMAND, OP_MISSED, OP_RESET, OP_STEP,  # noqa: F401
@@ -82,8 +82,7 @@ def nominal_streams(des, core, lib: Path, replicas: int | None = None) -> list[S
 
 def _nominal_batch(des, core, lib: Path, f: float, replicas: int | None) -> list[Stream]:
     """:func:`nominal_streams` of one stride frequency (one lockstep batch)."""
-    conditions = [Trial(f, c, g) for g in (None, *des.reference_set.gaits) for c in (False, True)]
-    trials = [t for t in conditions for _ in range(REPLICAS)]
+    trials = batch_trials(f, des.reference_set.gaits)
     n = trial_ticks(f, des.robot.loop_hz)
     plant = make_plant(des, trials, SEED)
     drive = open_loop_drive(plant, trials, n, des.u0_V)
@@ -127,8 +126,7 @@ def sil_streams(des, core, validation, replicas: int | None = None) -> list[Stre
             or sorted(counts) != sorted(des.reference_set.freqs_Hz)):
         return None
     for f in des.reference_set.freqs_Hz:   # the very experiments, in the batch's order
-        conditions = [Trial(f, c, g) for g in (None, *des.reference_set.gaits) for c in (False, True)]
-        if [t for t, _ in counts[f]] != [t for t in conditions for _ in range(REPLICAS)]:
+        if [t for t, _ in counts[f]] != batch_trials(f, des.reference_set.gaits):
             return None
     return [s for f in des.reference_set.freqs_Hz for s in _streams_of(core, counts[f], replicas)]
 
