@@ -24,6 +24,7 @@ import time
 import numpy as np
 
 from hamrgen.design.pipeline import DesignOptions, ReferenceSet, derived_k_d, design
+from hamrgen.design.references import parse_reference_key
 from hamrgen.ident.identification import identify
 from hamrgen.robot.load import load
 from hamrgen.whole.locomotion import window_cycle_metric
@@ -52,8 +53,8 @@ def main() -> None:
           "strides | body height p2p mm | v mm/s | hard-stop hold ms | tipped over")
     for ref, kp, kd, ki in itertools.product(_floats(a.refs), _floats(a.k_p), _floats(a.k_d),
                                              _floats(a.k_i)):
-        gait, freq = ref.split("-")
-        f, k_p = float(freq), float(kp)
+        gait, f = parse_reference_key(ref)
+        k_p = float(kp)
         k_d = derived_k_d(k_p, robot) if kd == "derived" else float(kd)
         k_i = None if ki == "derived" else float(ki)
         t0 = time.perf_counter()

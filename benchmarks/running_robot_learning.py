@@ -28,6 +28,7 @@ import time
 import numpy as np
 
 from hamrgen.checks.fuzz import load_design
+from hamrgen.design.references import parse_reference_key
 from hamrgen.plant.whole_robot import WholeRobotPlant
 from hamrgen.whole.locomotion import window_cycle_metric
 from hamrgen.whole.run import RunSpec, hard_stop_hold, run
@@ -92,8 +93,7 @@ def main() -> None:
             opts = dataclasses.replace(opts, learn_cut_Hz=args.cut)
         des = dataclasses.replace(base, options=opts)
         for key in args.refs.split(","):
-            gait, f = key.split("-")
-            freq = float(f)
+            gait, freq = parse_reference_key(key)
             for seed in (int(s) for s in args.seeds.split(",")):
                 t0 = time.perf_counter()
                 r = run(des, RunSpec(gait, freq, seconds=args.seconds, seed=seed),

@@ -26,6 +26,8 @@ from pathlib import Path
 
 from hamrgen.design import artifact
 from hamrgen.design.pipeline import design
+from hamrgen.design.references import parse_reference_key
+from hamrgen.errors import DesignError
 from hamrgen.robot.load import embedded_text
 from hamrgen.robot.variants import apply, family
 from hamrgen.whole.locomotion import window_cycle_metric
@@ -84,7 +86,10 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=3.0)
     ap.add_argument("--work", type=Path, default=None, help="designs kept here (default: a temporary folder)")
     a = ap.parse_args()
-    refs = [(r.split("-")[0], float(r.split("-")[1])) for r in a.refs.split(",")]
+    try:
+        refs = [parse_reference_key(r) for r in a.refs.split(",")]
+    except DesignError as exc:
+        ap.error(str(exc))
     seeds = [int(s) for s in a.seeds.split(",")]
     with tempfile.TemporaryDirectory(prefix="hamr-guard-") as tmp:
         work = a.work or Path(tmp)

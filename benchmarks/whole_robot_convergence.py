@@ -33,6 +33,8 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from hamrgen.design.artifact import load as load_design
+from hamrgen.design.references import parse_reference_key
+from hamrgen.errors import DesignError
 from hamrgen.robot.ground import ground_range
 from hamrgen.robot.load import embedded_text, parse
 from hamrgen.robot.variants import Edit, Variant, apply
@@ -104,7 +106,10 @@ def main() -> None:
     ap.add_argument("--ground", choices=("nominal", "low", "high"), default="nominal",
                     help="the floor at this end of its plausible range (default: nominal)")
     a = ap.parse_args()
-    refs = [(g, float(f)) for g, f in (r.split(":") for r in a.refs.split(","))]
+    try:
+        refs = [parse_reference_key(r) for r in a.refs.split(",")]
+    except DesignError as exc:
+        ap.error(str(exc))
     factors = [int(x) for x in a.substeps.split(",")]
     default = parse(embedded_text("hamr"), "hamr").data["loop"]["whole_robot_substeps"]
     jobs = [(a.design, g, f, k, s, a.seconds, a.ground) for g, f in refs for k in factors

@@ -50,6 +50,7 @@ import numpy as np
 import scipy.linalg as sl
 
 from hamrgen.checks.fuzz import load_design
+from hamrgen.design.references import parse_reference_key
 from hamrgen.codegen.floatloop import FloatCore
 from hamrgen.codegen.render import build_core
 from hamrgen.design.pipeline import derived_k_i, design
@@ -427,8 +428,7 @@ def main() -> None:
     core = build_core(des)
     results = {}
     for key in args.refs.split(","):
-        gait, f = key.split("-")
-        freq = float(f)
+        gait, freq = parse_reference_key(key)
         row = {}
         if args.baseline:
             r = run(des, RunSpec(gait, freq, seconds=args.seconds, seed=args.seed),

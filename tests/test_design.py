@@ -21,7 +21,7 @@ from hamrgen.design.controller import design_controller
 from hamrgen.design.estimator import DesignError, design_estimator, measurement_model
 from hamrgen.sil.experiments import cycle_metric, estimator_validation, run_experiment
 from hamrgen.design.pipeline import DesignOptions, ReferenceSet, design
-from hamrgen.design.references import GaitSpec, build_reference, leg_shape
+from hamrgen.design.references import GaitSpec, build_reference, leg_shape, parse_reference_key
 from hamrgen.errors import UserError
 from hamrgen.plant.record import record_drive
 from hamrgen.robot.load import load
@@ -244,6 +244,15 @@ def test_design_errors_name_the_transmission_and_cause(des):
         design_estimator(unstable, blind, blind_l)
     with pytest.raises(DesignError, match="FR.*(stabilis|stable)"):
         design_controller(replace(m, A=m.A * 1.05, B=m.B * 0), 1e10, 1e3, 1.0, 0, 225)
+
+
+def test_reference_keys_parse_in_every_form_scripts_take():
+    assert parse_reference_key("pronk-10Hz") == ("pronk", 10.0)
+    assert parse_reference_key("trot-12.5") == ("trot", 12.5)
+    assert parse_reference_key(" trot:30 ") == ("trot", 30.0)
+    for bad in ("trotx", "gallop-10", "trot-", "trot-fast", "pronk-0Hz", "pronk--5", "pronk-nanHz"):
+        with pytest.raises(DesignError, match="e.g. pronk-10Hz"):
+            parse_reference_key(bad)
 
 
 def test_references_follow_table_1(des):

@@ -81,6 +81,24 @@ class GaitSpec:
         return f"{self.gait}-{self.freq_Hz:g}Hz"
 
 
+def parse_reference_key(text: str) -> tuple[str, float]:
+    """(gait, stride frequency in Hz) of a reference named ``trot-20Hz``, ``trot-20`` or
+    ``trot:20`` (the forms scripts and benchmarks take)."""
+    t = text.strip()
+    for sep in ("-", ":"):
+        gait, _, freq = t.partition(sep)
+        if gait in GAITS and freq:
+            try:
+                f = float(freq[:-2] if freq.endswith("Hz") else freq)
+            except ValueError:
+                break
+            if np.isfinite(f) and f > 0:
+                return gait, f
+            break
+    raise DesignError(f"reference {text!r}: write a gait ({', '.join(GAITS)}) and a stride "
+                      "frequency in Hz, e.g. pronk-10Hz, pronk-10 or pronk:10")
+
+
 def leg_shape(spec: GaitSpec, phase: np.ndarray) -> np.ndarray:
     """Piecewise-linear desired (l^x, l^z), normalised, at ``phase`` in [0, 1); (n, 2)."""
     p = np.mod(phase, 1.0)
