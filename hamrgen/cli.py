@@ -125,7 +125,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def _design_options(args: argparse.Namespace, base=None):
     import numpy as np
 
-    from hamrgen.api import DesignOptions
+    from hamrgen.api import DesignOptions, ReferenceSet
+    from hamrgen.design.references import parse_reference_key
 
     opts = base or DesignOptions()
     over = {k: getattr(args, k) for k in ("k_p", "k_d", "k_u", "process_noise_scale")
@@ -158,6 +159,24 @@ def _design_options(args: argparse.Namespace, base=None):
         over["integral"] = args.integral
     if getattr(args, "stop_guard", None) is not None:
         over["stop_guard"] = args.stop_guard
+    refs = getattr(args, "stop_guard_refs", None)
+    if refs is not None:
+        keys = []
+        for text in refs.split(","):
+            try:
+                gait, freq = parse_reference_key(text)
+            except UserError as exc:
+                raise UserError(f"--stop-guard-refs: {exc}") from None
+            keys.append(f"{gait}-{freq:g}Hz")
+        if over.get("stop_guard", opts.stop_guard) == "off":
+            raise UserError(f"--stop-guard-refs {refs}: the stop guard is off; give "
+                            "--stop-guard lift (or both) with it")
+        over["stop_guard_refs"] = tuple(keys)
+        known = [s.key for s in ReferenceSet().specs()]
+        unknown = [k for k in keys if k not in known]
+        if unknown:
+            raise UserError(f"--stop-guard-refs: {', '.join(unknown)} is not one of the design's "
+                            f"references: give some of {', '.join(known)}")
     return replace(opts, **over)
 
 
@@ -571,6 +590,9 @@ def _design_option_args(p: argparse.ArgumentParser) -> None:
                         "hard stop with the whole drive range at the nearer stop: the lifts, "
                         "which a landing pushes, both, or off (the default, the paper's law; "
                         "docs/design.md 'The stop guard')")
+    p.add_argument("--stop-guard-refs", default=None, metavar="REFS",
+                   help="the references the stop guard acts on, e.g. pronk-10Hz,pronk-20Hz "
+                        "(default: every reference; the others run the paper's law)")
 
 
 def _design_input_args(p: argparse.ArgumentParser) -> None:

@@ -44,7 +44,7 @@ import numpy as np
 from hamrgen._version import __version__
 from hamrgen.atomic import check_folder, replace_folder, write_json
 from hamrgen.codegen.render import core_sources, sources_hash
-from hamrgen.design.pipeline import Design, DesignOptions, ReferenceSet
+from hamrgen.design.pipeline import Design, DesignOptions, ReferenceSet, check_guarded_references
 from hamrgen.errors import UserError
 from hamrgen.ident.identification import IdentOptions
 from hamrgen.plant.standing import check_standing
@@ -291,6 +291,7 @@ def run(robot: Robot | str | None, out: Path | None, options: DesignOptions = De
     t_start = time.perf_counter()
     robot = robot if isinstance(robot, Robot) else load(robot)
     check_standing(robot)   # before anything is written: a body that cannot stand is refused
+    check_guarded_references(options, [s.key for s in reference_set.specs()])
     out = Path(out) if out is not None else Path("build") / robot.name
     check_out_dir(out)
     replicas = replicas or REPLICAS

@@ -565,8 +565,8 @@ def test_the_report_shows_where_the_search_and_the_validation_disagree():
 
 def test_a_hold_past_a_stop_names_the_opt_in_that_pushes_it_back():
     """The verdict's limits: a reference that held a lift past its hard stop, built without
-    the stop guard, names ``--stop-guard lift`` (a swing: ``both``); one built with it, or
-    one without a hold, does not."""
+    the stop guard, names ``--stop-guard lift`` on that reference alone (a swing: ``both``);
+    one built with it, or one without a hold, does not."""
     from hamrgen.report.build import limits_met
     c = {"over_bounds": [
         "E_cont.whole.pronk.10Hz.lift = 26.15 % > 16 % (by 10.15 points; RL.lift, seed 2, the worst of 3)",
@@ -574,9 +574,14 @@ def test_a_hold_past_a_stop_names_the_opt_in_that_pushes_it_back():
         "E_cont.whole.pronk.20Hz.lift = 20.31 % > 16 % (by 4.31 points; RL.lift, seed 0, the worst of 3)"]}
     off = limits_met(c, [], "off")
     assert len(off) == 2
-    assert "--stop-guard lift" in off[0] and off[0].startswith("E_cont.whole.pronk.10Hz.lift, hard_stop.")
+    assert "--stop-guard lift --stop-guard-refs pronk-10Hz" in off[0]
+    assert off[0].startswith("E_cont.whole.pronk.10Hz.lift, hard_stop.")
     assert "--stop-guard" not in off[1]
     assert not any("--stop-guard" in x for x in limits_met(c, [], "lift") + limits_met(c, []))
+    # the guard on other references: this one's hold still names it
+    (held, _) = limits_met(c, [], "lift", ["pronk-20Hz"])
+    assert "--stop-guard-refs pronk-20Hz,pronk-10Hz" in held
+    assert not any("--stop-guard" in x for x in limits_met(c, [], "lift", ["pronk-10Hz"]))
     # a swing held past its stop: "lift" does not guard it, "both" does
     swing = {"over_bounds": [
         "hard_stop.whole.trot.30Hz = 12.0 ms > 10 ms (FR.swing held past its hard stop from t = 0.5 s, seed 0)"]}

@@ -608,3 +608,48 @@ def test_the_stop_guard_pushes_a_landed_lift_back_from_its_stop(default_ident):
     # 14.8 ms under the law)
     assert got["guarded"][0] <= 0.010 and got["paper"][0] >= 2 * got["guarded"][0] > 0, got
     assert got["guarded"][1] < got["paper"][1] - 5.0 and got["guarded"][2] and got["paper"][2], got
+
+
+def test_the_stop_guard_acts_on_the_references_it_names_alone(default_ident):
+    """``stop_guard_refs``: the guard on the named references, the paper's law on the others,
+    from one core (a per-reference table). Each reference's run is, DAC count for DAC count,
+    the run of the design that guards every reference or none (the envelope is the same:
+    every reference's), and the compiled core equals its twin on every tick."""
+    from hamrgen.design.pipeline import DesignOptions, ReferenceSet, design
+    refs = ReferenceSet(gaits=("pronk",), freqs_Hz=(10.0, 30.0))
+    law = design(default_ident, DesignOptions(), refs)
+    every = design(default_ident, DesignOptions(stop_guard="lift"), refs, reuse=law)
+    one = design(default_ident, DesignOptions(stop_guard="lift", stop_guard_refs=("pronk-10Hz",)),
+                 refs, reuse=law)
+    assert one.stop_guard_on("pronk-10Hz") and not one.stop_guard_on("pronk-30Hz")
+    assert one.stop_guard_per_reference and not every.stop_guard_per_reference
+
+    def dac(d, f):
+        r = run(d, RunSpec("pronk", f, seconds=0.45, seed=2), allow_hard_stop=True)
+        assert r.metrics["bit_exact"]
+        return r.trajectory["fw_dac_counts"]
+    guarded, lawful = dac(one, 10.0), dac(one, 30.0)
+    assert np.array_equal(guarded, dac(every, 10.0))
+    assert np.array_equal(lawful, dac(law, 30.0))
+    # and the guard does act there: the law's own pronk at 10 Hz is another run
+    assert not np.array_equal(guarded, dac(law, 10.0))
+
+
+def test_guarded_references_are_checked(default_ident, tmp_path):
+    from hamrgen.design import artifact
+    from hamrgen.design.pipeline import DesignOptions, ReferenceSet, design
+    from hamrgen.errors import DesignError
+    with pytest.raises(DesignError, match="the stop guard is off"):
+        DesignOptions(stop_guard_refs=("pronk-10Hz",))
+    with pytest.raises(DesignError, match="list of reference keys"):
+        DesignOptions(stop_guard="lift", stop_guard_refs="pronk-10Hz")
+    assert DesignOptions(stop_guard="lift", stop_guard_refs=["pronk-10Hz"]).stop_guard_refs == ("pronk-10Hz",)
+    refs = ReferenceSet(gaits=("pronk",), freqs_Hz=(10.0,))
+    law = design(default_ident, DesignOptions(), refs)
+    with pytest.raises(DesignError, match="pronk-15Hz, not a reference of this design: give some of pronk-10Hz"):
+        design(default_ident, DesignOptions(stop_guard="lift", stop_guard_refs=("pronk-15Hz",)), refs, reuse=law)
+    # a design file keeps the choice (a JSON list, read back as the tuple)
+    one = design(default_ident, DesignOptions(stop_guard="lift", stop_guard_refs=("pronk-10Hz",)), refs, reuse=law)
+    artifact.save(one, tmp_path / "d.json", {})
+    back, _ = artifact.load(tmp_path / "d.json")
+    assert back.options.stop_guard_refs == ("pronk-10Hz",) and back.stop_guard_on("pronk-10Hz")

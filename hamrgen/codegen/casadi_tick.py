@@ -37,15 +37,16 @@ def ref_size(progs: list[Program]) -> int:
 
 def table_inputs(p: Program) -> list[str]:
     """Inputs the caller looks up per tick (the ``ref`` argument), in order: x_r, u_f, the
-    anchor threshold, the learning term's inputs and, when the design learns, ``lz`` (1:
+    anchor threshold, the stop guard's flag, the learning term's inputs and, when the design learns, ``lz`` (1:
     the learned weights restart from zero this tick, as the core does on a new reference)."""
     names = [n for n in p.inputs if is_table_input(n) or n in p.c_inputs]
     return names + (["lz"] if p.c_inputs else [])
 
 
 def is_table_input(name: str) -> bool:
-    """x_r, u_f and the anchor threshold (see :func:`table_inputs` for the rest)."""
-    return name[:2] in ("xr", "uf") or name == "ath"
+    """x_r, u_f, the anchor threshold and the stop guard's per-reference flag (see
+    :func:`table_inputs` for the rest)."""
+    return name[:2] in ("xr", "uf") or name in ("ath", "sgon")
 
 
 def casadi_tick(progs: list[Program], first: bool = False, name: str = "tick") -> ca.Function:

@@ -23,7 +23,7 @@ from hamrgen.codegen.floatnative import NativeTick
 from hamrgen.codegen.plan import LEARN_TAGS, Program, Stmt, build_programs, learning_gains, learning_harmonics
 from hamrgen.codegen.realtick import NUMPY, evaluate
 from hamrgen.codegen.render import reference_tables
-from hamrgen.codegen.twin import (LearnSeq, Sequencer, anchor_tables, learning_basis,
+from hamrgen.codegen.twin import (LearnSeq, Sequencer, anchor_tables, guard_table, learning_basis,
                                  learning_gain_inputs, learning_ticks, restart_flags)
 from hamrgen.design.pipeline import Design
 from hamrgen.robot.shape import N_LEGS
@@ -97,6 +97,7 @@ class FloatLoop:
         self.dac_lsb_V, self.dac_max = p.dac_lsb_V, p.dac_max
         self.batch = batch
         self.anchoring = "ath" in p.inputs
+        self.guard_refs = "sgon" in p.inputs
         self.persistent, self.extra_names = p.persistent, tuple(p.c_inputs)
         self.reset()
 
@@ -124,9 +125,12 @@ class FloatLoop:
     def step(self, vm_counts: np.ndarray, v_counts: np.ndarray, x_ref: np.ndarray,
              u_f_V: np.ndarray, feedback: bool | np.ndarray = True,
              resync: np.ndarray | None = None, run: np.ndarray | None = None,
-             anchor_m: np.ndarray | None = None, extra: dict | None = None) -> np.ndarray:
+             anchor_m: np.ndarray | None = None, extra: dict | None = None,
+             guard_on: bool | np.ndarray = True) -> np.ndarray:
         """One tick. ``extra``: the learning term's inputs (name -> (B, 4), real units;
-        required when the design learns). ``x_ref`` (B, 4, 4) and ``u_f_V`` (B, 4, 2); ``feedback``: for all, or
+        required when the design learns); ``guard_on`` (B,) or one bool: the stop guard
+        acts on the running reference (a design that guards per reference:
+        :meth:`~hamrgen.design.pipeline.Design.stop_guard_on`). ``x_ref`` (B, 4, 4) and ``u_f_V`` (B, 4, 2); ``feedback``: for all, or
         per robot (B,) bools (False: the feed-forward alone); ``resync`` (B,) bools: ticks
         were missed before this one (no correction, as in the core); ``anchor_m`` (B, 4)
         or (4,): the lift positions from which each transmission may anchor (a design that
@@ -156,6 +160,9 @@ class FloatLoop:
             s[f"xr{i}"] = xr[..., i]
         s["resync"] = (np.zeros((self.batch, N_LEGS)) if resync is None else
                        np.repeat(np.asarray(resync, float).reshape(-1, 1), N_LEGS, axis=1))
+        if self.guard_refs:
+            s["sgon"] = np.repeat(np.broadcast_to(np.asarray(guard_on, float), (self.batch,)).reshape(-1, 1),
+                                  N_LEGS, axis=1)
         # run: the integrators run (driving, integral action on; else they are held at 0)
         s["run"] = (np.ones((self.batch, N_LEGS)) if run is None else
                     np.repeat(np.asarray(run, float).reshape(-1, 1), N_LEGS, axis=1))
@@ -191,6 +198,7 @@ class FloatCore:
         sc = np.array([p.signals["ath"].scale if "ath" in p.signals else 0.0
                        for p in core.programs])
         self.ath_table_m, self.ath_idle_m = ath * sc, idle * sc
+        self.guard_table = guard_table(core)
         self.seq = Sequencer([r["dphase"] for r in core.refs], [r["offsets"] for r in core.refs],
                              core.table_points, n)
         self.loop = FloatLoop(core.programs, n)
@@ -236,7 +244,8 @@ class FloatCore:
                 for name in self.learn.weights:   # a new reference starts from zero weights
                     self.loop.sig[name] = np.where(changed[:, None], 0.0, self.loop.sig[name])
         dac = self.loop.step(vm_counts, v_counts, xr, uf, feedback=True, resync=seq.resync,
-                             run=seq.run, anchor_m=self.anchor_m, extra=extra)
+                             run=seq.run, anchor_m=self.anchor_m, extra=extra,
+                             guard_on=True if self.guard_table is None else self.guard_table[seq.ref])
         self.ticks = self.ticks + 1
         return np.where(seq.enabled[:, None], dac, self.u0_counts).astype(np.int32)
 

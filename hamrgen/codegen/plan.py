@@ -691,20 +691,31 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     if learned:
         shifts = _learning_synthesis(p, des, leg_index, learned, du_max)
     guards = {g.actuator: g for g in stop_guards(des, leg_index)}
+    per_ref = bool(guards) and des.stop_guard_per_reference
+    if per_ref:
+        # sgon: the running reference is one the guard acts on (a per-reference table)
+        p.add("sgon", 1.0, "1", "the stop guard acts on the running reference", scale=1.0)
     for a, g in guards.items():
-        _stop_guard(p, a, g)
+        _stop_guard(p, a, g, per_ref)
     for a in range(2):
         p.add(f"uf{a}", uf_bound_V, "V", "feed-forward table")
         g = guards.get(a)
-        cmd_bound = (uf_bound_V + np.abs(ctl.L[a]) @ eb + np.abs(ctl.Li[a]) @ zb
-                     + (du_max if a in learned else 0.0)
-                     + (g.gain_V_per_m * p.signals[f"sg{a}"].bound if g else 0.0))
-        p.add(f"cmd{a}", cmd_bound, "V", "DAC command", scale=dac_lsb)
-        p.lin(f"cmd{a}", [(1.0, f"uf{a}")] + [(ctl.L[a, i], f"e{i}") for i in range(4)]
-              + [(ctl.Li[a, b], f"zi{b}") for b in ints]
-              + ([(1.0, f"du{a}")] if a in learned else [])
-              + ([(-g.gain_V_per_m, f"sg{a}")] if g else []),
-              clamp=(lo, hi), real_clamp=(board.v_min_V, board.v_max_V))
+        law_bound = (uf_bound_V + np.abs(ctl.L[a]) @ eb + np.abs(ctl.Li[a]) @ zb
+                     + (du_max if a in learned else 0.0))
+        law = ([(1.0, f"uf{a}")] + [(ctl.L[a, i], f"e{i}") for i in range(4)]
+               + [(ctl.Li[a, b], f"zi{b}") for b in ints]
+               + ([(1.0, f"du{a}")] if a in learned else []))
+        if g:
+            # the law's command in whole counts first, then the guard's push: the guard's
+            # large gain would otherwise set the sum's shift (its coefficient must fit 32
+            # bits) and round the law's terms differently; so where the guard is 0 the
+            # command is the law's, count for count
+            p.add(f"cml{a}", law_bound, "V", "the law's command, before the stop guard", scale=dac_lsb)
+            p.lin(f"cml{a}", law)
+            law = [(1.0, f"cml{a}"), (-g.gain_V_per_m, f"sg{a}")]
+        p.add(f"cmd{a}", law_bound + (g.gain_V_per_m * p.signals[f"sg{a}"].bound if g else 0.0),
+              "V", "DAC command", scale=dac_lsb)
+        p.lin(f"cmd{a}", law, clamp=(lo, hi), real_clamp=(board.v_min_V, board.v_max_V))
     # the actuators whose rail state the next tick needs: the integrators' and the learned
     free = tuple(sorted(set(ints) | set(learned)))
     if free:
@@ -724,6 +735,7 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     p.dac_lsb_V, p.dac_max = dac_lsb, board.dac_max
     p.inputs = (*(f"{n}{a}" for a in range(2) for n in ("vm_raw", "v_raw")),
                 *(f"xr{i}" for i in range(4)), "uf0", "uf1", *(("ath",) if des.anchoring else ()),
+                *(("sgon",) if per_ref else ()),
                 *learning_inputs(p), "resync", "run")
     p.carried = (*((f"{st}{a}", f"{src}{a}") for a in range(2)
                    for st, src in (("vm_p", "vm"), ("v_p", "v"), ("vlp_p", "vlp"), ("cb_p", "cb"))),
@@ -742,12 +754,14 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
     return p
 
 
-def _stop_guard(p: Program, a: int, g) -> None:
+def _stop_guard(p: Program, a: int, g, per_ref: bool = False) -> None:
     """The stop guard of actuator ``a`` (:mod:`hamrgen.design.guard`): ``sg{a}``, the
     estimate's distance beyond the references' envelope, limited to the stop margin, in
     the estimate's own scale. Exact integer steps: the estimate about the envelope's centre
     (a whole constant), limited to the envelope's half width and to it plus the margin (two
-    per-leg limits), and the difference of the two; the command's sum takes -K sg{a}."""
+    per-leg limits), and the difference of the two; the command's sum takes -K sg{a}.
+    ``per_ref``: that difference only where the running reference is guarded (input
+    ``sgon``), else 0: the paper's law, command for command."""
     x = f"xn{2 * a}"
     xs = p.signals[x]
     n = int(round(g.centre_m / xs.scale))      # the centre in whole counts: no rounding
@@ -757,9 +771,13 @@ def _stop_guard(p: Program, a: int, g) -> None:
                         real_terms=((1.0, x),), real_const=-n * xs.scale))
     p.clip(f"sgi{a}", f"sgs{a}", g.half_m, "estimate within the references' envelope")
     p.clip(f"sgo{a}", f"sgs{a}", g.half_m + g.margin_m, "estimate within the envelope and the stop margin")
-    p.signals[f"sg{a}"] = Signal(f"sg{a}", xs.scale, g.margin_m, "m",
-                                 "stop guard: the estimate beyond the references' envelope")
-    p.lin(f"sg{a}", [(1.0, f"sgo{a}"), (-1.0, f"sgi{a}")])
+    doc = "stop guard: the estimate beyond the references' envelope"
+    d = f"sgd{a}" if per_ref else f"sg{a}"
+    p.signals[d] = Signal(d, xs.scale, g.margin_m, "m", doc)
+    p.lin(d, [(1.0, f"sgo{a}"), (-1.0, f"sgi{a}")])
+    if per_ref:
+        p.signals[f"sg{a}"] = Signal(f"sg{a}", xs.scale, g.margin_m, "m", doc + ", on a guarded reference")
+        p.pick(f"sg{a}", "sgon", d, None)
 
 
 # -- the stride-phase learning feed-forward (hamrgen.design.learning) -----------------------

@@ -115,7 +115,8 @@ def table_points(des: Design) -> int:
     return max(DESIGN_POINTS, 1 << (ticks - 1).bit_length())
 #: How the routine's arguments hold the IR's inputs (carried state lives in ``t->``).
 INPUT_C = {"resync": "resync{}", "vm_raw": "in_vm[{}]", "v_raw": "in_v[{}]",
-           "xr": "xr[{}]", "uf": "uf[{}]", "run": "integ{}", "ath": "ath{}"}
+           "xr": "xr[{}]", "uf": "uf[{}]", "run": "integ{}", "ath": "ath{}",
+           "sgon": "sgon{}"}
 
 
 def _source_dir(name: str) -> Path:
@@ -251,6 +252,8 @@ def build_core(des: Design, gaits: tuple[str, ...] | None = None,
             "xr": xr.tolist(), "uf": uf.tolist()})
         if des.anchoring:
             refs[-1]["ath"] = anchor_counts(progs, des.anchor_threshold_m(k))
+        if "sgon" in progs[0].inputs:
+            refs[-1]["sgon"] = int(des.stop_guard_on(k))
         if des.learning:
             refs[-1]["lgain"] = learning_gain_counts(des, progs, k)
     idle = anchor_counts(progs, des.anchor_idle_m) if des.anchoring else None
@@ -477,6 +480,7 @@ def render(core: Core, des: Design, sources: tuple[SourceSet, ...] = FOLDER_SOUR
                if any(f"zi{a}" in q.signals for q in core.programs)),
            "anchor": core.ath_idle is not None, "ath_idle": core.ath_idle or [],
            "anchor_hold": any("hl0" in q.signals for q in core.programs),
+           "guard_refs": "sgon" in prog.inputs,
            "landing": any("gcl0" in q.signals for q in core.programs),
            "learn": core.learn is not None,
            "learn_tags": [LEARN_TAGS[a] for a in (core.learn or {}).get("actuators", [])],

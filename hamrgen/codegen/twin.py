@@ -44,12 +44,15 @@ class TransmissionTwin:
 
     def step(self, vm_raw: np.ndarray, v_raw: np.ndarray, xr: np.ndarray, uf: np.ndarray,
              resync: np.ndarray | None = None, run: np.ndarray | None = None,
-             ath: np.ndarray | None = None, extra: dict | None = None) -> np.ndarray:
+             ath: np.ndarray | None = None, extra: dict | None = None,
+             sgon: np.ndarray | None = None) -> np.ndarray:
         """One tick. ``vm_raw``, ``v_raw`` (n, 2) counts; ``xr`` (n, 4), ``uf`` (n, 2) table
         integers; ``resync`` (n,) bool: ticks were missed before this one; ``run`` (n,)
         bool: the core drives the actuators (None: all do); ``ath`` (n,) the anchor
         threshold's integer (programs that anchor); ``extra``: the learning term's inputs
-        (name -> (n,) integers; missing ones 0). Returns DAC counts (n, 2) int32."""
+        (name -> (n,) integers; missing ones 0); ``sgon`` (n,) bool: the stop guard acts
+        on the running reference (programs that guard per reference; None: it does).
+        Returns DAC counts (n, 2) int32."""
         s = self.sig
         for name in self.prog.c_inputs:
             s[name] = (np.zeros(self.n, np.int32) if not extra or name not in extra
@@ -57,6 +60,9 @@ class TransmissionTwin:
         if "ath" in self.prog.inputs:   # None: at the signal's bound (no anchoring, in effect)
             s["ath"] = (np.full(self.n, self.prog.signals["ath"].int_bound, np.int32) if ath is None
                         else np.asarray(ath).astype(np.int32))
+        if "sgon" in self.prog.inputs:
+            s["sgon"] = (np.ones(self.n, np.int32) if sgon is None
+                         else np.asarray(sgon).astype(np.int32))
         s["resync"] = (np.zeros(self.n, np.int32) if resync is None
                        else np.asarray(resync).astype(np.int32))
         s["run"] = (np.ones(self.n, np.int32) if run is None
@@ -193,10 +199,12 @@ class StackedTwin:
             return rows.setdefault(name, len(rows))
 
         self.anchoring = "ath" in p0.inputs
+        self.guard_refs = "sgon" in p0.inputs
         self.extra_names = tuple(p0.c_inputs)
         self.in_names = (*(f"vm_raw{a}" for a in range(2)), *(f"v_raw{a}" for a in range(2)),
                          *(f"xr{i}" for i in range(4)), *(f"uf{a}" for a in range(2)),
-                         *(("ath",) if self.anchoring else ()), *self.extra_names, "resync", "run")
+                         *(("ath",) if self.anchoring else ()), *self.extra_names,
+                         *(("sgon",) if self.guard_refs else ()), "resync", "run")
         self.in_rows = np.array([row(s) for s in self.in_names])
         for state, src in p0.carried:
             row(state), row(src)
@@ -335,8 +343,10 @@ class StackedTwin:
 
     def step(self, vm_raw: np.ndarray, v_raw: np.ndarray, xr: np.ndarray, uf: np.ndarray,
              resync: np.ndarray | None = None, run: np.ndarray | None = None,
-             ath: np.ndarray | None = None, extra: np.ndarray | None = None) -> np.ndarray:
-        """One tick. ``extra`` (n, legs, len(extra_names)): the learning term's inputs.
+             ath: np.ndarray | None = None, extra: np.ndarray | None = None,
+             sgon: np.ndarray | None = None) -> np.ndarray:
+        """One tick. ``extra`` (n, legs, len(extra_names)): the learning term's inputs;
+        ``sgon`` (n,) bool: the stop guard acts on the running reference (None: it does).
         ``vm_raw``, ``v_raw`` (n, legs, 2) counts; ``xr`` (n, legs, 4),
         ``uf`` (n, legs, 2) table integers; ``resync`` (n,) bool: ticks were missed before
         this one; ``run`` (n,) bool: the core drives the actuators (None: all do); ``ath``
@@ -350,6 +360,9 @@ class StackedTwin:
         if self.extra_names:
             parts.append(np.zeros((len(xr), self.legs, len(self.extra_names)), np.int64)
                          if extra is None else np.asarray(extra))
+        if self.guard_refs:
+            on = np.ones(len(xr), np.int64) if sgon is None else np.asarray(sgon).astype(np.int64)
+            parts.append(np.broadcast_to(on[:, None, None], (len(xr), self.legs, 1)))
         block = np.concatenate(parts, axis=2).astype(np.int32)
         S[:, self.in_rows[:-2]] = block.transpose(1, 2, 0)
         S[:, self.in_rows[-2]] = 0 if resync is None else np.asarray(resync).astype(np.int32)
@@ -675,6 +688,14 @@ def anchor_tables(core) -> tuple[np.ndarray, np.ndarray]:
     return table, np.array(core.ath_idle or [0] * legs, np.int64)
 
 
+def guard_table(core) -> np.ndarray | None:
+    """(R,): 1 where the stop guard acts on the reference (None: the core does not select
+    it per reference)."""
+    if "sgon" not in core.programs[0].inputs:
+        return None
+    return np.array([r["sgon"] for r in core.refs], np.int64)
+
+
 class CoreTwin:
     """The whole generated core (4 transmissions, phase, references, mailbox, input
     saturation, telemetry) in numpy, for ``n`` independent instances; mirrors
@@ -691,6 +712,7 @@ class CoreTwin:
         self.xr_table = np.array([r["xr"] for r in core.refs], np.int64)   # (R, 4, P, 4)
         self.uf_table = np.array([r["uf"] for r in core.refs], np.int64)   # (R, 4, P, 2)
         self.ath_table, self.ath_idle = anchor_tables(core)                # (R, 4), (4,)
+        self.guard_table = guard_table(core)                               # (R,) or None
         self.seq = Sequencer([r["dphase"] for r in core.refs], [r["offsets"] for r in core.refs],
                              self.xr_table.shape[2], n)
         self.n_legs = len(core.programs)
@@ -762,8 +784,9 @@ class CoreTwin:
         extra = None
         if self.extra is not None:
             extra = np.stack([self.extra[name] for name in self.legs.extra_names], axis=2)
+        sgon = None if self.guard_table is None else self.guard_table[seq.ref]
         out = self.legs.step(vm_c.reshape(n, L, 2), v_c.reshape(n, L, 2), self.xr, uf, seq.resync,
-                             seq.run, ath, extra)
+                             seq.run, ath, extra, sgon)
         self.gate_open = (self.legs.S[:, self.legs.rows[self.gate_flag]] != 0).T.astype(np.uint8)
         self.ticks = (self.ticks + np.uint64(1)) & np.uint64(2 ** 32 - 1)
         return np.where(seq.enabled[:, None], out.reshape(n, 2 * L),
@@ -779,8 +802,9 @@ class CoreTwin:
             self.xr[:, leg] = xr
             ath = np.where(seq.enabled, self.ath_table[seq.ref, leg], self.ath_idle[leg])
             extra = None if self.extra is None else {k: v[:, leg] for k, v in self.extra.items()}
+            sgon = None if self.guard_table is None else self.guard_table[seq.ref]
             out = t.step(vm_c[:, 2 * leg:2 * leg + 2], v_c[:, 2 * leg:2 * leg + 2], xr, uf,
-                         seq.resync, seq.run, ath, extra)
+                         seq.resync, seq.run, ath, extra, sgon)
             self.gate_open[:, leg] = (t.sig[self.gate_flag] != 0)
             dac[:, 2 * leg:2 * leg + 2] = np.where(seq.enabled[:, None], out,
                                                     self.core.u0_counts)

@@ -110,11 +110,23 @@ class DesignOptions:
     # "off" (the default: its engaged loop is not stable, and it costs more than the
     # per-tick budget leaves; docs/design.md "The stop guard")
     stop_guard: str = "off"
+    # The references the guard acts on (their keys, e.g. "pronk-10Hz"); empty: every
+    # reference. The others run the paper's law, command for command (docs/design.md, "The
+    # stop guard on the references that need it")
+    stop_guard_refs: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.stop_guard not in ("off", *GUARDED):
             raise DesignError(f"design option stop_guard = {self.stop_guard!r}: give 'off', "
                               f"{', '.join(repr(k) for k in GUARDED)}")
+        refs = self.stop_guard_refs
+        if isinstance(refs, str) or not all(isinstance(k, str) for k in refs):
+            raise DesignError(f"design option stop_guard_refs = {refs!r}: give a list of reference "
+                              "keys, e.g. [\"pronk-10Hz\"] (empty: every reference)")
+        object.__setattr__(self, "stop_guard_refs", tuple(refs))   # a design file's list
+        if refs and self.stop_guard == "off":
+            raise DesignError(f"design option stop_guard_refs = {list(refs)}: the stop guard is "
+                              "off; give stop_guard = 'lift' (or 'both') with it")
         if self.learning not in ("off", *LEARNED):
             raise DesignError(f"design option learning = {self.learning!r}: give 'off', "
                               f"{', '.join(repr(k) for k in LEARNED)}")
@@ -387,6 +399,17 @@ class Design:
         return np.array([reference_threshold_m(ref.x_ref[leg, :, 2], self.options.anchor_fraction)
                          for leg in range(len(self.robot.legs))])
 
+    def stop_guard_on(self, key: str) -> bool:
+        """The stop guard acts on reference ``key``: the option is on and
+        ``stop_guard_refs`` is empty or names it."""
+        o = self.options
+        return o.stop_guard != "off" and (not o.stop_guard_refs or key in o.stop_guard_refs)
+
+    @property
+    def stop_guard_per_reference(self) -> bool:
+        """The guard acts on some references only: the core selects it per reference."""
+        return self.options.stop_guard != "off" and bool(self.options.stop_guard_refs)
+
     @property
     def learning(self) -> bool:
         """The design has a learned term: the option is on and a reference learns (its
@@ -466,6 +489,7 @@ def design(identification: Identification, options: DesignOptions = DesignOption
     """
     say = progress or (lambda s: None)
     ident = identification
+    check_guarded_references(options, [s.key for s in reference_set.specs()])
     requested = requested or options
     options, sources = resolve(ident, options, reference_set)
     tuning = {"sources": sources, **(tuning or {})}
@@ -484,6 +508,7 @@ def design(identification: Identification, options: DesignOptions = DesignOption
     if reuse is not None and reuse.reference_set == reference_set:
         out.references.update(reuse.references)
         out.feedforward.update(reuse.feedforward)
+        _check_guarded_references(out)
         return out
     specs = list(reference_set.specs())
     solve = partial(_solve_reference, out.robot, out.board, out.ff_models)
@@ -495,7 +520,22 @@ def design(identification: Identification, options: DesignOptions = DesignOption
         for spec, (ref, ffs) in zip(specs, pool.map(solve, specs) if pool else map(solve, specs)):
             out.references[spec.key], out.feedforward[spec.key] = ref, ffs
             say(f"reference and feed-forward {spec.key}")
+    _check_guarded_references(out)
     return out
+
+
+def check_guarded_references(options: DesignOptions, keys) -> None:
+    """DesignError unless every key of ``options.stop_guard_refs`` is one of ``keys`` (the
+    design's references): checked before the work, and on the finished design."""
+    keys = list(keys)
+    unknown = [k for k in options.stop_guard_refs if k not in keys]
+    if unknown:
+        raise DesignError(f"design option stop_guard_refs names {', '.join(unknown)}, not a "
+                          f"reference of this design: give some of {', '.join(keys)}")
+
+
+def _check_guarded_references(des: Design) -> None:
+    check_guarded_references(des.options, des.references)
 
 
 def add_reference(des: Design, spec: GaitSpec) -> None:

@@ -178,8 +178,10 @@ def verdict_lines(doc: dict) -> list[str]:
     limits = doc.get("limits")
     if limits:
         lines += ["", "### Physical limits", ""] + [f"* {_limit_line(e)}" for e in limits]
-        guard = ((doc.get("tuning") or {}).get("resolved") or {}).get("stop_guard")
-        lines += [f"* **{x}**" for x in limits_met(c, limits, guard)]
+        tuning = doc.get("tuning") or {}
+        guard = (tuning.get("resolved") or {}).get("stop_guard")
+        lines += [f"* **{x}**" for x in limits_met(c, limits, guard,
+                                                   (tuning.get("stop_guard") or {}).get("references"))]
     return lines
 
 
@@ -188,13 +190,15 @@ def verdict_lines(doc: dict) -> list[str]:
 DRIVE_SATURATED = 0.95
 
 
-def limits_met(checks: dict, limits: list, stop_guard: str | None = None) -> list[str]:
+def limits_met(checks: dict, limits: list, stop_guard: str | None = None,
+               guarded: list[str] | None = None) -> list[str]:
     """For a failed verdict: which physical limit each failing metric ran into. E_est
     fails on the sensing (signal per tick against its noise); E_cont on the drive when the
     feed-forward of that metric's own reference already uses the whole range; anything
     else is named as a shortfall of the design, not of the physics. ``stop_guard``: the
-    design's option; "off" adds to a reference that held a lift past its stop the opt-in
-    that pushes it back."""
+    design's option, and ``guarded`` the references it acts on (None: every one); a
+    reference it does not act on that held a lift past its stop gets the opt-in that
+    pushes it back."""
     by = {e.get("name", "").split(" (")[0]: e for e in limits if isinstance(e, dict)}
     sensing = next((e for k, e in by.items() if k.startswith("sensing")), None)
     floor = next((e for k, e in by.items() if k.startswith("estimation floor")), None)
@@ -250,14 +254,22 @@ def limits_met(checks: dict, limits: list, stop_guard: str | None = None) -> lis
                        f"{100 * ref['use']:.0f} % of the drive range): a shortfall of the design")
         elif sensing:
             out.append(f"{metric}: limited by the estimate it tracks, {sensing.get('text', '')}")
-    def hint(kind: str | None) -> str:
+    def unguarded(key: str) -> bool:   # built without the guard on reference ``key``
+        return stop_guard == "off" or (stop_guard is not None and guarded is not None
+                                       and key not in guarded)
+
+    def hint(kind: str | None, key: str) -> str:
         # "lift" guards the lifts, "both" the swings too (design/guard.py's GUARDED)
         opt = {"lift": "lift", "swing": "both"}.get(kind or "")
-        return (f"; a {kind} held past its stop: `--stop-guard {opt}` pushes it back (opt-in; "
+        refs = ",".join((list(guarded or []) if stop_guard != "off" else []) + [key])
+        return (f"; a {kind} held past its stop: `--stop-guard {opt} --stop-guard-refs {refs}` "
+                "pushes it back on this reference without touching the others (opt-in; "
                 "docs/design.md, \"The stop guard\", measured on the default robot and its "
                 "variants)") if opt else ""
     out += [_running_robot_limit(metrics, gait, freq, kind, per_ref)
-            + (hint(kind) if stop_guard == "off" and any(m.startswith("hard_stop.") for m in metrics) else "")
+            + (hint(kind, f"{gait}-{float(freq):g}Hz")
+               if unguarded(f"{gait}-{float(freq):g}Hz") and any(m.startswith("hard_stop.") for m in metrics)
+               else "")
             for (gait, freq, kind), metrics in running.items()]
     return out
 
@@ -559,7 +571,9 @@ def stop_guard_document(des) -> dict | None:
                 "envelope_um": [round(g.lo_m * 1e6, 1), round(g.hi_m * 1e6, 1)],
                 "stop_um": round(g.stop_m * 1e6, 1), "margin_um": round(g.margin_m * 1e6, 2),
                 "gain_V_per_um": round(g.gain_V_per_m * 1e-6, 3)}
-    return {"actuators": des.options.stop_guard, "guards": legs}
+    return {"actuators": des.options.stop_guard, "guards": legs,
+            "references": (sorted(k for k in des.references if des.stop_guard_on(k))
+                           if des.stop_guard_per_reference else None)}
 
 
 def validated_worst(doc: dict) -> tuple[float, str] | None:
@@ -598,8 +612,12 @@ def tuning_lines(tuning: dict) -> list[str]:
     resolved, sources = tuning.get("resolved", {}), tuning.get("sources", {})
     lines = ["| option | value | chosen by |", "|---|---|---|"]
     for k, v in resolved.items():
+        if k == "stop_guard_refs" and not v:   # every reference, or no guard: said below
+            continue
         # None: not resolved (an older design file); text options as they are
-        shown = "-" if v is None else (v if isinstance(v, str) else f"{v:.4g}")
+        shown = ("-" if v is None else v if isinstance(v, str)
+                 else (", ".join(map(str, v)) or "every reference") if isinstance(v, (list, tuple))
+                 else f"{v:.4g}")
         lines.append(f"| `{k}` | {shown} | {sources.get(k, 'option')} |")
     gate = tuning.get("gate") or {}
     if gate:
@@ -661,7 +679,9 @@ def tuning_lines(tuning: dict) -> list[str]:
                      f"{max(g['margin_um'] for g in gs.values()):.1f} um, gains "
                      f"{min(g['gain_V_per_um'] for g in gs.values()):.2f}-"
                      f"{max(g['gain_V_per_um'] for g in gs.values()):.2f} V/um: from the "
-                     "references and the description's stops."
+                     "references and the description's stops"
+                     + (f"; on {', '.join(sg['references'])} alone (the others run the paper's law)."
+                        if sg.get("references") else ".")
                      if gs else "no actuator: every reference reaches its stop.")]
     search = tuning.get("search") or []
     if search:

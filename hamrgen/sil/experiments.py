@@ -113,6 +113,9 @@ def run_experiments(design: Design, freq_Hz: float, conditions: list[tuple[bool,
     # anchor thresholds: the reference's, or the idle ones (the core disabled, the operator
     # drives the sine)
     anchor = np.zeros((B, N_LEGS))
+    # the stop guard on a design that selects it per reference: the reference's choice
+    guard_on = np.array([gait is not None and design.stop_guard_on(f"{gait}-{freq_Hz:g}Hz")
+                         for _, gait in conditions])
     for b, (contact, gait) in enumerate(conditions):
         if design.anchoring:
             anchor[b] = (design.anchor_idle_m if gait is None else
@@ -147,7 +150,8 @@ def run_experiments(design: Design, freq_Hz: float, conditions: list[tuple[bool,
         q[k] = plant.truth().q_m
         d = loop.step(s.vm_counts, s.v_counts, x_ref[k], u_f[k], feedback=fb_arg, run=run,
                       anchor_m=anchor if design.anchoring else None,
-                      extra=None if learning is None else learning.inputs(k, t[k]))
+                      extra=None if learning is None else learning.inputs(k, t[k]),
+                      guard_on=guard_on)
         q_hat[k] = loop.x_hat[:, :, [0, 2]].reshape(B, N_CHANNELS)
         dac[k] = d
         s = plant.step(d)

@@ -119,6 +119,7 @@ def reference_inputs(des, core, streams: list[Stream]) -> Inputs:
     xr = np.zeros((n, N_LEGS, 4))
     uf = np.zeros((n, N_LEGS, 2))
     ath = np.zeros((n, N_LEGS))
+    sgon = np.zeros(n)
     lrn: dict[str, np.ndarray] = {name: np.zeros((n, N_LEGS)) for name in table_inputs(progs[0])
                                   if name in progs[0].c_inputs or name == "lz"}
     dac = np.zeros((n, N_CHANNELS), np.int32)
@@ -136,6 +137,8 @@ def reference_inputs(des, core, streams: list[Stream]) -> Inputs:
         dac[rows] = d[live]
         xr[rows], uf[rows] = fc.x_ref[live], fc.u_f_V[live]
         ath[rows] = fc.anchor_m[live]
+        if fc.guard_table is not None:
+            sgon[rows] = fc.guard_table[fc.seq.ref[live]]
         if fc.learn is not None:
             for name, col in lrn.items():
                 col[rows] = (np.repeat(fc.learn_zeroed[live, None], N_LEGS, axis=1) if name == "lz"
@@ -152,6 +155,8 @@ def reference_inputs(des, core, streams: list[Stream]) -> Inputs:
                 cols.append(uf[:, leg, int(name[2:])])
             elif name == "ath":
                 cols.append(ath[:, leg])
+            elif name == "sgon":
+                cols.append(sgon)
         for name in table_inputs(p):
             if name in lrn:
                 cols.append(lrn[name][:, leg])
