@@ -258,7 +258,7 @@ def format_table(res: list[dict]) -> str:
                      f"{r['nominal_error_percent']:9.2f} "
                      f"{rec:>12} {str(r['dac_in_range']):>7} {str(r['bit_exact']):>5} "
                      f"{'clean' if r['sanitizer_clean'] else 'FAIL':>10}")
-    lines.append(f"error: RMS(q - q_ref) over one stride / ptp(q_ref), worst channel, trot "
+    lines.append(f"error: RMS(q - q_ref) over one stride / ptp(q_ref), worst channel, {CHECK_GAIT} "
                  f"{FREQ_HZ:g} Hz; recovery: until it stays within {100 * RECOVERY_BAND:g} "
                  "percentage point of the nominal run's")
     return "\n".join(lines)
