@@ -12,6 +12,7 @@ longest hold past a hard stop.
 
 Run: PYTHONPATH=. python benchmarks/stop_guard_variants.py [--robots default,noise3,...]
          [--refs pronk-10,...] [--seeds 0,1,2] [--seconds 3] [--work DIR]
+         [--guard-refs pronk-10Hz] [--guard-only]
 (the six variants of the docs' table, 6 references, 3 seeds: about 15 minutes on 2 cores)
 """
 
@@ -44,11 +45,13 @@ def _load(path: Path):
     return des[0] if isinstance(des, tuple) else des
 
 
-def designs(name: str, work: Path) -> tuple[Path, Path]:
-    """(the law's design, the guarded one) of robot ``name`` ("default" or a variant)."""
+def designs(name: str, work: Path, guard_refs: tuple[str, ...] = ()) -> tuple[Path, Path]:
+    """(the law's design, the guarded one) of robot ``name`` ("default" or a variant); the
+    guard on the references ``guard_refs`` alone (empty: every reference)."""
     folder = work / name
     folder.mkdir(parents=True, exist_ok=True)
-    law, guarded = folder / "design.json", folder / "guarded" / "design.json"
+    tag = "guarded" + "".join(f"-{k}" for k in guard_refs)
+    law, guarded = folder / "design.json", folder / tag / "design.json"
     if not law.exists():
         variants = {v.name: v for v in family()}
         text = embedded_text("hamr") if name == "default" else apply(embedded_text("hamr"), variants[name])
@@ -57,9 +60,10 @@ def designs(name: str, work: Path) -> tuple[Path, Path]:
                         "--out", str(law), "--quiet"], check=True)
     if not guarded.exists():
         des = _load(law)
-        new = design(des.identification, dataclasses.replace(des.options, stop_guard="lift"),
+        opt = {"stop_guard": "lift", "stop_guard_refs": guard_refs}
+        new = design(des.identification, dataclasses.replace(des.options, **opt),
                      des.reference_set, reuse=des, tuning=getattr(des, "tuning", None),
-                     requested=dataclasses.replace(des.requested, stop_guard="lift"))
+                     requested=dataclasses.replace(des.requested, **opt))
         guarded.parent.mkdir(parents=True, exist_ok=True)
         artifact.save(new, guarded, {})
     return law, guarded
@@ -85,9 +89,14 @@ def main() -> None:
     ap.add_argument("--seeds", default="0,1,2")
     ap.add_argument("--seconds", type=float, default=3.0)
     ap.add_argument("--work", type=Path, default=None, help="designs kept here (default: a temporary folder)")
+    ap.add_argument("--guard-refs", default="", metavar="REFS",
+                    help="the guard on these references alone (stop_guard_refs; default: every one)")
+    ap.add_argument("--guard-only", action="store_true", help="the guarded design's rows alone")
     a = ap.parse_args()
     try:
         refs = [parse_reference_key(r) for r in a.refs.split(",")]
+        guard_refs = tuple(f"{g}-{f:g}Hz" for g, f in (parse_reference_key(r)
+                                                       for r in a.guard_refs.split(",") if r))
     except DesignError as exc:
         ap.error(str(exc))
     seeds = [int(s) for s in a.seeds.split(",")]
@@ -96,7 +105,9 @@ def main() -> None:
         print("| robot | law | " + " | ".join(f"{g} {f:g}" for g, f in refs) + " |")
         print("|---|---|" + "---|" * len(refs), flush=True)
         for name in a.robots.split(","):
-            for law, path in zip(("the law", "guard"), designs(name, work)):
+            pair = list(zip(("the law", "guard" + (f" on {', '.join(guard_refs)}" if guard_refs else "")),
+                            designs(name, work, guard_refs)))
+            for law, path in pair[1:] if a.guard_only else pair:
                 jobs = [(path, g, f, s, a.seconds) for g, f in refs for s in seeds]
                 res = list(parallel_map(one, jobs, 2))
                 cells = []
