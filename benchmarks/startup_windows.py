@@ -37,14 +37,20 @@ def _design(path: str):
     return des[0] if isinstance(des, tuple) else des
 
 
-def scaled(des, gain: str):
-    """The design with ``k_p*F`` (k_d scaled with it: the derived ratio kept) or ``k_d*F``."""
+def gain_factor(gain: str) -> tuple[str, float]:
+    """("k_p" or "k_d", F > 0) of ``k_p*F`` / ``k_d*F``; ValueError otherwise."""
     name, _, factor = gain.partition("*")
     f = float(factor)
+    if name not in ("k_p", "k_d") or not (math.isfinite(f) and f > 0):
+        raise ValueError(gain)
+    return name, f
+
+
+def scaled(des, gain: str):
+    """The design with ``k_p*F`` (k_d scaled with it: the derived ratio kept) or ``k_d*F``."""
+    name, f = gain_factor(gain)
     o = des.options
-    over = {"k_p": {"k_p": f * o.k_p, "k_d": f * o.k_d}, "k_d": {"k_d": f * o.k_d}}.get(name)
-    if over is None:
-        raise SystemExit(f"--gains {gain!r}: write k_p*F or k_d*F, e.g. k_d*0.3")
+    over = {"k_p": {"k_p": f * o.k_p, "k_d": f * o.k_d}, "k_d": {"k_d": f * o.k_d}}[name]
     return design(des.identification, dataclasses.replace(o, **over), des.reference_set, reuse=des)
 
 
@@ -62,12 +68,15 @@ def one(job) -> dict:
            for s in starts]
     last = math.floor(100 * (float(t[-1]) - span)) / 100
     end = float(window_cycle_metric(tr["q_m"], tr["q_ref_m"], tr["q_ref_m"], t, freq, last, STRIDES).max())
-    n = int(round(des.robot.loop_hz / freq))
     e_um = 1e6 * (tr["q_ref_m"][:, ch] - tr["q_m"][:, ch])
     cmd_V = tr["fw_dac_counts"][:, ch] * des.board.dac_lsb_V
     ptp_um = 1e6 * float(np.ptp(tr["q_ref_m"][:, ch]))
-    strides = [(float(t[k * n]), float(cmd_V[k * n:(k + 1) * n].mean()), float(e_um[k * n:(k + 1) * n].mean()),
-                100 * float(np.std(e_um[k * n:(k + 1) * n])) / ptp_um) for k in range(len(t) // n)]
+    stride = np.floor(t * freq + 1e-9).astype(int)      # each tick's stride, by time
+    strides = []
+    for k in range(int(stride[-1])):                     # whole strides only
+        at = stride == k
+        strides.append((k / freq, float(cmd_V[at].mean()), float(e_um[at].mean()),
+                        100 * float(np.std(e_um[at])) / ptp_um))
     first = float(window_cycle_metric(tr["q_m"], tr["q_ref_m"], tr["q_ref_m"], t, freq, 0.2, STRIDES).max())
     return {"starts": starts.tolist(), "windows": win, "first": first, "last": end, "strides": strides}
 
@@ -90,11 +99,20 @@ def main() -> None:
     if leg not in des.robot.legs or act not in ("swing", "lift"):
         ap.error(f"--channel {a.channel!r}: write LEG.swing or LEG.lift, LEG one of {', '.join(des.robot.legs)}")
     ch = 2 * des.robot.legs.index(leg) + (act == "lift")
-    seeds = [int(s) for s in a.seeds.split(",")]
+    try:
+        seeds = [int(s) for s in a.seeds.split(",")]
+    except ValueError:
+        ap.error(f"--seeds {a.seeds!r}: write whole numbers, e.g. 0,1,2")
     gains = ["nominal"] + [g for g in a.gains.split(",") if g]
     for g in gains[1:]:
-        if "*" not in g or g.partition("*")[0] not in ("k_p", "k_d"):
-            ap.error(f"--gains {g!r}: write k_p*F or k_d*F, e.g. k_d*0.3")
+        try:
+            gain_factor(g)
+        except ValueError:
+            ap.error(f"--gains {g!r}: write k_p*F or k_d*F with F > 0, e.g. k_d*0.3")
+    least = 0.2 + STRIDES / freq + 2 / des.robot.loop_hz
+    if a.seconds < least:
+        ap.error(f"--seconds {a.seconds:g}: the window from 0.2 s needs {STRIDES} strides after it: "
+                 f"give at least {least:.3f} s at {freq:g} Hz")
     jobs = [(a.design, g, gait, freq, s, a.seconds, ch) for g in gains for s in seeds]
     res = list(parallel_map(one, jobs, 2))
     nominal = res[:len(seeds)]

@@ -202,7 +202,8 @@ class LearningCore(FloatCore):
         self.x_ref, self.u_f_V = xr, uf
         ath = np.where(seq.enabled[:, None], self.ath_table_m[seq.ref], self.ath_idle_m[None, :])
         dac = self.loop.step(vm_counts, v_counts, xr, uf + du.reshape(1, N_LEGS, 2),
-                             feedback=True, resync=seq.resync, run=seq.enabled, anchor_m=ath)
+                             feedback=True, resync=seq.resync, run=seq.enabled, anchor_m=ath,
+                             guard_on=True if self.guard_table is None else self.guard_table[seq.ref])
         self.du = du
         if self.learn is not None and seq.enabled[0]:
             e = (self.q_ref_m - self.q_hat_m)[0]                              # (8,)

@@ -175,7 +175,8 @@ def _design_options(args: argparse.Namespace, base=None):
         known = [s.key for s in ReferenceSet().specs()]
         unknown = [k for k in keys if k not in known]
         if unknown:
-            raise UserError(f"--stop-guard-refs: {', '.join(unknown)} is not one of the design's "
+            raise UserError(f"--stop-guard-refs: {', '.join(unknown)} "
+                            f"{'is' if len(unknown) == 1 else 'are'} not among the design's "
                             f"references: give some of {', '.join(known)}")
     return replace(opts, **over)
 

@@ -419,7 +419,7 @@ def test_identify_rejects_data_without_enough_excitation(tmp_path):
     (["build", "--stop-guard", "lift", "--stop-guard-refs", "pronk-10,gallop-10", "--out", "b.json"],
      "--stop-guard-refs: reference 'gallop-10'"),
     (["build", "--stop-guard", "lift", "--stop-guard-refs", "pronk-15Hz", "--out", "b.json"],
-     "--stop-guard-refs: pronk-15Hz is not one of the design's references: give some of trot-10Hz"),
+     "--stop-guard-refs: pronk-15Hz is not among the design's references: give some of trot-10Hz"),
 ])
 def test_cli_bad_input(tmp_path, args, words):
     args = [str(tmp_path / a) if a.endswith((".png", ".json", ".txt")) else a for a in args]

@@ -582,6 +582,10 @@ def test_a_hold_past_a_stop_names_the_opt_in_that_pushes_it_back():
     (held, _) = limits_met(c, [], "lift", ["pronk-20Hz"])
     assert "--stop-guard-refs pronk-20Hz,pronk-10Hz" in held
     assert not any("--stop-guard" in x for x in limits_met(c, [], "lift", ["pronk-10Hz"]))
+    # a design that guards both actuators of another reference keeps "both"
+    (held, _) = limits_met(c, [], "both", ["pronk-20Hz"])
+    assert "--stop-guard both --stop-guard-refs pronk-20Hz,pronk-10Hz" in held
+    assert "without touching the others" in held
     # a swing held past its stop: "lift" does not guard it, "both" does
     swing = {"over_bounds": [
         "hard_stop.whole.trot.30Hz = 12.0 ms > 10 ms (FR.swing held past its hard stop from t = 0.5 s, seed 0)"]}

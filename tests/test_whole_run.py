@@ -637,13 +637,19 @@ def test_the_stop_guard_acts_on_the_references_it_names_alone(default_ident):
 
 def test_guarded_references_are_checked(default_ident, tmp_path):
     from hamrgen.design import artifact
-    from hamrgen.design.pipeline import DesignOptions, ReferenceSet, design
+    from hamrgen.design.pipeline import DesignOptions, ReferenceSet, check_guarded_references, design
     from hamrgen.errors import DesignError
     with pytest.raises(DesignError, match="the stop guard is off"):
         DesignOptions(stop_guard_refs=("pronk-10Hz",))
     with pytest.raises(DesignError, match="list of reference keys"):
         DesignOptions(stop_guard="lift", stop_guard_refs="pronk-10Hz")
     assert DesignOptions(stop_guard="lift", stop_guard_refs=["pronk-10Hz"]).stop_guard_refs == ("pronk-10Hz",)
+    with pytest.raises(DesignError, match="list of reference keys"):
+        DesignOptions(stop_guard="lift", stop_guard_refs=None)
+    # one spelling per choice: order and repeats do not make another design
+    assert (DesignOptions(stop_guard="lift", stop_guard_refs=("pronk-20Hz", "pronk-10Hz", "pronk-20Hz"))
+            == DesignOptions(stop_guard="lift", stop_guard_refs=("pronk-10Hz", "pronk-20Hz")))
+    check_guarded_references(DesignOptions(stop_guard="lift", stop_guard_refs=("pronk-15Hz",)), [])  # no refs yet
     refs = ReferenceSet(gaits=("pronk",), freqs_Hz=(10.0,))
     law = design(default_ident, DesignOptions(), refs)
     with pytest.raises(DesignError, match="pronk-15Hz, not a reference of this design: give some of pronk-10Hz"):
@@ -653,3 +659,12 @@ def test_guarded_references_are_checked(default_ident, tmp_path):
     artifact.save(one, tmp_path / "d.json", {})
     back, _ = artifact.load(tmp_path / "d.json")
     assert back.options.stop_guard_refs == ("pronk-10Hz",) and back.stop_guard_on("pronk-10Hz")
+    # naming every reference is the guard on all of them: no table, no select
+    every = design(default_ident, DesignOptions(stop_guard="lift", stop_guard_refs=("pronk-10Hz",)),
+                   refs, reuse=law)
+    assert not every.stop_guard_per_reference      # pronk-10Hz is this design's only reference
+    # a hand-edited key that names no reference is refused when the file is read
+    text = (tmp_path / "d.json").read_text().replace('"pronk-10Hz"]', '"pronk-10"]')
+    (tmp_path / "e.json").write_text(text)
+    with pytest.raises(artifact.DesignFileError, match="e.json: design option stop_guard_refs names pronk-10,"):
+        artifact.load(tmp_path / "e.json")

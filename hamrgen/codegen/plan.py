@@ -759,7 +759,8 @@ def _stop_guard(p: Program, a: int, g, per_ref: bool = False) -> None:
     estimate's distance beyond the references' envelope, limited to the stop margin, in
     the estimate's own scale. Exact integer steps: the estimate about the envelope's centre
     (a whole constant), limited to the envelope's half width and to it plus the margin (two
-    per-leg limits), and the difference of the two; the command's sum takes -K sg{a}.
+    per-leg limits), and the difference of the two; the command is the law's minus K sg{a}
+    (a sum after the law's, :func:`build_program`).
     ``per_ref``: that difference only where the running reference is guarded (input
     ``sgon``), else 0: the paper's law, command for command."""
     x = f"xn{2 * a}"

@@ -27,9 +27,9 @@ from hamrgen.atomic import write_text
 from hamrgen.design.controller import Controller
 from hamrgen.design.estimator import Estimator
 from hamrgen.design.feedforward import Feedforward
-from hamrgen.design.pipeline import Design, DesignOptions, ReferenceSet
+from hamrgen.design.pipeline import Design, DesignOptions, ReferenceSet, check_guarded_references
 from hamrgen.design.references import GaitSpec, Reference
-from hamrgen.errors import UserError
+from hamrgen.errors import DesignError, UserError
 from hamrgen.ident.calibration import ChannelCalibration
 from hamrgen.ident.ffmodel import FeedforwardModel
 from hamrgen.ident.identification import Identification, IdentOptions
@@ -181,6 +181,10 @@ def load(path: str | Path) -> tuple[Design, dict]:
                                             _arr(r["leg_xz_m"]), tuple(r["phase_offsets"]))
         for key, ffs in doc["feedforward"].items():
             des.feedforward[key] = [_build(Feedforward, f, ("cmd_V", "x_model")) for f in ffs]
+        try:   # a hand-edited list would otherwise guard nothing, silently
+            check_guarded_references(des.options, des.references)
+        except DesignError as exc:
+            raise DesignFileError(f"{path}: {exc}") from None
     except DesignFileError:
         raise
     except (KeyError, TypeError, ValueError) as exc:

@@ -112,7 +112,7 @@ class DesignOptions:
     stop_guard: str = "off"
     # The references the guard acts on (their keys, e.g. "pronk-10Hz"); empty: every
     # reference. The others run the paper's law, command for command (docs/design.md, "The
-    # stop guard on the references that need it")
+    # guard on the references that need it")
     stop_guard_refs: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
@@ -120,10 +120,11 @@ class DesignOptions:
             raise DesignError(f"design option stop_guard = {self.stop_guard!r}: give 'off', "
                               f"{', '.join(repr(k) for k in GUARDED)}")
         refs = self.stop_guard_refs
-        if isinstance(refs, str) or not all(isinstance(k, str) for k in refs):
+        if not isinstance(refs, (list, tuple)) or not all(isinstance(k, str) for k in refs):
             raise DesignError(f"design option stop_guard_refs = {refs!r}: give a list of reference "
                               "keys, e.g. [\"pronk-10Hz\"] (empty: every reference)")
-        object.__setattr__(self, "stop_guard_refs", tuple(refs))   # a design file's list
+        # one spelling per choice (a design file's list, any order, repeats): one hash, one reuse
+        object.__setattr__(self, "stop_guard_refs", tuple(sorted(set(refs))))
         if refs and self.stop_guard == "off":
             raise DesignError(f"design option stop_guard_refs = {list(refs)}: the stop guard is "
                               "off; give stop_guard = 'lift' (or 'both') with it")
@@ -407,8 +408,10 @@ class Design:
 
     @property
     def stop_guard_per_reference(self) -> bool:
-        """The guard acts on some references only: the core selects it per reference."""
-        return self.options.stop_guard != "off" and bool(self.options.stop_guard_refs)
+        """The guard acts on some references only: the core selects it per reference (a
+        list that names every reference is the guard on all of them, with no table)."""
+        return self.options.stop_guard != "off" and any(not self.stop_guard_on(k)
+                                                        for k in self.references)
 
     @property
     def learning(self) -> bool:
@@ -528,6 +531,8 @@ def check_guarded_references(options: DesignOptions, keys) -> None:
     """DesignError unless every key of ``options.stop_guard_refs`` is one of ``keys`` (the
     design's references): checked before the work, and on the finished design."""
     keys = list(keys)
+    if not keys:      # no references yet (identification alone): nothing to guard or check
+        return
     unknown = [k for k in options.stop_guard_refs if k not in keys]
     if unknown:
         raise DesignError(f"design option stop_guard_refs names {', '.join(unknown)}, not a "

@@ -259,13 +259,19 @@ def limits_met(checks: dict, limits: list, stop_guard: str | None = None,
                                        and key not in guarded)
 
     def hint(kind: str | None, key: str) -> str:
-        # "lift" guards the lifts, "both" the swings too (design/guard.py's GUARDED)
-        opt = {"lift": "lift", "swing": "both"}.get(kind or "")
+        # "lift" guards the lifts, "both" the swings too (design/guard.py's GUARDED); a
+        # design that guards other references keeps its setting unless this hold needs more
+        if kind not in ("lift", "swing"):
+            return ""
+        opt = "both" if stop_guard == "both" or kind == "swing" else "lift"
+        kept = stop_guard in ("off", opt)
         refs = ",".join((list(guarded or []) if stop_guard != "off" else []) + [key])
         return (f"; a {kind} held past its stop: `--stop-guard {opt} --stop-guard-refs {refs}` "
-                "pushes it back on this reference without touching the others (opt-in; "
-                "docs/design.md, \"The stop guard\", measured on the default robot and its "
-                "variants)") if opt else ""
+                "pushes it back on this reference"
+                + (" without touching the others" if kept else
+                   f" (and guards the {'swings' if opt == 'both' else 'lifts'} of the others too)")
+                + " (opt-in; docs/design.md, \"The stop guard\", measured on the default robot "
+                "and its variants)")
     out += [_running_robot_limit(metrics, gait, freq, kind, per_ref)
             + (hint(kind, f"{gait}-{float(freq):g}Hz")
                if unguarded(f"{gait}-{float(freq):g}Hz") and any(m.startswith("hard_stop.") for m in metrics)
