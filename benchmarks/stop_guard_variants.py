@@ -27,7 +27,7 @@ from pathlib import Path
 
 from hamrgen.design import artifact
 from hamrgen.design.pipeline import design
-from hamrgen.design.references import parse_reference_key
+from hamrgen.design.references import parse_reference_key, reference_key
 from hamrgen.errors import DesignError
 from hamrgen.robot.load import embedded_text
 from hamrgen.robot.variants import apply, family
@@ -95,7 +95,7 @@ def main() -> None:
     a = ap.parse_args()
     try:
         refs = [parse_reference_key(r) for r in a.refs.split(",")]
-        guard_refs = tuple(f"{g}-{f:g}Hz" for g, f in (parse_reference_key(r)
+        guard_refs = tuple(reference_key(g, f) for g, f in (parse_reference_key(r)
                                                        for r in a.guard_refs.split(",") if r))
     except DesignError as exc:
         ap.error(str(exc))

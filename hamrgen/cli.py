@@ -126,7 +126,7 @@ def _design_options(args: argparse.Namespace, base=None):
     import numpy as np
 
     from hamrgen.api import DesignOptions, ReferenceSet
-    from hamrgen.design.references import parse_reference_key
+    from hamrgen.design.references import parse_reference_key, reference_key
 
     opts = base or DesignOptions()
     over = {k: getattr(args, k) for k in ("k_p", "k_d", "k_u", "process_noise_scale")
@@ -167,7 +167,7 @@ def _design_options(args: argparse.Namespace, base=None):
                 gait, freq = parse_reference_key(text)
             except UserError as exc:
                 raise UserError(f"--stop-guard-refs: {exc}") from None
-            keys.append(f"{gait}-{freq:g}Hz")
+            keys.append(reference_key(gait, freq))
         if over.get("stop_guard", opts.stop_guard) == "off":
             raise UserError(f"--stop-guard-refs {refs}: the stop guard is off; give "
                             "--stop-guard lift (or both) with it")

@@ -795,6 +795,7 @@ class CoreTwin:
     def _step_per_leg(self, vm_c: np.ndarray, v_c: np.ndarray) -> np.ndarray:
         seq = self.seq
         dac = np.empty((self.n, 2 * self.n_legs), np.int32)
+        sgon = None if self.guard_table is None else self.guard_table[seq.ref]
         for leg, t in enumerate(self.tx):
             idx = seq.index(leg)
             xr = self.xr_table[seq.ref, leg, idx]
@@ -802,7 +803,6 @@ class CoreTwin:
             self.xr[:, leg] = xr
             ath = np.where(seq.enabled, self.ath_table[seq.ref, leg], self.ath_idle[leg])
             extra = None if self.extra is None else {k: v[:, leg] for k, v in self.extra.items()}
-            sgon = None if self.guard_table is None else self.guard_table[seq.ref]
             out = t.step(vm_c[:, 2 * leg:2 * leg + 2], v_c[:, 2 * leg:2 * leg + 2], xr, uf,
                          seq.resync, seq.run, ath, extra, sgon)
             self.gate_open[:, leg] = (t.sig[self.gate_flag] != 0)

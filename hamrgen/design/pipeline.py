@@ -511,7 +511,6 @@ def design(identification: Identification, options: DesignOptions = DesignOption
     if reuse is not None and reuse.reference_set == reference_set:
         out.references.update(reuse.references)
         out.feedforward.update(reuse.feedforward)
-        _check_guarded_references(out)
         return out
     specs = list(reference_set.specs())
     solve = partial(_solve_reference, out.robot, out.board, out.ff_models)
@@ -523,13 +522,13 @@ def design(identification: Identification, options: DesignOptions = DesignOption
         for spec, (ref, ffs) in zip(specs, pool.map(solve, specs) if pool else map(solve, specs)):
             out.references[spec.key], out.feedforward[spec.key] = ref, ffs
             say(f"reference and feed-forward {spec.key}")
-    _check_guarded_references(out)
     return out
 
 
 def check_guarded_references(options: DesignOptions, keys) -> None:
     """DesignError unless every key of ``options.stop_guard_refs`` is one of ``keys`` (the
-    design's references): checked before the work, and on the finished design."""
+    design's references; :func:`design` checks its reference set's before any work, and
+    a design file is checked when it is read)."""
     keys = list(keys)
     if not keys:      # no references yet (identification alone): nothing to guard or check
         return
@@ -537,10 +536,6 @@ def check_guarded_references(options: DesignOptions, keys) -> None:
     if unknown:
         raise DesignError(f"design option stop_guard_refs names {', '.join(unknown)}, not a "
                           f"reference of this design: give some of {', '.join(keys)}")
-
-
-def _check_guarded_references(des: Design) -> None:
-    check_guarded_references(des.options, des.references)
 
 
 def add_reference(des: Design, spec: GaitSpec) -> None:

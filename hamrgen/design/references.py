@@ -78,7 +78,12 @@ class GaitSpec:
     @property
     def key(self) -> str:
         """Stable name, e.g. ``trot-20Hz``, used in design files and reports."""
-        return f"{self.gait}-{self.freq_Hz:g}Hz"
+        return reference_key(self.gait, self.freq_Hz)
+
+
+def reference_key(gait: str, freq_Hz: float) -> str:
+    """The reference's stable name, e.g. ``trot-20Hz`` (:attr:`GaitSpec.key`)."""
+    return f"{gait}-{freq_Hz:g}Hz"
 
 
 def parse_reference_key(text: str) -> tuple[str, float]:

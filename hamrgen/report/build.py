@@ -12,6 +12,7 @@ import numpy as np
 
 from hamrgen._version import __version__
 from hamrgen.design.guard import stop_guards
+from hamrgen.design.references import reference_key
 from hamrgen.plant.from_robot import robot_params
 from hamrgen.plant.drives import voltage_frequency_response
 from hamrgen.report.whole import leg_tip_over_bound, whole_lines, whole_verdict_lines
@@ -272,11 +273,11 @@ def limits_met(checks: dict, limits: list, stop_guard: str | None = None,
                    f" (and guards the {'swings' if opt == 'both' else 'lifts'} of the others too)")
                 + " (opt-in; docs/design.md, \"The stop guard\", measured on the default robot "
                 "and its variants)")
-    out += [_running_robot_limit(metrics, gait, freq, kind, per_ref)
-            + (hint(kind, f"{gait}-{float(freq):g}Hz")
-               if unguarded(f"{gait}-{float(freq):g}Hz") and any(m.startswith("hard_stop.") for m in metrics)
-               else "")
-            for (gait, freq, kind), metrics in running.items()]
+    for (gait, freq, kind), metrics in running.items():
+        key = reference_key(gait, float(freq))
+        held = unguarded(key) and any(m.startswith("hard_stop.") for m in metrics)
+        out.append(_running_robot_limit(metrics, gait, freq, kind, per_ref)
+                   + (hint(kind, key) if held else ""))
     return out
 
 

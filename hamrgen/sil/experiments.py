@@ -23,6 +23,7 @@ import numpy as np
 
 from hamrgen.codegen.floatloop import FloatLoop, PhaseLearning
 from hamrgen.design.pipeline import Design
+from hamrgen.design.references import reference_key
 from hamrgen.plant.drives import (MEASURE_CYCLES, SETTLE_CYCLES, SINE_AMPLITUDE_M, sine_drive_V,
                                   small_signal_drive_V)
 from hamrgen.plant.factory import make_plant
@@ -114,7 +115,7 @@ def run_experiments(design: Design, freq_Hz: float, conditions: list[tuple[bool,
     # drives the sine)
     anchor = np.zeros((B, N_LEGS))
     # the stop guard on a design that selects it per reference: the reference's choice
-    guard_on = np.array([gait is not None and design.stop_guard_on(f"{gait}-{freq_Hz:g}Hz")
+    guard_on = np.array([gait is not None and design.stop_guard_on(reference_key(gait, freq_Hz))
                          for _, gait in conditions])
     for b, (contact, gait) in enumerate(conditions):
         if design.anchoring:
