@@ -73,6 +73,20 @@ def built_l(des, tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
+def built_g(des, tmp_path_factory):
+    """The lift integral and the stop guard on one of the references (pronk 20 Hz): the
+    per-reference flag, the guard's per-leg envelope centre and its push in 32 bits."""
+    des_g = design(des.identification, replace(des.options, k_i=None, stop_guard="lift",
+                                               stop_guard_refs=("pronk-20Hz",)),
+                   des.reference_set, reuse=des)
+    out = tmp_path_factory.mktemp("fw_g") / "firmware"
+    core = build_core(des_g)
+    assert "sgp1" in core.programs[0].signals and "sgon" in core.programs[0].inputs
+    write(core, des_g, out)
+    return core, out, build_host(out)
+
+
+@pytest.fixture(scope="module")
 def built_slow(des, tmp_path_factory):
     """A slow lift integral (k_i a 25th of the derived one: T_i 5 times longer). Its L_i
     is so small that the error's own integers cannot hold the integral's limit in 32
@@ -108,7 +122,7 @@ def test_generated_c_is_integer_only_and_headed(built):
             assert bad not in code, (name, bad)
 
 
-@pytest.mark.parametrize("which", ["built", "built_i", "built_l", "built_slow"])
+@pytest.mark.parametrize("which", ["built", "built_i", "built_l", "built_slow", "built_g"])
 def test_twin_and_compiled_c_agree_on_every_tick(which, request):
     """>= 1e5 ticks of random, rail/alternating and realistic inputs, with command changes
     (enable and disable: the integrators' reset; integral action off and on), on the
@@ -243,6 +257,46 @@ def test_every_statement_is_provably_in_range(built):
             assert all(abs(k) < 2 ** 31 for k, _ in st.terms)
         for s in p.signals.values():
             assert s.int_bound < 2 ** 31, (p.leg, s.name)
+
+
+def test_sums_proven_below_2_31_are_printed_in_32_bits(built_g, tmp_path):
+    """The stop guard's push (one product, bounded by the drive range) takes the largest
+    shift whose sum, rounding half included, stays below 2^31, and C prints it with 32-bit
+    products; the estimate about the envelope's centre is a 32-bit sum with a per-leg
+    constant. The same integers as the 64-bit rule (the twin test above runs this core);
+    on Cortex-M the push has no 64-bit multiply (smull / smlal)."""
+    core, out, _ = built_g
+    for prog in core.programs:
+        st = next(s for s in prog.stmts if s.target == "sgp1")
+        half = 1 << (st.shift - 1)
+        assert st.shift > 0 and st.acc_bound + half < 2 ** 31
+        # the largest such shift: one more would overflow 32 bits or the coefficient's word
+        assert (2 * st.acc_bound + 2 * half >= 2 ** 31 - 2 ** 20
+                or 2 * max(abs(k) for k, _ in st.terms) > 2 ** 31 - 1)
+        assert max(abs(k) for k, _ in st.terms) >= 256   # NARROW_MIN_COEF steps kept
+    code = (out / "hamr_ctrl.c").read_text()
+    push = re.search(r"/\* sgp1 \[V\][^\n]*\n(.*?)/\* cmd1 \[V\]", code, re.S).group(1)
+    assert "int32_t a32 = (k->k[" in push and "int64_t" not in push and "_rnd32(" in push
+    centre = re.search(r"\n\s*sgs1 = xn2 \+ k->k\[\d+\];", code)
+    assert centre, "the envelope centre is a 32-bit sum with its per-leg constant"
+    assert re.search(r"\n\s*cmd1 = cml1 - sgp1;", code)
+
+
+def test_a_narrow_sum_keeps_its_coefficient_or_takes_64_bits():
+    """Program.lin(narrow=True): a coefficient that would keep fewer than NARROW_MIN_COEF
+    steps in 32 bits takes the 64-bit shift instead (no silent loss of a gain)."""
+    from hamrgen.codegen.plan import NARROW_MIN_COEF, Program, Signal
+    # a 3700-count push from a source of 2^20 / 2^26 integers: about 2^31 / 2^20 = 2048
+    # steps of coefficient in 32 bits (kept), or 32 (too coarse: 64 bits, 2^29 and more)
+    for x_bits, want32 in ((20, True), (26, False)):
+        p = Program("FL")
+        p.signals["x"] = Signal("x", 1.0, 2.0 ** x_bits, "m")
+        p.signals["y"] = Signal("y", 1.0, 3700.0, "V")
+        p.lin("y", [(3700.0 / 2.0 ** x_bits, "x")], narrow=True)
+        st = p.stmts[-1]
+        half = 1 << (st.shift - 1) if st.shift else 0
+        assert (st.acc_bound + half < 2 ** 31) == want32, (x_bits, st.shift)
+        assert abs(st.terms[0][0]) >= (NARROW_MIN_COEF if want32 else 2 ** 29)
 
 
 def test_bounds_that_do_not_fit_32_bits_are_refused(des):
@@ -399,7 +453,7 @@ def run_ubsan(folder: Path, tmp: Path, vm: np.ndarray, v: np.ndarray):
     return subprocess.run([str(exe)], input=data, capture_output=True)
 
 
-@pytest.mark.parametrize("which", ["built", "built_i"])
+@pytest.mark.parametrize("which", ["built", "built_i", "built_g"])
 def test_out_of_range_counts_are_ubsan_clean_and_the_twin_agrees(which, request, tmp_path):
     """Any uint16_t count: the core saturates it at the ADC full scale first (UBSan finds
     nothing, the DAC stays in its limits, the twin gives the same counts and telemetry);

@@ -169,9 +169,13 @@ class Program:
     def lin(self, target: str, terms: list[tuple[float, str]], const: float = 0.0,
             clamp: tuple[int, int] | None = None, carry: bool = False,
             guard: tuple[str, bool] | None = None, resid: str | None = None,
-            real_clamp: tuple[float, float] | None = None) -> None:
+            real_clamp: tuple[float, float] | None = None, narrow: bool = False) -> None:
         """Append ``target = const + sum c_j src_j`` (real coefficients and constant);
-        ``clamp`` in the target's integers, ``real_clamp`` the same limits in its units."""
+        ``clamp`` in the target's integers, ``real_clamp`` the same limits in its units.
+
+        ``narrow``: a 32-bit sum: the largest shift whose accumulator, rounding half
+        included, stays below 2^31 (C prints it without 64-bit products), provided the
+        largest coefficient keeps NARROW_MIN_COEF steps; else the 64-bit shift."""
         t = self.signals[target]
         ks = [(c * self.signals[s].scale / t.scale, s) for c, s in terms if c != 0.0]
         kc = const / t.scale
@@ -188,6 +192,10 @@ class Program:
             if kmax * 2.0 ** f >= INT32_MAX or mag * 2.0 ** f >= ACC_LIMIT / 2:
                 break
             shift = f
+        if narrow and not unit:
+            s32 = _narrow_shift(ks, kc, self.signals)
+            if s32 is not None and kmax * 2.0 ** s32 >= NARROW_MIN_COEF:
+                shift = s32
         natural = shift
         key = resid or target
         if key in self.forced:
@@ -301,6 +309,25 @@ class Program:
         self.stmts.append(Stmt(target, [], 0, kind="mac", operands=(src, None), acc_bound=0,
                                natural=0, pairs=(), limit=lim, real_limit=lim * s.scale,
                                fit_up=False))
+
+
+#: a 32-bit sum (``Program.lin(narrow=True)``) keeps at least this many steps in its
+#: largest coefficient (a relative step of 0.4 %); with fewer it takes the 64-bit shift
+NARROW_MIN_COEF = 256
+
+
+def _narrow_shift(ks: list[tuple[float, str]], kc: float, signals: dict) -> int | None:
+    """The largest shift F whose quantized sum, plus the rounding half 2^(F-1), is proven
+    below 2^31 (None: not even F = 0)."""
+    best = None
+    for f in range(0, 31):
+        q = [abs(quantize(k, f)) for k, _ in ks]
+        acc = (sum(qk * signals[s].int_bound for qk, (_, s) in zip(q, ks))
+               + abs(quantize(kc, f)) + ((1 << (f - 1)) if f else 0))
+        if max(q + [0]) > INT32_MAX or acc >= 2 ** 31:
+            break
+        best = f
+    return best
 
 
 def l1_gain(M: np.ndarray, G: np.ndarray, exact_steps: int = 4096, tol: float = 1e-12) -> np.ndarray:
@@ -705,16 +732,19 @@ def build_program(des, leg_index: int, ref_bounds: np.ndarray, uf_bound_V: float
         law = ([(1.0, f"uf{a}")] + [(ctl.L[a, i], f"e{i}") for i in range(4)]
                + [(ctl.Li[a, b], f"zi{b}") for b in ints]
                + ([(1.0, f"du{a}")] if a in learned else []))
+        push_V = g.gain_V_per_m * p.signals[f"sg{a}"].bound if g else 0.0
         if g:
             # the law's command in whole counts first, then the guard's push: the guard's
             # large gain would otherwise set the sum's shift (its coefficient must fit 32
             # bits) and round the law's terms differently; so where the guard is 0 the
-            # command is the law's, count for count
+            # command is the law's, count for count. The push is one product in whole
+            # counts, bounded by the drive range: a 32-bit sum (no 64-bit multiply)
             p.add(f"cml{a}", law_bound, "V", "the law's command, before the stop guard", scale=dac_lsb)
             p.lin(f"cml{a}", law)
-            law = [(1.0, f"cml{a}"), (-g.gain_V_per_m, f"sg{a}")]
-        p.add(f"cmd{a}", law_bound + (g.gain_V_per_m * p.signals[f"sg{a}"].bound if g else 0.0),
-              "V", "DAC command", scale=dac_lsb)
+            p.add(f"sgp{a}", push_V, "V", "the stop guard's push", scale=dac_lsb)
+            p.lin(f"sgp{a}", [(g.gain_V_per_m, f"sg{a}")], narrow=True)
+            law = [(1.0, f"cml{a}"), (-1.0, f"sgp{a}")]
+        p.add(f"cmd{a}", law_bound + push_V, "V", "DAC command", scale=dac_lsb)
         p.lin(f"cmd{a}", law, clamp=(lo, hi), real_clamp=(board.v_min_V, board.v_max_V))
     # the actuators whose rail state the next tick needs: the integrators' and the learned
     free = tuple(sorted(set(ints) | set(learned)))

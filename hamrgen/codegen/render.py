@@ -350,12 +350,18 @@ def _shared_context(progs: list[Program]) -> dict:
         if st0.clamp:
             lim = "DAC limits" if st0.target in progs[0].outputs else "limits"
             note += f", {lim} [{st0.clamp[0]}, {st0.clamp[1]}]"
+        # exact sums of +-1 terms in 32 bits (a per-leg constant from the table)
         narrow = all(st.kind == "lin" and st.shift == 0 and not st.carry and st.acc_bound < 2 ** 31
                      and st.terms == st0.terms and all(abs(k) == 1 for k, _ in st.terms)
-                     and st.const == st0.const for st in sts)
+                     for st in sts)
+        # any other sum whose every leg's accumulator, rounding half included, is proven
+        # below 2^31: 32-bit products and shift (the same integers as the 64-bit rule)
+        lin32 = not narrow and all(
+            st.kind == "lin" and not st.carry
+            and st.acc_bound + ((1 << (st.shift - 1)) if st.shift else 0) < 2 ** 31 for st in sts)
         rbase, ridx = split_index(st0.key)
         entry = {"comment": note, "kind": st0.kind, "dst": dst, "shift": st0.shift,
-                 "narrow": narrow, "carry": st0.carry, "clamp": st0.clamp,
+                 "narrow": narrow, "lin32": lin32, "carry": st0.carry, "clamp": st0.clamp,
                  "resid": f"r_{rbase}[{ridx}]" if st0.carry else "",
                  "guard": f"{c_name(guard[0])} {'!=' if guard[1] else '=='} 0" if guard else "",
                  "first_tick": [c_name(f) for f in progs[0].first_tick.get(st0.target, ())]}
@@ -392,10 +398,17 @@ def _shared_context(progs: list[Program]) -> dict:
             entry["cond"], entry["prev"] = (c_name(o) for o in st0.operands)
             entry["reload"] = st0.const
         elif narrow:
+            consts = {st.const for st in sts}
+            if len(consts) > 1:
+                # per-leg constants (a centre in whole counts): a 32-bit table entry
+                for leg, st in enumerate(sts):
+                    coef_k[leg].append(st.const)
+                tail = [f"+ k->k[{n_k}]"]
+                n_k += 1
+            else:
+                tail = [f"{'+' if st0.const > 0 else '-'} {abs(st0.const)}"] if st0.const else []
             entry["expr32"] = " ".join([("+ " if k > 0 else "- ") + c_name(src)
-                                        for k, src in st0.terms]
-                                       + ([f"{'+' if st0.const > 0 else '-'} {abs(st0.const)}"]
-                                          if st0.const else [])).lstrip("+ ")
+                                        for k, src in st0.terms] + tail).lstrip("+ ")
         elif st0.kind == "mul":
             entry["a"], entry["b"] = (c_name(o) for o in st0.operands)
         else:
@@ -411,7 +424,13 @@ def _shared_context(progs: list[Program]) -> dict:
                 slots.append((n_k, c_name(src)))
                 n_k += 1
             entry["terms"] = slots
-            if any(st.const for st in sts):
+            if lin32 and any(st.const for st in sts):
+                for leg, st in enumerate(sts):
+                    coef_k[leg].append(st.const)
+                entry["const_kslot"] = n_k
+                entry["const_slot"] = None
+                n_k += 1
+            elif any(st.const for st in sts):
                 for leg, st in enumerate(sts):
                     coef_c[leg].append(st.const)
                 entry["const_slot"] = n_c
@@ -437,6 +456,7 @@ def _shared_context(progs: list[Program]) -> dict:
             "learn_guarded": sorted({st.target for st in progs[0].stmts[cut:]
                                      if st.guard and st.guard != ("la", True)}),
             "coef_k": coef_k, "coef_c": coef_c, "carried": carried, "outputs": outputs,
+            "rnd32": any(e.get("lin32") and e["shift"] for e in main + learn),
             "n_k": max(n_k, 1), "n_c": max(n_c, 1), "legs": [p.leg for p in progs]}
 
 

@@ -107,8 +107,7 @@ class DesignOptions:
     # The stop guard (hamrgen.design.guard, docs/design.md): outside the references'
     # envelope the command pushes an actuator back from its hard stop, with the whole drive
     # range at the nearer stop: "lift" (the transmissions a landing pushes), "both", or
-    # "off" (the default: its engaged loop is not stable, and it costs more than the
-    # per-tick budget leaves; docs/design.md "The stop guard")
+    # "off" (the default: its engaged loop is not stable; docs/design.md "The stop guard")
     stop_guard: str = "off"
     # The references the guard acts on (their keys, e.g. "pronk-10Hz"); empty: every
     # reference. The others run the paper's law, command for command (docs/design.md, "The
