@@ -1,10 +1,10 @@
-"""The opt-in stop guard (``--stop-guard lift``) against the paper's law on the default robot
+"""The stop guard (``--stop-guard lift``) against the paper's law on the default robot
 and the variant family: the table of docs/design.md, "The stop guard" ("Across the variant
 family"). Not a test.
 
-Each robot is designed with ``hamrgen design`` at its defaults (reused from ``--work`` when
-there). The guarded design is the same design with ``stop_guard = "lift"``, reusing its
-identification and tuning, so the two differ by the guard alone. Every run is the compiled
+Each robot is designed with ``hamrgen design --stop-guard off`` (the paper's law; reused
+from ``--work`` when there). The guarded design is the same design with ``stop_guard =
+"lift"``, reusing its identification and tuning, so the two differ by the guard alone. Every run is the compiled
 firmware in charge of the whole robot (``hamrgen.whole.run``, the twin check left out for
 speed: the firmware is the compiled C either way). Per robot, law and reference: the worst
 of the seeds' E_track % from 0.2 s ; over the last 15 strides, and on the pronk the
@@ -56,8 +56,9 @@ def designs(name: str, work: Path, guard_refs: tuple[str, ...] = ()) -> tuple[Pa
         variants = {v.name: v for v in family()}
         text = embedded_text("hamr") if name == "default" else apply(embedded_text("hamr"), variants[name])
         (folder / "robot.toml").write_text(text)
+        # the paper's law (the default, auto, would choose a guard from the robot's runs)
         subprocess.run([sys.executable, "-m", "hamrgen", "design", "--robot", str(folder / "robot.toml"),
-                        "--out", str(law), "--quiet"], check=True)
+                        "--stop-guard", "off", "--out", str(law), "--quiet"], check=True)
     if not guarded.exists():
         des = _load(law)
         opt = {"stop_guard": "lift", "stop_guard_refs": guard_refs}

@@ -34,6 +34,7 @@ from hamrgen.report.build import failed_metric_lines
 from hamrgen.robot.load import Robot
 from hamrgen.robot.load import load as load_robot
 from hamrgen.tuning import tuned_design
+from hamrgen.whole.guard_choice import choose_stop_guard
 from hamrgen.sil.validation import REPLICAS, Validation
 from hamrgen.sweep.engine import SweepResult, default_robots
 from hamrgen.sweep.engine import sweep as sweep_grid
@@ -74,8 +75,12 @@ def design(identification: Identification, options: DesignOptions = DesignOption
     time derived from its data (docs/design.md, "Tuning"; the record is in
     ``Design.tuning``). A number given overrides. A fully given ``options`` designs
     without the search. ``reuse``: a design of the same identification whose references
-    and feed-forward (and gains, where unchanged) are kept."""
-    return tuned_design(identification, options, reference_set, progress, reuse)
+    and feed-forward (and gains, where unchanged) are kept. ``stop_guard = "auto"`` (the
+    default) guards the lifts of the references whose run on the whole robot under the law
+    holds a lift past its stop, where the guard helps (docs/design.md, "The guard chosen
+    from the robot's runs"; the record in ``Design.tuning["stop_guard_choice"]``)."""
+    return choose_stop_guard(tuned_design(identification, options, reference_set, progress, reuse),
+                             progress)
 
 
 #: The name ``import hamrgen`` exports it under: ``hamrgen.design`` is the subpackage.

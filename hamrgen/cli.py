@@ -168,9 +168,10 @@ def _design_options(args: argparse.Namespace, base=None):
             except UserError as exc:
                 raise UserError(f"--stop-guard-refs: {exc}") from None
             keys.append(reference_key(gait, freq))
-        if over.get("stop_guard", opts.stop_guard) == "off":
-            raise UserError(f"--stop-guard-refs {refs}: the stop guard is off; give "
-                            "--stop-guard lift (or both) with it")
+        if over.get("stop_guard", opts.stop_guard) in ("off", "auto"):
+            raise UserError(f"--stop-guard-refs {refs}: give --stop-guard lift (or both) with "
+                            "it (the default, auto, chooses the references from the robot's "
+                            "runs; off is the paper's law)")
         over["stop_guard_refs"] = tuple(keys)
         known = [s.key for s in ReferenceSet().specs()]
         unknown = [k for k in keys if k not in known]
@@ -586,11 +587,13 @@ def _design_option_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--learn-cut", type=float, default=None, metavar="HZ",
                    help="the learned harmonics' cut, Hz (default: the body's slowest "
                         "floating-base mode, from the description)")
-    p.add_argument("--stop-guard", default=None, choices=("off", "lift", "both"),
+    p.add_argument("--stop-guard", default=None, choices=("auto", "off", "lift", "both"),
                    help="outside the references' envelope, push an actuator back from its "
-                        "hard stop with the whole drive range at the nearer stop: the lifts, "
-                        "which a landing pushes, both, or off (the default, the paper's law; "
-                        "docs/design.md 'The stop guard')")
+                        "hard stop with the whole drive range at the nearer stop: auto (the "
+                        "default: the lifts, on the references whose run on the whole robot "
+                        "under the paper's law holds a lift past its stop and which the guard "
+                        "helps), the lifts, which a landing pushes, both, or off (the paper's "
+                        "law; docs/design.md 'The stop guard')")
     p.add_argument("--stop-guard-refs", default=None, metavar="REFS",
                    help="the references the stop guard acts on, e.g. pronk-10Hz,pronk-20Hz "
                         "(default: every reference; the others run the paper's law)")

@@ -25,6 +25,7 @@ from hamrgen.ident.identification import IdentOptions, identify
 from hamrgen.ident.records import simulated_records
 from hamrgen.robot.load import Robot
 from hamrgen.tuning import tuned_design
+from hamrgen.whole.guard_choice import choose_stop_guard
 
 Say = Callable[[str], None]
 
@@ -87,13 +88,13 @@ def build_design(robot: Robot, ident_options: IdentOptions, options: DesignOptio
                 say("design: up to date (design.json)")
                 return prev, prev_report["identification"], "reused"
             say("design: design options changed; redesigning on the stored identification")
-            des = tuned_design(ident, options, reference_set, say, reuse=prev)
+            des = choose_stop_guard(tuned_design(ident, options, reference_set, say, reuse=prev), say)
             artifact.save(des, path, {"identification": prev_report["identification"],
                                       "limits": limits(des)})
             return des, prev_report["identification"], "redesigned"
     say("design: recording rest, identification and validation runs on the simulated robot")
     records, ident = simulated_identification(robot, say, ident_options)
-    des = tuned_design(ident, options, reference_set, say)
+    des = choose_stop_guard(tuned_design(ident, options, reference_set, say), say)
     report = identification_report(ident, records, freqs_Hz=reference_set.freqs_Hz)
     artifact.save(des, path, {"identification": report, "limits": limits(des)})
     return des, report, "designed"
@@ -129,7 +130,7 @@ def design_for_run(robot: Robot, say: Say | None) -> tuple[Design, Path | None]:
         say(f"run: no --design given and no build of {robot.name}: designing it now (about 2 "
             "min; pass --design DESIGN.json, or run `hamrgen build` once, to skip this)")
     _, ident = simulated_identification(robot, say)
-    return tuned_design(ident, DesignOptions(), ReferenceSet(), say), None
+    return choose_stop_guard(tuned_design(ident, DesignOptions(), ReferenceSet(), say), say), None
 
 
 def build_firmware(des: Design, folder: Path, say: Say) -> tuple[Core, str]:

@@ -586,6 +586,14 @@ def test_a_hold_past_a_stop_names_the_opt_in_that_pushes_it_back():
     (held, _) = limits_met(c, [], "both", ["pronk-20Hz"])
     assert "--stop-guard both --stop-guard-refs pronk-20Hz,pronk-10Hz" in held
     assert "without touching the others" in held
+    # the default (auto) says why its runs left the reference to the law
+    choice = {"seed": 0, "limit_ms": 10.0, "references": [], "trials": {
+        "pronk-10Hz": {"law_hold_ms": 3.6, "law_E_track": 20.8}}}
+    (held, _) = limits_met(c, [], "off", None, choice)
+    assert "left it to the law: its seed-0 run held 3.6 ms, within 10 ms" in held, held
+    choice["trials"]["pronk-10Hz"].update(guard_hold_ms=12.0, guard_E_track=22.0, guarded=False)
+    (held, _) = limits_met(c, [], "off", None, choice)
+    assert "guarded, its seed-0 run held 12 ms with E_track 22 % (the law: 3.6 ms, 20.8 %)" in held
     # a swing held past its stop: "lift" does not guard it, "both" does
     swing = {"over_bounds": [
         "hard_stop.whole.trot.30Hz = 12.0 ms > 10 ms (FR.swing held past its hard stop from t = 0.5 s, seed 0)"]}

@@ -635,12 +635,45 @@ def test_the_stop_guard_acts_on_the_references_it_names_alone(default_ident):
     assert not np.array_equal(guarded, dac(law, 10.0))
 
 
+def test_the_default_guards_the_references_its_runs_show_need_it_and_it_helps(default_ident):
+    """``stop_guard = "auto"`` (the default; hamrgen.whole.guard_choice): each flying
+    reference runs under the law, and the one that holds a lift past its stop over 10 ms
+    gets the guard on its lifts, because the guarded run holds no stop that long and
+    tracks better (measured: pronk 10 Hz held 12.8 ms at 26.6 % -> 4.0 ms at 9.5 %;
+    pronk 30 Hz held none: the law). On a design the guard makes chatter (a hand-set
+    velocity weight, k_d 1e3: docs/design.md, "What the chatter is") the guarded run holds
+    less but tracks far worse (19.7 -> 57.1 %), and the choice keeps the law."""
+    from hamrgen.design.pipeline import DesignOptions, ReferenceSet, design
+    from hamrgen.whole.guard_choice import choose_stop_guard
+    refs = ReferenceSet(gaits=("pronk",), freqs_Hz=(10.0, 30.0))
+    law = design(default_ident, DesignOptions(), refs)
+    assert law.requested.stop_guard == "auto" and law.options.stop_guard == "off"  # the law, unchosen
+    chosen = choose_stop_guard(law)
+    rec = chosen.tuning["stop_guard_choice"]
+    assert chosen.options.stop_guard == "lift" and chosen.options.stop_guard_refs == ("pronk-10Hz",)
+    assert chosen.stop_guard_on("pronk-10Hz") and not chosen.stop_guard_on("pronk-30Hz")
+    assert chosen.requested.stop_guard == "auto" and rec["references"] == ["pronk-10Hz"]
+    t10, t30 = rec["trials"]["pronk-10Hz"], rec["trials"]["pronk-30Hz"]
+    assert t10["law_hold_ms"] > 10 >= t10["guard_hold_ms"] and t10["guard_E_track"] < t10["law_E_track"]
+    assert t30["law_hold_ms"] <= 10 and "guard_hold_ms" not in t30
+    chatter = choose_stop_guard(design(default_ident, DesignOptions(k_d=1e3, process_noise_scale=1e6),
+                                       refs, reuse=law))
+    t10 = chatter.tuning["stop_guard_choice"]["trials"]["pronk-10Hz"]
+    assert t10["law_hold_ms"] > 10 and t10["guard_E_track"] > t10["law_E_track"], t10
+    assert chatter.options.stop_guard == "off" and not t10["guarded"]
+    # a design asked for the law, or for a guard by name, is left as it is
+    named = design(default_ident, DesignOptions(stop_guard="off"), refs, reuse=law)
+    assert choose_stop_guard(named) is named
+
+
 def test_guarded_references_are_checked(default_ident, tmp_path):
     from hamrgen.design import artifact
     from hamrgen.design.pipeline import DesignOptions, ReferenceSet, check_guarded_references, design
     from hamrgen.errors import DesignError
     with pytest.raises(DesignError, match="the stop guard is off"):
-        DesignOptions(stop_guard_refs=("pronk-10Hz",))
+        DesignOptions(stop_guard="off", stop_guard_refs=("pronk-10Hz",))
+    with pytest.raises(DesignError, match="'auto' chooses the references from the robot's runs"):
+        DesignOptions(stop_guard_refs=("pronk-10Hz",))      # the default is auto
     with pytest.raises(DesignError, match="list of reference keys"):
         DesignOptions(stop_guard="lift", stop_guard_refs="pronk-10Hz")
     assert DesignOptions(stop_guard="lift", stop_guard_refs=["pronk-10Hz"]).stop_guard_refs == ("pronk-10Hz",)

@@ -17,8 +17,10 @@ it, and there with all the drive the actuator has before the stop:
   the nearer stop the guard asks for the whole drive range. Its drive is limited to that
   range (K margin), so its fixed-point bounds hold whatever the estimate does.
 * **Which actuators.** "lift" (the transmissions the floor pushes at a landing), "both",
-  or "off" (the default: the loop with the guard engaged is not stable). An actuator whose
-  reference reaches its stop (margin <= 0) gets no guard.
+  or "off" (the paper's law; the loop with the guard engaged is not stable). The default,
+  "auto", is "lift" on the references whose robot runs show a hold past the stop that the
+  guard removes (hamrgen.whole.guard_choice), else "off". An actuator whose reference
+  reaches its stop (margin <= 0) gets no guard.
 
 No constant here is tuned: the envelope is the references', the gain the drive range over
 the description's stop margin.

@@ -61,6 +61,10 @@ ANCHOR_LATCH_TICKS = 65535
 ARM_TIME_CONSTANTS = 1.0
 
 
+#: stop_guard's value for "chosen from the robot's runs" (hamrgen.whole.guard_choice)
+STOP_GUARD_AUTO = "auto"
+
+
 @dataclass(frozen=True)
 class DesignOptions:
     """Gains and estimator tuning. ``None``: chosen for the robot (docs/design.md,
@@ -107,17 +111,21 @@ class DesignOptions:
     # The stop guard (hamrgen.design.guard, docs/design.md): outside the references'
     # envelope the command pushes an actuator back from its hard stop, with the whole drive
     # range at the nearer stop: "lift" (the transmissions a landing pushes), "both", or
-    # "off" (the default: its engaged loop is not stable; docs/design.md "The stop guard")
-    stop_guard: str = "off"
+    # "off" (the paper's law: its engaged loop is not stable; docs/design.md "The stop
+    # guard"), or "auto" (the default): the lifts' guard on the references whose run on the
+    # whole robot under the law holds a lift past its stop and which the guard then helps,
+    # chosen by hamrgen.whole.guard_choice where a design is made with the body in reach
+    # (the build, `hamrgen design`, the API); the design layer alone resolves it to "off"
+    stop_guard: str = "auto"
     # The references the guard acts on (their keys, e.g. "pronk-10Hz"); empty: every
     # reference. The others run the paper's law, command for command (docs/design.md, "The
     # guard on the references that need it")
     stop_guard_refs: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        if self.stop_guard not in ("off", *GUARDED):
+        if self.stop_guard not in ("off", STOP_GUARD_AUTO, *GUARDED):
             raise DesignError(f"design option stop_guard = {self.stop_guard!r}: give 'off', "
-                              f"{', '.join(repr(k) for k in GUARDED)}")
+                              f"'{STOP_GUARD_AUTO}', {', '.join(repr(k) for k in GUARDED)}")
         refs = self.stop_guard_refs
         if not isinstance(refs, (list, tuple)) or not all(isinstance(k, str) for k in refs):
             raise DesignError(f"design option stop_guard_refs = {refs!r}: give a list of reference "
@@ -127,6 +135,10 @@ class DesignOptions:
         if refs and self.stop_guard == "off":
             raise DesignError(f"design option stop_guard_refs = {list(refs)}: the stop guard is "
                               "off; give stop_guard = 'lift' (or 'both') with it")
+        if refs and self.stop_guard == STOP_GUARD_AUTO:
+            raise DesignError(f"design option stop_guard_refs = {list(refs)}: stop_guard = "
+                              f"'{STOP_GUARD_AUTO}' chooses the references from the robot's runs; "
+                              "give stop_guard = 'lift' (or 'both') to name them yourself")
         if self.learning not in ("off", *LEARNED):
             raise DesignError(f"design option learning = {self.learning!r}: give 'off', "
                               f"{', '.join(repr(k) for k in LEARNED)}")
@@ -270,6 +282,10 @@ def resolve(ident: Identification, options: DesignOptions,
                                                 options.recovery_process_noise_scale)[0]
     src["recovery_s"] = "option" if options.recovery_s is not None else "derived"
     src["k_u"] = src["recovery_process_noise_scale"] = "option"
+    if options.stop_guard == STOP_GUARD_AUTO:
+        # the law until the whole robot's runs choose (hamrgen.whole.guard_choice)
+        vals["stop_guard"] = "off"
+        src["stop_guard"] = src["stop_guard_refs"] = "auto: the law (no runs of the body chose)"
     return replace(options, **vals), src
 
 
@@ -403,13 +419,13 @@ class Design:
         """The stop guard acts on reference ``key``: the option is on and
         ``stop_guard_refs`` is empty or names it."""
         o = self.options
-        return o.stop_guard != "off" and (not o.stop_guard_refs or key in o.stop_guard_refs)
+        return o.stop_guard in GUARDED and (not o.stop_guard_refs or key in o.stop_guard_refs)
 
     @property
     def stop_guard_per_reference(self) -> bool:
         """The guard acts on some references only: the core selects it per reference (a
         list that names every reference is the guard on all of them, with no table)."""
-        return self.options.stop_guard != "off" and any(not self.stop_guard_on(k)
+        return self.options.stop_guard in GUARDED and any(not self.stop_guard_on(k)
                                                         for k in self.references)
 
     @property

@@ -11,7 +11,7 @@ from typing import Callable
 import numpy as np
 
 from hamrgen._version import __version__
-from hamrgen.design.guard import stop_guards
+from hamrgen.design.guard import GUARDED, stop_guards
 from hamrgen.design.references import reference_key
 from hamrgen.plant.from_robot import robot_params
 from hamrgen.plant.drives import voltage_frequency_response
@@ -182,7 +182,8 @@ def verdict_lines(doc: dict) -> list[str]:
         tuning = doc.get("tuning") or {}
         guard = (tuning.get("resolved") or {}).get("stop_guard")
         lines += [f"* **{x}**" for x in limits_met(c, limits, guard,
-                                                   (tuning.get("stop_guard") or {}).get("references"))]
+                                                   (tuning.get("stop_guard") or {}).get("references"),
+                                                   tuning.get("stop_guard_choice"))]
     return lines
 
 
@@ -192,14 +193,15 @@ DRIVE_SATURATED = 0.95
 
 
 def limits_met(checks: dict, limits: list, stop_guard: str | None = None,
-               guarded: list[str] | None = None) -> list[str]:
+               guarded: list[str] | None = None, choice: dict | None = None) -> list[str]:
     """For a failed verdict: which physical limit each failing metric ran into. E_est
     fails on the sensing (signal per tick against its noise); E_cont on the drive when the
     feed-forward of that metric's own reference already uses the whole range; anything
     else is named as a shortfall of the design, not of the physics. ``stop_guard``: the
     design's option, and ``guarded`` the references it acts on (None: every one); a
-    reference it does not act on that held a lift past its stop gets the opt-in that
-    pushes it back."""
+    reference it does not act on that held a lift past its stop gets the option that
+    pushes it back, and ``choice`` (``stop_guard = "auto"``'s record,
+    :mod:`hamrgen.whole.guard_choice`) says why the default's runs did not choose it."""
     by = {e.get("name", "").split(" (")[0]: e for e in limits if isinstance(e, dict)}
     sensing = next((e for k, e in by.items() if k.startswith("sensing")), None)
     floor = next((e for k, e in by.items() if k.startswith("estimation floor")), None)
@@ -256,8 +258,8 @@ def limits_met(checks: dict, limits: list, stop_guard: str | None = None,
         elif sensing:
             out.append(f"{metric}: limited by the estimate it tracks, {sensing.get('text', '')}")
     def unguarded(key: str) -> bool:   # built without the guard on reference ``key``
-        return stop_guard == "off" or (stop_guard is not None and guarded is not None
-                                       and key not in guarded)
+        return (stop_guard is not None and stop_guard not in GUARDED) or (
+            stop_guard is not None and guarded is not None and key not in guarded)
 
     def hint(kind: str | None, key: str) -> str:
         # "lift" guards the lifts, "both" the swings too (design/guard.py's GUARDED); a
@@ -265,13 +267,14 @@ def limits_met(checks: dict, limits: list, stop_guard: str | None = None,
         if kind not in ("lift", "swing"):
             return ""
         opt = "both" if stop_guard == "both" or kind == "swing" else "lift"
-        kept = stop_guard in ("off", opt)
-        refs = ",".join((list(guarded or []) if stop_guard != "off" else []) + [key])
+        kept = stop_guard not in GUARDED or stop_guard == opt
+        refs = ",".join((list(guarded or []) if stop_guard in GUARDED else []) + [key])
         return (f"; a {kind} held past its stop: `--stop-guard {opt} --stop-guard-refs {refs}` "
                 "pushes it back on this reference"
                 + (" without touching the others" if kept else
                    f" (and guards the {'swings' if opt == 'both' else 'lifts'} of the others too)")
-                + " (opt-in; docs/design.md, \"The stop guard\", measured on the default robot "
+                + _not_chosen(choice, key)
+                + " (docs/design.md, \"The stop guard\", measured on the default robot "
                 "and its variants)")
     for (gait, freq, kind), metrics in running.items():
         key = reference_key(gait, float(freq))
@@ -279,6 +282,21 @@ def limits_met(checks: dict, limits: list, stop_guard: str | None = None,
         out.append(_running_robot_limit(metrics, gait, freq, kind, per_ref)
                    + (hint(kind, key) if held else ""))
     return out
+
+
+def _not_chosen(choice: dict | None, key: str) -> str:
+    """Why ``stop_guard = "auto"`` left reference ``key`` to the law ("" if not asked)."""
+    if not choice:
+        return ""
+    t = (choice.get("trials") or {}).get(key)
+    if t is None:
+        return "; the default's choice (auto) did not run it (its body does not fly)"
+    if "guard_hold_ms" not in t:
+        return (f"; the default's choice (auto) left it to the law: its seed-{choice.get('seed', 0)} "
+                f"run held {t['law_hold_ms']:g} ms, within {choice.get('limit_ms', 10):g} ms")
+    return (f"; the default's choice (auto) left it to the law: guarded, its seed-"
+            f"{choice.get('seed', 0)} run held {t['guard_hold_ms']:g} ms with E_track "
+            f"{t['guard_E_track']:g} % (the law: {t['law_hold_ms']:g} ms, {t['law_E_track']:g} %)")
 
 
 def _share(x: float) -> str:
@@ -569,7 +587,8 @@ def learning_document(des) -> dict | None:
 def stop_guard_document(des) -> dict | None:
     """The stop guard's derived constants (docs/design.md, "The stop guard"), per leg and
     guarded actuator: the references' envelope, the stop margin and the gain."""
-    if getattr(getattr(des, "options", None), "stop_guard", "off") == "off":
+    # "off", or "auto" not resolved (a design made below the whole robot's choice): no guard
+    if getattr(getattr(des, "options", None), "stop_guard", "off") not in GUARDED:
         return None
     legs = {}
     for i, leg in enumerate(des.robot.legs):
@@ -611,6 +630,24 @@ def search_vs_validation(doc: dict) -> list[str]:
             "realisations)" + ("." if s_pass == v_pass else
                                ": **they disagree on the bounds** (the search's realisations "
                                "are fewer; the verdict is the validation's).")]
+
+
+def choice_line(ch: dict) -> str:
+    """``stop_guard = "auto"``'s choice and its evidence, one paragraph."""
+    trials = ch.get("trials") or {}
+    if not trials:
+        return f"Stop guard chosen from the robot's runs (auto): none ({ch.get('note', 'no runs')})."
+    cells = []
+    for k, t in sorted(trials.items()):
+        cell = f"{k} held {t['law_hold_ms']:g} ms, E_track {t['law_E_track']:g} %"
+        if "guard_hold_ms" in t:
+            cell += (f" -> guarded {t['guard_hold_ms']:g} ms, {t['guard_E_track']:g} %"
+                     + (" (kept)" if t.get("guarded") else " (not kept)"))
+        cells.append(cell)
+    chosen = ch.get("references") or []
+    return ("Stop guard chosen from the robot's runs (auto; docs/design.md, \"The guard chosen from "
+            f"the robot's runs\"): {ch.get('rule', '')}. Seed {ch.get('seed', 0)}, under the law: "
+            + "; ".join(cells) + ". Guarded: " + (", ".join(chosen) if chosen else "none") + ".")
 
 
 def tuning_lines(tuning: dict) -> list[str]:
@@ -690,6 +727,9 @@ def tuning_lines(tuning: dict) -> list[str]:
                      + (f"; on {', '.join(sg['references'])} alone (the others run the paper's law)."
                         if sg.get("references") else ".")
                      if gs else "no actuator: every reference reaches its stop.")]
+    ch = tuning.get("stop_guard_choice")
+    if ch:
+        lines += ["", choice_line(ch)]
     search = tuning.get("search") or []
     if search:
         lines += ["", f"Search ({len(search)} evaluations of the float loop's validation metrics, "
