@@ -595,8 +595,9 @@ def _design_option_args(p: argparse.ArgumentParser) -> None:
                         "helps), the lifts, which a landing pushes, both, or off (the paper's "
                         "law; docs/design.md 'The stop guard')")
     p.add_argument("--stop-guard-refs", default=None, metavar="REFS",
-                   help="the references the stop guard acts on, e.g. pronk-10Hz,pronk-20Hz "
-                        "(default: every reference; the others run the paper's law)")
+                   help="with --stop-guard lift or both: the references the guard acts "
+                        "on, e.g. pronk-10Hz,pronk-20Hz (without it: every reference; the "
+                        "others run the paper's law)")
 
 
 def _design_input_args(p: argparse.ArgumentParser) -> None:

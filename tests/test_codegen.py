@@ -266,14 +266,14 @@ def test_sums_proven_below_2_31_are_printed_in_32_bits(built_g, tmp_path):
     constant. The same integers as the 64-bit rule (the twin test above runs this core);
     on Cortex-M the push has no 64-bit multiply (smull / smlal)."""
     core, out, _ = built_g
-    for prog in core.programs:
-        st = next(s for s in prog.stmts if s.target == "sgp1")
+    push = [next(s for s in prog.stmts if s.target == "sgp1") for prog in core.programs]
+    for st in push:
         half = 1 << (st.shift - 1)
         assert st.shift > 0 and st.acc_bound + half < 2 ** 31
-        # the largest such shift: one more would overflow 32 bits or the coefficient's word
-        assert (2 * st.acc_bound + 2 * half >= 2 ** 31 - 2 ** 20
-                or 2 * max(abs(k) for k, _ in st.terms) > 2 ** 31 - 1)
         assert max(abs(k) for k, _ in st.terms) >= 256   # NARROW_MIN_COEF steps kept
+    # the legs' shared shift is the largest such: one more would overflow some leg's sum
+    assert len({st.shift for st in push}) == 1
+    assert any(2 * st.acc_bound + (1 << st.shift) >= 2 ** 31 - 2 ** 20 for st in push)
     code = (out / "hamr_ctrl.c").read_text()
     push = re.search(r"/\* sgp1 \[V\][^\n]*\n(.*?)/\* cmd1 \[V\]", code, re.S).group(1)
     assert "int32_t a32 = (k->k[" in push and "int64_t" not in push and "_rnd32(" in push
@@ -297,6 +297,41 @@ def test_a_narrow_sum_keeps_its_coefficient_or_takes_64_bits():
         half = 1 << (st.shift - 1) if st.shift else 0
         assert (st.acc_bound + half < 2 ** 31) == want32, (x_bits, st.shift)
         assert abs(st.terms[0][0]) >= (NARROW_MIN_COEF if want32 else 2 ** 29)
+
+
+def test_a_shared_shift_that_would_coarsen_one_leg_takes_64_bits_on_every_leg():
+    """The legs share one shift (the smallest of their own). Two legs whose pushes differ
+    64-fold (3700 and 236,800 counts from 2^20 integers): their own 32-bit shifts are 19
+    and 13, and at 13 the first leg's coefficient would keep 1850 / 64 = 29 steps. So the
+    statement is marked WIDE and both legs take their 64-bit shift (the shared one, 33:
+    coefficients of 2^24 steps and more); two equal legs keep their shared 32-bit shift."""
+    from hamrgen.codegen.plan import NARROW_MIN_COEF, WIDE, Program, Signal, shared_shifts
+
+    def leg(push: float, forced: dict) -> Program:
+        p = Program("FL", forced=dict(forced))
+        p.signals["x"] = Signal("x", 1.0, 2.0 ** 20, "m")
+        p.signals["y"] = Signal("y", 1.0, push, "V")
+        p.lin("y", [(push / 2.0 ** 20, "x")], narrow=True)
+        return p
+
+    def settle(pushes: tuple[float, ...]) -> list[Program]:
+        forced: dict = {}
+        for _ in range(5):
+            progs = [leg(b, forced) for b in pushes]
+            new = shared_shifts(progs, forced)
+            if all(p.stmts[0].shift == new["y"] for p in progs) and new == forced:
+                return progs
+            forced = new
+        raise AssertionError("did not settle")
+    alone = [leg(b, {}).stmts[0] for b in (3700.0, 3700.0 * 64)]
+    assert [st.shift for st in alone] == [19, 13] and all(st.narrow for st in alone)
+    both = settle((3700.0, 3700.0))
+    assert all(p.stmts[0].narrow and p.stmts[0].acc_bound < 2 ** 31 for p in both)
+    mixed = settle((3700.0, 3700.0 * 64))
+    assert all(not p.stmts[0].narrow and p.stmts[0].acc_bound >= 2 ** 31 for p in mixed)
+    assert len({p.stmts[0].shift for p in mixed}) == 1
+    assert all(abs(p.stmts[0].terms[0][0]) >= 2 ** 24 > NARROW_MIN_COEF for p in mixed)
+    assert ("y" + WIDE) in mixed[0].forced
 
 
 def test_bounds_that_do_not_fit_32_bits_are_refused(des):

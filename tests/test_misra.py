@@ -30,18 +30,22 @@ pytestmark = pytest.mark.skipif(shutil.which("cppcheck") is None,
 
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory):
-    # the test design with the learning term on and integral action on the lifts (the
-    # default core's parts; the test design predates both): the templates only add them,
-    # so one folder covers every part and every deviation is used. The integral gains
-    # are stand-ins (a hundredth of the position gain): the gate reads the code's shape.
+    # the test design with the learning term on, integral action on the lifts and the
+    # stop guard on them (the default core's parts; the test design predates them): the
+    # templates only add them, so one folder covers every part and every deviation is used.
+    # The integral gains are stand-ins (a hundredth of the position gain): the gate reads
+    # the code's shape.
     des = load_design(TEST_DESIGN)
     ctls = tuple(dataclasses.replace(c, Li=np.array([[0.0, 0.0], [0.0, 0.01 * c.L[1, 2]]]))
                  for c in des.controllers)
     des = dataclasses.replace(des, controllers=ctls,
-                              options=dataclasses.replace(des.options, learning="lift"))
+                              options=dataclasses.replace(des.options, learning="lift",
+                                                          stop_guard="lift"))
     assert des.controllers[0].integrated == (1,)
     out = tmp_path_factory.mktemp("misra") / "firmware"
-    write(build_core(des), des, out)
+    core = build_core(des)
+    assert "sgp1" in core.programs[0].signals    # the guard's 32-bit push is gated too
+    write(core, des, out)
     return out
 
 

@@ -587,13 +587,19 @@ def test_a_hold_past_a_stop_names_the_opt_in_that_pushes_it_back():
     assert "--stop-guard both --stop-guard-refs pronk-20Hz,pronk-10Hz" in held
     assert "without touching the others" in held
     # the default (auto) says why its runs left the reference to the law
-    choice = {"seed": 0, "limit_ms": 10.0, "references": [], "trials": {
-        "pronk-10Hz": {"law_hold_ms": 3.6, "law_E_track": 20.8}}}
+    from hamrgen.report.build import choice_line
+    choice = {"seeds": [0, 1, 2], "limit_ms": 10.0, "references": [], "trials": {
+        "pronk-10Hz": {"law_hold_ms": 3.6, "law_channel": "RR.lift", "law_E_track": 20.8},
+        "pronk-20Hz": {"law_failed": "the chassis went below the floor"}}}
     (held, _) = limits_met(c, [], "off", None, choice)
-    assert "left it to the law: its seed-0 run held 3.6 ms, within 10 ms" in held, held
+    assert ("the default's choice (auto, seeds 0, 1, 2) left it to the law: its runs held 3.6 ms "
+            "at most, within 10 ms") in held, held
+    assert "pronk-10Hz held 3.6 ms, E_track 20.8 %; pronk-20Hz failed (the chassis" in choice_line(choice)
     choice["trials"]["pronk-10Hz"].update(guard_hold_ms=12.0, guard_E_track=22.0, guarded=False)
     (held, _) = limits_met(c, [], "off", None, choice)
-    assert "guarded, its seed-0 run held 12 ms with E_track 22 % (the law: 3.6 ms, 20.8 %)" in held
+    assert "guarded, its runs held 12 ms with E_track 22 % (the law: 3.6 ms, 20.8 %)" in held
+    assert "-> guarded held 12 ms, E_track 22 % (not kept)" in choice_line(choice)
+    assert "Guarded: none." in choice_line(choice)
     # a swing held past its stop: "lift" does not guard it, "both" does
     swing = {"over_bounds": [
         "hard_stop.whole.trot.30Hz = 12.0 ms > 10 ms (FR.swing held past its hard stop from t = 0.5 s, seed 0)"]}

@@ -648,7 +648,7 @@ def test_the_default_guards_the_references_its_runs_show_need_it_and_it_helps(de
     refs = ReferenceSet(gaits=("pronk",), freqs_Hz=(10.0, 30.0))
     law = design(default_ident, DesignOptions(), refs)
     assert law.requested.stop_guard == "auto" and law.options.stop_guard == "off"  # the law, unchosen
-    chosen = choose_stop_guard(law)
+    chosen = choose_stop_guard(law, seeds=(0,))      # (the build's: the verdict's 3 seeds)
     rec = chosen.tuning["stop_guard_choice"]
     assert chosen.options.stop_guard == "lift" and chosen.options.stop_guard_refs == ("pronk-10Hz",)
     assert chosen.stop_guard_on("pronk-10Hz") and not chosen.stop_guard_on("pronk-30Hz")
@@ -657,13 +657,13 @@ def test_the_default_guards_the_references_its_runs_show_need_it_and_it_helps(de
     assert t10["law_hold_ms"] > 10 >= t10["guard_hold_ms"] and t10["guard_E_track"] < t10["law_E_track"]
     assert t30["law_hold_ms"] <= 10 and "guard_hold_ms" not in t30
     chatter = choose_stop_guard(design(default_ident, DesignOptions(k_d=1e3, process_noise_scale=1e6),
-                                       refs, reuse=law))
+                                       refs, reuse=law), seeds=(0,))
     t10 = chatter.tuning["stop_guard_choice"]["trials"]["pronk-10Hz"]
     assert t10["law_hold_ms"] > 10 and t10["guard_E_track"] > t10["law_E_track"], t10
     assert chatter.options.stop_guard == "off" and not t10["guarded"]
-    # a design asked for the law, or for a guard by name, is left as it is
+    # a design asked for the law, or for a guard by name, or chosen already, is left as it is
     named = design(default_ident, DesignOptions(stop_guard="off"), refs, reuse=law)
-    assert choose_stop_guard(named) is named
+    assert choose_stop_guard(named) is named and choose_stop_guard(chosen) is chosen
 
 
 def test_guarded_references_are_checked(default_ident, tmp_path):

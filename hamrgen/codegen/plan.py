@@ -106,6 +106,9 @@ class Stmt:
     #: the shift shared across legs is the largest natural one (the target's scale follows
     #: the shift: products) rather than the smallest (coefficients that must fit)
     fit_up: bool = False
+    #: lin: a 32-bit sum's shift (``Program.lin(narrow=True)``), its coefficient checked
+    #: against NARROW_MIN_COEF at the shift the legs share
+    narrow: bool = False
 
     @property
     def key(self) -> str:
@@ -192,12 +195,15 @@ class Program:
             if kmax * 2.0 ** f >= INT32_MAX or mag * 2.0 ** f >= ACC_LIMIT / 2:
                 break
             shift = f
-        if narrow and not unit:
+        key = resid or target
+        # (the legs share one shift: where it would leave a leg's coefficient too coarse,
+        # build_programs marks the statement WIDE and every leg takes its 64-bit shift)
+        narrowed = False
+        if narrow and not unit and key + WIDE not in self.forced:
             s32 = _narrow_shift(ks, kc, self.signals)
             if s32 is not None and kmax * 2.0 ** s32 >= NARROW_MIN_COEF:
-                shift = s32
+                shift, narrowed = s32, True
         natural = shift
-        key = resid or target
         if key in self.forced:
             if self.forced[key] > natural and self.strict:
                 raise CodegenError(f"statement {self.leg}.{key}: shared shift {self.forced[key]} "
@@ -214,7 +220,7 @@ class Program:
         self.stmts.append(Stmt(target, q, shift, quantize(kc, shift), clamp, acc_bound=acc,
                                carry=carry and shift > 0, natural=natural, guard=guard,
                                resid=resid, real_terms=tuple((c, s) for c, s in terms if c != 0.0),
-                               real_const=const, real_clamp=real_clamp))
+                               real_const=const, real_clamp=real_clamp, narrow=narrowed))
 
     def mul(self, target: str, a: str, b: str, coef: float, unit: str, doc: str = "") -> None:
         """Append ``target = coef * a * b`` (coef > 0); the target's scale follows the shift."""
@@ -314,6 +320,8 @@ class Program:
 #: a 32-bit sum (``Program.lin(narrow=True)``) keeps at least this many steps in its
 #: largest coefficient (a relative step of 0.4 %); with fewer it takes the 64-bit shift
 NARROW_MIN_COEF = 256
+#: ``forced``'s key suffix for "this 32-bit sum takes its 64-bit shift on every leg"
+WIDE = "<wide>"
 
 
 def _narrow_shift(ks: list[tuple[float, str]], kc: float, signals: dict) -> int | None:
@@ -413,15 +421,28 @@ def build_programs(des, ref_bounds: np.ndarray, uf_bound_V: float,
         if any(p.z_capped for p in progs) and not forced.get(Z_RESCALED):
             forced = {Z_RESCALED: 1}   # every leg's integrator in its own coarser scale
             continue
-        new: dict[str, int] = {Z_RESCALED: forced[Z_RESCALED]} if Z_RESCALED in forced else {}
-        for sts in zip(*(p.stmts for p in progs)):
-            t = sts[0].key
-            assert all(s.key == t for s in sts)
-            new[t] = (max if sts[0].kind == "mul" or sts[0].fit_up else min)(s.natural for s in sts)
-        if all(s.shift == new[s.key] for p in progs for s in p.stmts):
+        new = shared_shifts(progs, forced)
+        wide = {k for k in new if k.endswith(WIDE)}
+        if all(s.shift == new[s.key] for p in progs for s in p.stmts) and wide <= set(forced):
             return progs
         forced = new
     raise CodegenError("fixed-point shifts did not settle across the legs")
+
+
+def shared_shifts(progs: list[Program], forced: dict[str, int]) -> dict[str, int]:
+    """The next ``forced`` of :func:`build_programs`: per statement the smallest of the legs'
+    largest admissible shifts (products: the largest required shift), the markers kept;
+    a 32-bit sum whose shared shift would leave some leg's largest coefficient under
+    NARROW_MIN_COEF steps is marked WIDE (every leg then takes its 64-bit shift)."""
+    new = {k: v for k, v in forced.items() if k == Z_RESCALED or k.endswith(WIDE)}
+    for sts in zip(*(p.stmts for p in progs)):
+        t = sts[0].key
+        assert all(s.key == t for s in sts)
+        new[t] = (max if sts[0].kind == "mul" or sts[0].fit_up else min)(s.natural for s in sts)
+        if any(st.narrow and max([abs(k) for k, _ in st.terms] + [0]) * 2.0 ** (new[t] - st.shift)
+               < NARROW_MIN_COEF for st in sts):
+            new[t + WIDE] = 1
+    return new
 
 
 def _declare_feedback(p: Program, ctl, board, ref_bounds: np.ndarray) -> dict[int, tuple]:

@@ -284,19 +284,29 @@ def limits_met(checks: dict, limits: list, stop_guard: str | None = None,
     return out
 
 
+def _seeds(choice: dict) -> str:
+    seeds = choice.get("seeds", [choice.get("seed", 0)])
+    return f"seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))}"
+
+
 def _not_chosen(choice: dict | None, key: str) -> str:
     """Why ``stop_guard = "auto"`` left reference ``key`` to the law ("" if not asked)."""
     if not choice:
         return ""
     t = (choice.get("trials") or {}).get(key)
+    head = f"; the default's choice (auto, {_seeds(choice)}) "
     if t is None:
-        return "; the default's choice (auto) did not run it (its body does not fly)"
-    if "guard_hold_ms" not in t:
-        return (f"; the default's choice (auto) left it to the law: its seed-{choice.get('seed', 0)} "
-                f"run held {t['law_hold_ms']:g} ms, within {choice.get('limit_ms', 10):g} ms")
-    return (f"; the default's choice (auto) left it to the law: guarded, its seed-"
-            f"{choice.get('seed', 0)} run held {t['guard_hold_ms']:g} ms with E_track "
-            f"{t['guard_E_track']:g} % (the law: {t['law_hold_ms']:g} ms, {t['law_E_track']:g} %)")
+        return head + "did not run it (its body does not fly)"
+    if "law_failed" in t:
+        return head + f"left it to the law: its run failed ({t['law_failed']})"
+    if "guard_hold_ms" not in t and "guard_failed" not in t:
+        return (head + f"left it to the law: its runs held {t['law_hold_ms']:g} ms at most, "
+                f"within {choice.get('limit_ms', 10):g} ms" + (f" ({t['note']})" if t.get("note") else ""))
+    if "guard_failed" in t:
+        return head + f"left it to the law: guarded, its run failed ({t['guard_failed']})"
+    return (head + f"left it to the law: guarded, its runs held {t['guard_hold_ms']:g} ms with "
+            f"E_track {t['guard_E_track']:g} % (the law: {t['law_hold_ms']:g} ms, "
+            f"{t['law_E_track']:g} %)")
 
 
 def _share(x: float) -> str:
@@ -637,16 +647,20 @@ def choice_line(ch: dict) -> str:
     trials = ch.get("trials") or {}
     if not trials:
         return f"Stop guard chosen from the robot's runs (auto): none ({ch.get('note', 'no runs')})."
+
+    def side(t: dict, pre: str) -> str:
+        if f"{pre}failed" in t:
+            return f"failed ({t[pre + 'failed']})"
+        return f"held {t[pre + 'hold_ms']:g} ms, E_track {t[pre + 'E_track']:g} %"
     cells = []
     for k, t in sorted(trials.items()):
-        cell = f"{k} held {t['law_hold_ms']:g} ms, E_track {t['law_E_track']:g} %"
-        if "guard_hold_ms" in t:
-            cell += (f" -> guarded {t['guard_hold_ms']:g} ms, {t['guard_E_track']:g} %"
-                     + (" (kept)" if t.get("guarded") else " (not kept)"))
-        cells.append(cell)
+        cell = f"{k} {side(t, 'law_')}"
+        if "guarded" in t:
+            cell += f" -> guarded {side(t, 'guard_')} ({'kept' if t['guarded'] else 'not kept'})"
+        cells.append(cell + (f" ({t['note']})" if t.get("note") else ""))
     chosen = ch.get("references") or []
     return ("Stop guard chosen from the robot's runs (auto; docs/design.md, \"The guard chosen from "
-            f"the robot's runs\"): {ch.get('rule', '')}. Seed {ch.get('seed', 0)}, under the law: "
+            f"the robot's runs\"): {ch.get('rule', '')}. Worst of {_seeds(ch)}, under the law: "
             + "; ".join(cells) + ". Guarded: " + (", ".join(chosen) if chosen else "none") + ".")
 
 

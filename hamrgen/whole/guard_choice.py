@@ -3,14 +3,16 @@ the default; docs/design.md, "The guard chosen from the robot's runs").
 
 A lift held past its hard stop is a landing's, and only a reference whose body flies (a
 part of the stride with no leg down, :func:`hamrgen.design.stance.supported_fraction`
-below 1) lands. Each such reference runs once on the whole robot under the paper's law
-(seed :data:`SEED`, the run's own window, the compiled firmware). Those that hold a lift
-past its stop for longer than a run allows (:data:`HARD_STOP_LIMIT_S`, the verdict's
-10 ms) run again with the guard on their lifts, and keep it where that run holds no stop
-so long and tracks better (the worst channel's E_track). Nothing here is tuned: the limit
-is the verdict's, the comparison the verdict's metric, and a reference the guard does not
-help keeps the law. The choice and its evidence are recorded in ``Design.tuning``
-(``stop_guard_choice``) and the build's report.
+below 1) lands. Each such reference runs on the whole robot under the paper's law, with
+the compiled firmware, on the seeds and in the window the verdict judges
+(:data:`CONTROLLER_SEEDS`, the run's own window). One whose worst seed holds a lift past
+its stop for longer than a run allows (:data:`HARD_STOP_LIMIT_S`, the verdict's 10 ms)
+runs again with the guard on its lifts, and keeps it where no seed then holds a stop so
+long and the worst seed's E_track (the worst channel's) is lower. Nothing here is tuned:
+the limit is the verdict's, the comparison the verdict's metric, and a reference the
+guard does not help keeps the law. A run that fails (the loop goes unstable) counts
+against the side it ran on. The choice and its evidence are recorded in
+``Design.tuning["stop_guard_choice"]`` and the build's report.
 """
 
 from __future__ import annotations
@@ -21,79 +23,115 @@ from typing import Callable
 
 from hamrgen.design.pipeline import STOP_GUARD_AUTO, Design, design
 from hamrgen.design.stance import supported_fraction
+from hamrgen.errors import UserError
+from hamrgen.plant.whole_robot import UnstableError
 from hamrgen.sil.store import firmware
 from hamrgen.whole.run import HARD_STOP_LIMIT_S, RunSpec, run
-from hamrgen.whole.validation import SEED, WORKERS, parallel_map
+from hamrgen.whole.validation import CONTROLLER_SEEDS, WORKERS, parallel_map
 
-def _trial(des: Design, fw, key: str, seconds: float | None) -> tuple[float, float]:
-    """(longest hold past a stop in s, worst channel's E_track in %) of ``key``'s run."""
+RULE = ("a flying reference whose run under the law holds a lift past its hard stop over "
+        f"{HARD_STOP_LIMIT_S * 1e3:g} ms on a seed, where the guarded runs hold none that long "
+        "and the worst seed tracks better")
+
+
+def _trial(des: Design, fw, key: str, seed: int, seconds: float | None) -> dict:
+    """One run of reference ``key``: its longest hold past a stop (ms, and whose), the worst
+    channel's E_track (%), or the reason it failed."""
     ref = des.references[key]
-    r = run(des, RunSpec(ref.spec.gait, ref.spec.freq_Hz, seconds=seconds, seed=SEED), fw=fw,
-            allow_hard_stop=True, check_twin=False)
+    try:
+        r = run(des, RunSpec(ref.spec.gait, ref.spec.freq_Hz, seconds=seconds, seed=seed), fw=fw,
+                allow_hard_stop=True, check_twin=False)
+    except (UnstableError, UserError) as exc:
+        return {"failed": str(exc).splitlines()[0]}
     hold = r.metrics["hard_stop"]
-    return (float(hold["held_s"]) if hold else 0.0), float(r.metrics["E_track_max"])
+    return {"hold_ms": round(float(hold["held_s"]) * 1e3, 2) if hold else 0.0,
+            "channel": hold["channel"] if hold else None,
+            "E_track": round(float(r.metrics["E_track_max"]), 2)}
+
+
+def _worst(runs: list[dict]) -> dict:
+    """The worst of a reference's seeds: the longest hold (and whose), the largest E_track,
+    the first failure."""
+    failed = next((r["failed"] for r in runs if "failed" in r), None)
+    if failed:
+        return {"failed": failed}
+    top = max(runs, key=lambda r: r["hold_ms"])
+    return {"hold_ms": top["hold_ms"], "channel": top["channel"],
+            "E_track": max(r["E_track"] for r in runs)}
 
 
 def choose_stop_guard(des: Design, progress: Callable[[str], None] | None = None,
-                      cache: Path | None = None, seconds: float | None = None) -> Design:
+                      cache: Path | None = None, seconds: float | None = None,
+                      seeds: tuple[int, ...] = CONTROLLER_SEEDS) -> Design:
     """``des`` with the stop guard on the lifts of the references that need it and that it
-    helps, when ``des`` was asked for ``stop_guard = "auto"``; else ``des`` itself.
-    ``cache``: the compiled cores' folder (default: the run cache); ``seconds``: each
-    trial's length (None: the run's default, settle + 15 strides)."""
+    helps, when ``des`` was asked for ``stop_guard = "auto"`` and not chosen yet; else
+    ``des`` itself. ``cache``: the compiled cores' folder (default: the run cache);
+    ``seconds``: each run's length (None: the run's default, settle + 15 strides);
+    ``seeds``: the realisations (default: the verdict's)."""
     asked = des.requested or des.options
-    if asked.stop_guard != STOP_GUARD_AUTO:
+    if asked.stop_guard != STOP_GUARD_AUTO or "stop_guard_choice" in des.tuning \
+            or des.options.stop_guard != "off":
         return des
     say = progress or (lambda s: None)
-    record: dict = {"rule": ("a flying reference whose run under the law holds a lift past its "
-                             f"hard stop over {HARD_STOP_LIMIT_S * 1e3:g} ms, where the guarded "
-                             "run holds none that long and tracks better"),
-                    "seed": SEED, "limit_ms": HARD_STOP_LIMIT_S * 1e3, "trials": {},
-                    "references": []}
+    record: dict = {"rule": RULE, "seeds": list(seeds), "limit_ms": HARD_STOP_LIMIT_S * 1e3,
+                    "trials": {}, "references": []}
 
-    def done(rec: dict) -> Design:
-        sources = {**des.tuning.get("sources", {}), "stop_guard": "auto: the robot's runs"}
-        return dataclasses.replace(des, tuning={**des.tuning, "sources": sources,
-                                                "stop_guard_choice": rec})
+    def chosen(out: Design, why: str) -> Design:
+        sources = {**out.tuning.get("sources", {}), "stop_guard": why, "stop_guard_refs": why}
+        return dataclasses.replace(out, tuning={**out.tuning, "sources": sources,
+                                                "stop_guard_choice": record})
 
     if "body" not in des.robot.data:
         record["note"] = "the robot description has no [body]: nothing lands"
-        return done(record)
+        return chosen(des, "auto: the law (no [body] to run)")
     flying = [k for k in sorted(des.references) if supported_fraction(des.references[k]) < 1.0]
     if not flying:
         record["note"] = "no reference's body flies: nothing lands"
-        return done(record)
-    say(f"design: the stop guard's references, from runs of {', '.join(flying)} under the law")
-    law_fw = firmware(des, cache, say)
-    law = parallel_map(lambda k: _trial(des, law_fw, k, seconds), flying, WORKERS)
-    trials = record["trials"]
-    for k, (hold, e) in zip(flying, law):
-        trials[k] = {"law_hold_ms": round(hold * 1e3, 2), "law_E_track": round(e, 2)}
-    held = [k for k, (hold, _) in zip(flying, law) if hold > HARD_STOP_LIMIT_S + 1e-12]
+        return chosen(des, "auto: the law (no reference lands)")
+    jobs = [(k, s) for k in flying for s in seeds]
+
+    def trials(d: Design, keys: list[str]) -> dict[str, dict]:
+        fw = firmware(d, cache, say)
+        todo = [(k, s) for k, s in jobs if k in keys]
+        got = parallel_map(lambda job: _trial(d, fw, job[0], job[1], seconds), todo, WORKERS)
+        return {k: _worst([g for (kk, _), g in zip(todo, got) if kk == k]) for k in keys}
+
+    say(f"design: the stop guard's references, from runs of {', '.join(flying)} under the law "
+        f"(seeds {', '.join(map(str, seeds))})")
+    law = trials(des, flying)
+    held = []
+    for k in flying:
+        w = law[k]
+        record["trials"][k] = {"law_" + n: v for n, v in w.items()}
+        if "failed" in w:
+            continue     # the law's own run failed: nothing to compare the guard with
+        if w["hold_ms"] > HARD_STOP_LIMIT_S * 1e3 + 1e-9:
+            if w["channel"] and not w["channel"].endswith(".lift"):
+                record["trials"][k]["note"] = "a swing's hold: the lifts' guard does not act on it"
+                continue
+            held.append(k)
     if not held:
-        return done(record)
+        return chosen(des, "auto: the robot's runs (none held a lift past its stop)")
     opts = dataclasses.replace(des.options, stop_guard="lift", stop_guard_refs=tuple(held))
     guarded = design(des.identification, opts, des.reference_set, reuse=des,
                      tuning=des.tuning, requested=asked)
     say(f"design: the same runs of {', '.join(held)} with the stop guard on their lifts")
-    g_fw = firmware(guarded, cache, say)
-    tried = parallel_map(lambda k: _trial(guarded, g_fw, k, seconds), held, WORKERS)
+    tried = trials(guarded, held)
     keep = []
-    for k, (hold, e) in zip(held, tried):
-        ok = hold <= HARD_STOP_LIMIT_S + 1e-12 and e < trials[k]["law_E_track"]
-        trials[k].update(guard_hold_ms=round(hold * 1e3, 2), guard_E_track=round(e, 2),
-                         guarded=ok)
-        if ok:
+    for k in held:
+        g, t = tried[k], record["trials"][k]
+        t.update({"guard_" + n: v for n, v in g.items()})
+        t["guarded"] = ("failed" not in g and g["hold_ms"] <= HARD_STOP_LIMIT_S * 1e3 + 1e-9
+                        and g["E_track"] < t["law_E_track"])
+        if t["guarded"]:
             keep.append(k)
     record["references"] = keep
     if not keep:
-        return done(record)
+        return chosen(des, "auto: the robot's runs (the guard did not help)")
     final = guarded if keep == held else design(
         des.identification, dataclasses.replace(opts, stop_guard_refs=tuple(keep)),
         des.reference_set, reuse=des, tuning=des.tuning, requested=asked)
-    sources = {**final.tuning.get("sources", {}),
-               "stop_guard": "auto: the robot's runs", "stop_guard_refs": "auto: the robot's runs"}
-    return dataclasses.replace(final, tuning={**final.tuning, "sources": sources,
-                                              "stop_guard_choice": record})
+    return chosen(final, "auto: the robot's runs")
 
 
-__all__ = ["choose_stop_guard"]
+__all__ = ["RULE", "choose_stop_guard"]
