@@ -76,8 +76,8 @@ def design(identification: Identification, options: DesignOptions = DesignOption
     ``Design.tuning``). A number given overrides. A fully given ``options`` designs
     without the search. ``reuse``: a design of the same identification whose references
     and feed-forward (and gains, where unchanged) are kept. ``stop_guard = "auto"`` (the
-    default) guards the lifts of the references whose run on the whole robot under the law
-    holds a lift past its stop, where the guard helps (docs/design.md, "The guard chosen
+    default) guards the lifts of the references whose runs on the whole robot under the law
+    hold a lift past its stop over 10 ms on one of the verdict's seeds, where the guard helps (docs/design.md, "The guard chosen
     from the robot's runs"; the record in ``Design.tuning["stop_guard_choice"]``)."""
     return choose_stop_guard(tuned_design(identification, options, reference_set, progress, reuse),
                              progress)

@@ -304,34 +304,40 @@ def test_a_shared_shift_that_would_coarsen_one_leg_takes_64_bits_on_every_leg():
     64-fold (3700 and 236,800 counts from 2^20 integers): their own 32-bit shifts are 19
     and 13, and at 13 the first leg's coefficient would keep 1850 / 64 = 29 steps. So the
     statement is marked WIDE and both legs take their 64-bit shift (the shared one, 33:
-    coefficients of 2^24 steps and more); two equal legs keep their shared 32-bit shift."""
+    coefficients of 2^24 steps and more). The same when one leg took its 64-bit shift alone
+    (its own check failed) and the other's 32-bit shift would be the shared one. Two equal
+    legs keep their shared 32-bit shift."""
     from hamrgen.codegen.plan import NARROW_MIN_COEF, WIDE, Program, Signal, shared_shifts
 
-    def leg(push: float, forced: dict) -> Program:
+    def leg(push: float, forced: dict, x_bits: int = 20) -> Program:
         p = Program("FL", forced=dict(forced))
-        p.signals["x"] = Signal("x", 1.0, 2.0 ** 20, "m")
+        p.signals["x"] = Signal("x", 1.0, 2.0 ** x_bits, "m")
         p.signals["y"] = Signal("y", 1.0, push, "V")
-        p.lin("y", [(push / 2.0 ** 20, "x")], narrow=True)
+        p.lin("y", [(push / 2.0 ** x_bits, "x")], narrow=True)
         return p
 
-    def settle(pushes: tuple[float, ...]) -> list[Program]:
+    def settle(legs: tuple[tuple[float, int], ...]) -> list[Program]:
         forced: dict = {}
-        for _ in range(5):
-            progs = [leg(b, forced) for b in pushes]
+        for _ in range(6):
+            progs = [leg(b, forced, x) for b, x in legs]
             new = shared_shifts(progs, forced)
-            if all(p.stmts[0].shift == new["y"] for p in progs) and new == forced:
+            if "y" in new and all(p.stmts[0].shift == new["y"] for p in progs) and new == forced:
                 return progs
             forced = new
         raise AssertionError("did not settle")
-    alone = [leg(b, {}).stmts[0] for b in (3700.0, 3700.0 * 64)]
-    assert [st.shift for st in alone] == [19, 13] and all(st.narrow for st in alone)
-    both = settle((3700.0, 3700.0))
+    alone = [leg(b, {}, x).stmts[0] for b, x in ((3700.0, 20), (3700.0 * 64, 20), (3700.0, 25))]
+    assert [st.shift for st in alone[:2]] == [19, 13] and all(st.narrow for st in alone[:2])
+    assert not alone[2].narrow           # 3700 / 2^25 at 19: 58 steps, so 64 bits alone
+    both = settle(((3700.0, 20), (3700.0, 20)))
     assert all(p.stmts[0].narrow and p.stmts[0].acc_bound < 2 ** 31 for p in both)
-    mixed = settle((3700.0, 3700.0 * 64))
-    assert all(not p.stmts[0].narrow and p.stmts[0].acc_bound >= 2 ** 31 for p in mixed)
-    assert len({p.stmts[0].shift for p in mixed}) == 1
-    assert all(abs(p.stmts[0].terms[0][0]) >= 2 ** 24 > NARROW_MIN_COEF for p in mixed)
-    assert ("y" + WIDE) in mixed[0].forced
+    # a 64-fold push, and a leg that took its 64-bit shift alone (at the other's 13 it would
+    # keep 1.8 steps): both mixes take the 64-bit shift on every leg
+    for mix in (((3700.0, 20), (3700.0 * 64, 20)), ((3700.0 * 64, 20), (3700.0, 25))):
+        mixed = settle(mix)
+        assert all(not p.stmts[0].narrow and p.stmts[0].acc_bound >= 2 ** 31 for p in mixed), mix
+        assert len({p.stmts[0].shift for p in mixed}) == 1
+        assert all(abs(p.stmts[0].terms[0][0]) >= 2 ** 19 > NARROW_MIN_COEF for p in mixed)
+        assert ("y" + WIDE) in mixed[0].forced
 
 
 def test_bounds_that_do_not_fit_32_bits_are_refused(des):

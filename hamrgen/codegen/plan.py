@@ -423,7 +423,7 @@ def build_programs(des, ref_bounds: np.ndarray, uf_bound_V: float,
             continue
         new = shared_shifts(progs, forced)
         wide = {k for k in new if k.endswith(WIDE)}
-        if all(s.shift == new[s.key] for p in progs for s in p.stmts) and wide <= set(forced):
+        if wide <= set(forced) and all(s.shift == new[s.key] for p in progs for s in p.stmts):
             return progs
         forced = new
     raise CodegenError("fixed-point shifts did not settle across the legs")
@@ -439,9 +439,13 @@ def shared_shifts(progs: list[Program], forced: dict[str, int]) -> dict[str, int
         t = sts[0].key
         assert all(s.key == t for s in sts)
         new[t] = (max if sts[0].kind == "mul" or sts[0].fit_up else min)(s.natural for s in sts)
-        if any(st.narrow and max([abs(k) for k, _ in st.terms] + [0]) * 2.0 ** (new[t] - st.shift)
-               < NARROW_MIN_COEF for st in sts):
+        # any leg, a 32-bit one or one that took its 64-bit shift alone: the shared shift is
+        # the smallest, which may be another leg's 32-bit shift
+        if any(st.narrow for st in sts) and any(
+                max([abs(k) for k, _ in st.terms] + [0]) * 2.0 ** (new[t] - st.shift)
+                < NARROW_MIN_COEF for st in sts):
             new[t + WIDE] = 1
+            del new[t]      # rebuilt at each leg's 64-bit shift, then shared
     return new
 
 

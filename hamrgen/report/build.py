@@ -298,14 +298,15 @@ def _not_chosen(choice: dict | None, key: str) -> str:
     if t is None:
         return head + "did not run it (its body does not fly)"
     if "law_failed" in t:
-        return head + f"left it to the law: its run failed ({t['law_failed']})"
-    if "guard_hold_ms" not in t and "guard_failed" not in t:
-        return (head + f"left it to the law: its runs held {t['law_hold_ms']:g} ms at most, "
-                f"within {choice.get('limit_ms', 10):g} ms" + (f" ({t['note']})" if t.get("note") else ""))
+        return head + f"left it to the law: a run under the law went unstable ({t['law_failed']})"
+    if "guarded" not in t:
+        return (head + f"left it to the law: its runs held a lift {t['law_hold_ms']:g} ms at most, "
+                f"within {choice.get('limit_ms', 10):g} ms")
     if "guard_failed" in t:
-        return head + f"left it to the law: guarded, its run failed ({t['guard_failed']})"
-    return (head + f"left it to the law: guarded, its runs held {t['guard_hold_ms']:g} ms with "
-            f"E_track {t['guard_E_track']:g} % (the law: {t['law_hold_ms']:g} ms, "
+        return head + f"left it to the law: guarded, a run failed ({t['guard_failed']})"
+    return (head + f"left it to the law: guarded, its runs held a stop "
+            f"{t.get('guard_any_hold_ms', t.get('guard_hold_ms', 0)):g} ms with E_track "
+            f"{t['guard_E_track']:g} % (the law: a lift {t['law_hold_ms']:g} ms, "
             f"{t['law_E_track']:g} %)")
 
 
@@ -651,16 +652,18 @@ def choice_line(ch: dict) -> str:
     def side(t: dict, pre: str) -> str:
         if f"{pre}failed" in t:
             return f"failed ({t[pre + 'failed']})"
-        return f"held {t[pre + 'hold_ms']:g} ms, E_track {t[pre + 'E_track']:g} %"
+        hold = t.get(pre + "any_hold_ms", t[pre + "hold_ms"]) if pre == "guard_" else t[pre + "hold_ms"]
+        return f"held {hold:g} ms, E_track {t[pre + 'E_track']:g} %"
     cells = []
     for k, t in sorted(trials.items()):
         cell = f"{k} {side(t, 'law_')}"
         if "guarded" in t:
             cell += f" -> guarded {side(t, 'guard_')} ({'kept' if t['guarded'] else 'not kept'})"
-        cells.append(cell + (f" ({t['note']})" if t.get("note") else ""))
+        cells.append(cell)
     chosen = ch.get("references") or []
     return ("Stop guard chosen from the robot's runs (auto; docs/design.md, \"The guard chosen from "
-            f"the robot's runs\"): {ch.get('rule', '')}. Worst of {_seeds(ch)}, under the law: "
+            f"the robot's runs\"): {ch.get('rule', '')}. Worst of {_seeds(ch)}, under the law (the "
+            "lifts' longest hold; guarded: any actuator's): "
             + "; ".join(cells) + ". Guarded: " + (", ".join(chosen) if chosen else "none") + ".")
 
 

@@ -7,11 +7,12 @@ below 1) lands. Each such reference runs on the whole robot under the paper's la
 the compiled firmware, on the seeds and in the window the verdict judges
 (:data:`CONTROLLER_SEEDS`, the run's own window). One whose worst seed holds a lift past
 its stop for longer than a run allows (:data:`HARD_STOP_LIMIT_S`, the verdict's 10 ms)
-runs again with the guard on its lifts, and keeps it where no seed then holds a stop so
+runs again with the guard on its lifts, and keeps it where no seed then holds any stop so
 long and the worst seed's E_track (the worst channel's) is lower. Nothing here is tuned:
 the limit is the verdict's, the comparison the verdict's metric, and a reference the
-guard does not help keeps the law. A run that fails (the loop goes unstable) counts
-against the side it ran on. The choice and its evidence are recorded in
+guard does not help keeps the law. A guarded run that goes unstable (or a guarded core
+that cannot be generated) keeps the law; so does a law run that goes unstable, which
+leaves nothing to compare with (the verdict's own run then fails). The choice and its evidence are recorded in
 ``Design.tuning["stop_guard_choice"]`` and the build's report.
 """
 
@@ -23,41 +24,45 @@ from typing import Callable
 
 from hamrgen.design.pipeline import STOP_GUARD_AUTO, Design, design
 from hamrgen.design.stance import supported_fraction
-from hamrgen.errors import UserError
+from hamrgen.errors import CodegenError
 from hamrgen.plant.whole_robot import UnstableError
 from hamrgen.sil.store import firmware
 from hamrgen.whole.run import HARD_STOP_LIMIT_S, RunSpec, run
 from hamrgen.whole.validation import CONTROLLER_SEEDS, WORKERS, parallel_map
 
 RULE = ("a flying reference whose run under the law holds a lift past its hard stop over "
-        f"{HARD_STOP_LIMIT_S * 1e3:g} ms on a seed, where the guarded runs hold none that long "
+        f"{HARD_STOP_LIMIT_S * 1e3:g} ms on a seed, where the guarded runs hold no stop that long "
         "and the worst seed tracks better")
 
 
 def _trial(des: Design, fw, key: str, seed: int, seconds: float | None) -> dict:
-    """One run of reference ``key``: its longest hold past a stop (ms, and whose), the worst
-    channel's E_track (%), or the reason it failed."""
+    """One run of reference ``key``: the lifts' longest hold past a stop and any actuator's
+    (ms), the worst channel's E_track (%), or the reason the run went unstable."""
     ref = des.references[key]
     try:
         r = run(des, RunSpec(ref.spec.gait, ref.spec.freq_Hz, seconds=seconds, seed=seed), fw=fw,
                 allow_hard_stop=True, check_twin=False)
-    except (UnstableError, UserError) as exc:
-        return {"failed": str(exc).splitlines()[0]}
+    except UnstableError as exc:
+        return {"failed": f"seed {seed}: {str(exc).splitlines()[0]}"}
     hold = r.metrics["hard_stop"]
-    return {"hold_ms": round(float(hold["held_s"]) * 1e3, 2) if hold else 0.0,
-            "channel": hold["channel"] if hold else None,
+    return {"hold_ms": round(float(r.metrics["hard_stop_lift_s"]) * 1e3, 2),
+            "any_hold_ms": round(float(hold["held_s"]) * 1e3, 2) if hold else 0.0,
             "E_track": round(float(r.metrics["E_track_max"]), 2)}
 
 
 def _worst(runs: list[dict]) -> dict:
-    """The worst of a reference's seeds: the longest hold (and whose), the largest E_track,
-    the first failure."""
+    """The worst of a reference's seeds: the longest holds and the largest E_track of the
+    runs that ran, and the first failure."""
+    ran = [r for r in runs if "failed" not in r]
+    out: dict = {}
+    if ran:
+        out = {"hold_ms": max(r["hold_ms"] for r in ran),
+               "any_hold_ms": max(r["any_hold_ms"] for r in ran),
+               "E_track": max(r["E_track"] for r in ran)}
     failed = next((r["failed"] for r in runs if "failed" in r), None)
     if failed:
-        return {"failed": failed}
-    top = max(runs, key=lambda r: r["hold_ms"])
-    return {"hold_ms": top["hold_ms"], "channel": top["channel"],
-            "E_track": max(r["E_track"] for r in runs)}
+        out["failed"] = failed
+    return out
 
 
 def choose_stop_guard(des: Design, progress: Callable[[str], None] | None = None,
@@ -72,6 +77,8 @@ def choose_stop_guard(des: Design, progress: Callable[[str], None] | None = None
     if asked.stop_guard != STOP_GUARD_AUTO or "stop_guard_choice" in des.tuning \
             or des.options.stop_guard != "off":
         return des
+    if not seeds:
+        raise ValueError("choose_stop_guard: give at least one seed")
     say = progress or (lambda s: None)
     record: dict = {"rule": RULE, "seeds": list(seeds), "limit_ms": HARD_STOP_LIMIT_S * 1e3,
                     "trials": {}, "references": []}
@@ -91,7 +98,10 @@ def choose_stop_guard(des: Design, progress: Callable[[str], None] | None = None
     jobs = [(k, s) for k in flying for s in seeds]
 
     def trials(d: Design, keys: list[str]) -> dict[str, dict]:
-        fw = firmware(d, cache, say)
+        try:
+            fw = firmware(d, cache, say)
+        except CodegenError as exc:     # a core that cannot be generated: no run to judge
+            return {k: {"failed": f"the core: {str(exc).splitlines()[0]}"} for k in keys}
         todo = [(k, s) for k, s in jobs if k in keys]
         got = parallel_map(lambda job: _trial(d, fw, job[0], job[1], seconds), todo, WORKERS)
         return {k: _worst([g for (kk, _), g in zip(todo, got) if kk == k]) for k in keys}
@@ -103,12 +113,9 @@ def choose_stop_guard(des: Design, progress: Callable[[str], None] | None = None
     for k in flying:
         w = law[k]
         record["trials"][k] = {"law_" + n: v for n, v in w.items()}
-        if "failed" in w:
-            continue     # the law's own run failed: nothing to compare the guard with
-        if w["hold_ms"] > HARD_STOP_LIMIT_S * 1e3 + 1e-9:
-            if w["channel"] and not w["channel"].endswith(".lift"):
-                record["trials"][k]["note"] = "a swing's hold: the lifts' guard does not act on it"
-                continue
+        # a law run that went unstable leaves nothing to compare the guard with: the law
+        # stays (and the verdict's own run of that seed then fails)
+        if "failed" not in w and w["hold_ms"] > HARD_STOP_LIMIT_S * 1e3 + 1e-9:
             held.append(k)
     if not held:
         return chosen(des, "auto: the robot's runs (none held a lift past its stop)")
@@ -121,7 +128,7 @@ def choose_stop_guard(des: Design, progress: Callable[[str], None] | None = None
     for k in held:
         g, t = tried[k], record["trials"][k]
         t.update({"guard_" + n: v for n, v in g.items()})
-        t["guarded"] = ("failed" not in g and g["hold_ms"] <= HARD_STOP_LIMIT_S * 1e3 + 1e-9
+        t["guarded"] = ("failed" not in g and g["any_hold_ms"] <= HARD_STOP_LIMIT_S * 1e3 + 1e-9
                         and g["E_track"] < t["law_E_track"])
         if t["guarded"]:
             keep.append(k)

@@ -444,6 +444,8 @@ def run(des: Design, spec: RunSpec, robot: Robot | None = None, closed: dict | N
         raise UnstableError(f"{exc}; --allow-hard-stop records the hold in RUN.json instead of "
                             "stopping") from None
     stop = hard_stop_hold(seg.q_m, plant.hard_stop_m, plant.period_s)
+    # the lifts' own longest hold (a swing's can be the run's longest and hide it)
+    lift_stop = hard_stop_hold(seg.q_m[:, 1::2], np.asarray(plant.hard_stop_m)[1::2], plant.period_s)
     energy = {k: float(f"{v:.6g}") for k, v in ledger(energy0, plant.energy()).items()}
     stream = (seg.vm_counts, seg.v_counts, seg.fw_dac, seg.telemetry, command)
     if check_twin:
@@ -485,6 +487,7 @@ def run(des: Design, spec: RunSpec, robot: Robot | None = None, closed: dict | N
             **stop, "channel": f"{robot.legs[stop['channel'] // 2]}."
                                f"{('swing', 'lift')[stop['channel'] % 2]}",
             "over_limit": stop["held_s"] > HARD_STOP_LIMIT_S + 1e-12},
+        "hard_stop_lift_s": 0.0 if lift_stop is None else float(lift_stop["held_s"]),
         "energy_ledger": energy,
         "firmware": {"design_sha256": core.design_hash, "references": len(core.refs),
                      "integral_action": bool(fw_des.controllers[0].integral),
