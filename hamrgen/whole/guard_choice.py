@@ -118,7 +118,8 @@ def choose_stop_guard(des: Design, progress: Callable[[str], None] | None = None
         if "failed" not in w and w["hold_ms"] > HARD_STOP_LIMIT_S * 1e3 + 1e-9:
             held.append(k)
     if not held:
-        return chosen(des, "auto: the robot's runs (none held a lift past its stop)")
+        return chosen(des, "auto: the robot's runs (none held a lift past its stop over "
+                           f"{HARD_STOP_LIMIT_S * 1e3:g} ms)")
     opts = dataclasses.replace(des.options, stop_guard="lift", stop_guard_refs=tuple(held))
     guarded = design(des.identification, opts, des.reference_set, reuse=des,
                      tuning=des.tuning, requested=asked)
