@@ -33,8 +33,6 @@ from hamrgen.ident.records import Records, records_from_files
 from hamrgen.report.build import failed_metric_lines
 from hamrgen.robot.load import Robot
 from hamrgen.robot.load import load as load_robot
-from hamrgen.tuning import tuned_design
-from hamrgen.whole.guard_choice import choose_stop_guard
 from hamrgen.sil.validation import REPLICAS, Validation
 from hamrgen.sweep.engine import SweepResult, default_robots
 from hamrgen.sweep.engine import sweep as sweep_grid
@@ -42,7 +40,7 @@ from hamrgen.sweep.grid import Grid
 from hamrgen.sweep.report import sweep_report
 from hamrgen.whole.run import RunResult, RunSpec
 from hamrgen.whole.run import run as run_whole
-from hamrgen.workspace import load_design, save_design
+from hamrgen.workspace import load_design, save_design, tuned_guarded_design
 from hamrgen.sil.validation import validate as validate_core
 
 Progress = Callable[[str], None]
@@ -79,8 +77,7 @@ def design(identification: Identification, options: DesignOptions = DesignOption
     default) guards the lifts of the references whose runs on the whole robot under the law
     hold a lift past its stop over 10 ms on one of the verdict's seeds, where the guard helps (docs/design.md, "The guard chosen
     from the robot's runs"; the record in ``Design.tuning["stop_guard_choice"]``)."""
-    return choose_stop_guard(tuned_design(identification, options, reference_set, progress, reuse),
-                             progress)
+    return tuned_guarded_design(identification, options, reference_set, progress, reuse)
 
 
 #: The name ``import hamrgen`` exports it under: ``hamrgen.design`` is the subpackage.

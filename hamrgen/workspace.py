@@ -67,6 +67,13 @@ def simulated_identification(robot: Robot, say: Say | None = None,
     return records, identify(robot, ident_options, records, progress=say)
 
 
+def tuned_guarded_design(ident, options: DesignOptions, reference_set: ReferenceSet,
+                         say: Say | None = None, reuse: Design | None = None) -> Design:
+    """The design every front end makes: the tuning search's (:func:`tuned_design`), then
+    ``stop_guard = "auto"``'s references from the robot's runs (:func:`choose_stop_guard`)."""
+    return choose_stop_guard(tuned_design(ident, options, reference_set, say, reuse), say)
+
+
 def build_design(robot: Robot, ident_options: IdentOptions, options: DesignOptions,
                  reference_set: ReferenceSet, path: Path, say: Say) -> tuple[Design, dict, str]:
     """The design of a build folder's design file ``path``: (design, identification report,
@@ -88,13 +95,13 @@ def build_design(robot: Robot, ident_options: IdentOptions, options: DesignOptio
                 say("design: up to date (design.json)")
                 return prev, prev_report["identification"], "reused"
             say("design: design options changed; redesigning on the stored identification")
-            des = choose_stop_guard(tuned_design(ident, options, reference_set, say, reuse=prev), say)
+            des = tuned_guarded_design(ident, options, reference_set, say, reuse=prev)
             artifact.save(des, path, {"identification": prev_report["identification"],
                                       "limits": limits(des)})
             return des, prev_report["identification"], "redesigned"
     say("design: recording rest, identification and validation runs on the simulated robot")
     records, ident = simulated_identification(robot, say, ident_options)
-    des = choose_stop_guard(tuned_design(ident, options, reference_set, say), say)
+    des = tuned_guarded_design(ident, options, reference_set, say)
     report = identification_report(ident, records, freqs_Hz=reference_set.freqs_Hz)
     artifact.save(des, path, {"identification": report, "limits": limits(des)})
     return des, report, "designed"
@@ -130,7 +137,7 @@ def design_for_run(robot: Robot, say: Say | None) -> tuple[Design, Path | None]:
         say(f"run: no --design given and no build of {robot.name}: designing it now (about 2 "
             "min; pass --design DESIGN.json, or run `hamrgen build` once, to skip this)")
     _, ident = simulated_identification(robot, say)
-    return choose_stop_guard(tuned_design(ident, DesignOptions(), ReferenceSet(), say), say), None
+    return tuned_guarded_design(ident, DesignOptions(), ReferenceSet(), say), None
 
 
 def build_firmware(des: Design, folder: Path, say: Say) -> tuple[Core, str]:
@@ -162,5 +169,6 @@ def compiled_firmware(des: Design, folder: str | Path | None, scratch: Path) -> 
     return fw.compile()
 
 
-__all__ = ["load_design", "save_design", "limits", "simulated_identification", "build_design",
+__all__ = ["load_design", "save_design", "limits", "simulated_identification",
+           "tuned_guarded_design", "build_design",
            "stored_identification", "design_for_run", "build_firmware", "compiled_firmware"]

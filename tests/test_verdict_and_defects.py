@@ -595,7 +595,8 @@ def test_a_hold_past_a_stop_names_the_opt_in_that_pushes_it_back():
     assert ("the default's choice (auto, seeds 0, 1, 2) left it to the law: its runs held a lift "
             "3.6 ms at most, within 10 ms") in held, held
     assert "pronk-10Hz held 3.6 ms, E_track 20.8 %; pronk-20Hz failed (the chassis" in choice_line(choice)
-    choice["trials"]["pronk-10Hz"].update(guard_hold_ms=12.0, guard_E_track=22.0, guarded=False)
+    choice["trials"]["pronk-10Hz"].update(guard_hold_ms=12.0, guard_any_hold_ms=12.0,
+                                          guard_E_track=22.0, guarded=False)
     (held, _) = limits_met(c, [], "off", None, choice)
     assert "guarded, its runs held a stop 12 ms with E_track 22 % (the law: a lift 3.6 ms, 20.8 %)" in held
     c2 = {"over_bounds": [x.replace("10Hz", "20Hz") for x in c["over_bounds"][:2]]}

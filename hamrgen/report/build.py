@@ -258,8 +258,8 @@ def limits_met(checks: dict, limits: list, stop_guard: str | None = None,
         elif sensing:
             out.append(f"{metric}: limited by the estimate it tracks, {sensing.get('text', '')}")
     def unguarded(key: str) -> bool:   # built without the guard on reference ``key``
-        return (stop_guard is not None and stop_guard not in GUARDED) or (
-            stop_guard is not None and guarded is not None and key not in guarded)
+        return stop_guard is not None and (stop_guard not in GUARDED
+                                           or (guarded is not None and key not in guarded))
 
     def hint(kind: str | None, key: str) -> str:
         # "lift" guards the lifts, "both" the swings too (design/guard.py's GUARDED); a
@@ -285,7 +285,7 @@ def limits_met(checks: dict, limits: list, stop_guard: str | None = None,
 
 
 def _seeds(choice: dict) -> str:
-    seeds = choice.get("seeds", [choice.get("seed", 0)])
+    seeds = choice["seeds"]
     return f"seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))}"
 
 
@@ -305,7 +305,7 @@ def _not_chosen(choice: dict | None, key: str) -> str:
     if "guard_failed" in t:
         return head + f"left it to the law: guarded, a run failed ({t['guard_failed']})"
     return (head + f"left it to the law: guarded, its runs held a stop "
-            f"{t.get('guard_any_hold_ms', t.get('guard_hold_ms', 0)):g} ms with E_track "
+            f"{t['guard_any_hold_ms']:g} ms with E_track "
             f"{t['guard_E_track']:g} % (the law: a lift {t['law_hold_ms']:g} ms, "
             f"{t['law_E_track']:g} %)")
 
@@ -652,7 +652,8 @@ def choice_line(ch: dict) -> str:
     def side(t: dict, pre: str) -> str:
         if f"{pre}failed" in t:
             return f"failed ({t[pre + 'failed']})"
-        hold = t.get(pre + "any_hold_ms", t[pre + "hold_ms"]) if pre == "guard_" else t[pre + "hold_ms"]
+        # the law's side: the lifts' hold (the candidate's test); guarded: any actuator's
+        hold = t[pre + ("any_hold_ms" if pre == "guard_" else "hold_ms")]
         return f"held {hold:g} ms, E_track {t[pre + 'E_track']:g} %"
     cells = []
     for k, t in sorted(trials.items()):
