@@ -27,6 +27,7 @@ from hamrgen.sil.host import HostCore, as_records
 from hamrgen.sil.snapshot import CoreState
 from hamrgen.whole.locomotion import window_cycle_metric
 import hamrgen.whole.run as whole_run
+import hamrgen.sil.twin_check as twin_check_mod
 from hamrgen.whole.run import RunSpec, run
 
 
@@ -189,7 +190,7 @@ def test_the_segmented_twin_check_sees_the_learning_state(des, tmp_path, monkeyp
     core, stream = r.stream
     lib = next(tmp_path.rglob(LIBRARY))
     assert whole_run.twin_check(core, [stream], lib, segment_ticks=128) == [(0, None)]
-    real = whole_run._c_images
+    real = twin_check_mod._c_images
     for field, where in (("lwl", "tx"), ("lpend", "ctrl")):
         def corrupted(host, streams, at, field=field, where=where):
             out = real(host, streams, at)
@@ -201,7 +202,7 @@ def test_the_segmented_twin_check_sees_the_learning_state(des, tmp_path, monkeyp
             out[at.index((0, 768)), off] ^= 1
             return out
 
-        monkeypatch.setattr(whole_run, "_c_images", corrupted)
+        monkeypatch.setattr(twin_check_mod, "_c_images", corrupted)
         bad = whole_run.twin_check(core, [stream], lib, segment_ticks=128)
         assert bad[0][0] >= 1, (field, bad)
         assert bad[0][1].startswith("tick 767: the twin's state after it differs") or \

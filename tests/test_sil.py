@@ -139,10 +139,14 @@ def test_the_sils_frequencies_in_processes_give_the_serial_runs(des, built, monk
     assert sorted(par) == sorted(ser) == [30.0, 50.0]
     for f in batches:
         for a, b in zip(par[f], ser[f]):
-            assert a.trial == b.trial and a.mismatches == b.mismatches == 0
+            # the twin check is validate()'s, after the batches (of every stream at once)
+            assert a.trial == b.trial and a.mismatches is None and b.mismatches is None
+            assert all(np.array_equal(x, y) for x, y in zip(a.stream[:4], b.stream[:4]))
             for kind in ("fixed", "float"):
                 assert np.array_equal(a.q_hat[kind], b.q_hat[kind])
                 assert np.array_equal(a.q[kind], b.q[kind])
+    flat = [r.stream for f in sorted(par) for r in par[f]]
+    assert val.parallel_twin_check(core, flat, lib, 2) == [(0, None)] * len(flat)
 
 
 # The twin replays each faulted run in Python (~90 % of the campaign's time): the default

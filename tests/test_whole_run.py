@@ -20,7 +20,7 @@ from hamrgen.codegen.firmware import LIBRARY, generate
 from hamrgen.robot.load import embedded_text, load
 from hamrgen.checks.fuzz import TEST_DESIGN, load_design
 from hamrgen.whole.locomotion import kinematic_step_length_m, locomotion
-import hamrgen.whole.run as whole_run
+import hamrgen.sil.twin_check as twin_check_mod
 from hamrgen.sil.snapshot import CoreState
 from hamrgen.whole.run import (RunError, RunSpec, build_folder_firmware, hard_stop_hold,
                                     matched_sinusoids, run, twin_check)
@@ -287,7 +287,7 @@ def test_the_segmented_twin_check_is_the_continuous_one(des, tmp_path, monkeypat
     fw[300, 2] ^= 1
     bad = twin_check(core, [(stream[0], stream[1], fw, stream[3], stream[4])], lib, segment_ticks=128)
     assert bad[0][0] == 1 and bad[0][1].startswith("tick 300:")
-    real = whole_run._c_images
+    real = twin_check_mod._c_images
 
     def corrupted(host, streams, at):
         out = real(host, streams, at)
@@ -297,7 +297,7 @@ def test_the_segmented_twin_check_is_the_continuous_one(des, tmp_path, monkeypat
         out[at.index((0, 256)), off] ^= 1          # transmission 0's first residual, before tick 256
         return out
 
-    monkeypatch.setattr(whole_run, "_c_images", corrupted)
+    monkeypatch.setattr(twin_check_mod, "_c_images", corrupted)
     bad = twin_check(core, [stream], lib, segment_ticks=128)
     assert bad[0][0] >= 1 and bad[0][1].startswith("tick 255: the twin's state after it differs"), bad
     assert "R" in bad[0][1]

@@ -26,15 +26,15 @@ from typing import Callable
 import numpy as np
 
 from hamrgen.codegen.floatloop import FloatCore
-from hamrgen.codegen.twin import CoreTwin
 from hamrgen.errors import CodegenError
 from hamrgen.plant.drives import (MEASURE_CYCLES, SETTLE_CYCLES, SINE_AMPLITUDE_M, sine_drive_V,
                                   small_signal_drive_V)
 from hamrgen.plant import factory
 from hamrgen.plant.rig import RobotPlant
 from hamrgen.sil.experiments import channel_pair, cycle_metric, integral_on, stance_ground_offset_m
-from hamrgen.sil.host import HostCore, as_records, parse_telemetry
+from hamrgen.sil.host import HostCore, parse_telemetry
 from hamrgen.sil.lockstep import Lockstep
+from hamrgen.sil.twin_check import parallel_twin_check, twin_check
 from hamrgen.robot.shape import N_CHANNELS, N_LEGS
 
 
@@ -65,12 +65,15 @@ class TrialResult:
     q_hat: dict[str, np.ndarray]
     q_ref: dict[str, np.ndarray]
     dq_shadow_m: np.ndarray         # fixed minus float estimate on the same ADC input (T, 8)
-    mismatches: int                 # ticks where the twin differed from the C
+    mismatches: int | None          # ticks where the twin differed from the C (None: not checked yet)
     dac_in_range: bool
     gated_ticks: int = 0            # ticks where the innovation gate held a transmission
     #: what the firmware read and wrote, (vm, v, fw_dac) counts (T, 8) each: the PIL stage
     #: replays these very streams (hamrgen.targets.cortex_m.pil.sil_streams)
     counts: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    #: the same with the telemetry and the trial's command: the twin check's stream
+    #: (hamrgen.sil.twin_check)
+    stream: tuple | None = None
 
 
 @dataclass
@@ -144,15 +147,26 @@ def open_loop_drive(plant: RobotPlant, trials: list[Trial], n: int, u0_V: float)
     return out
 
 
+def trial_command(core, t: Trial) -> tuple[int, bool, bool] | None:
+    """What a trial sets on the core before its first tick: (reference, enable, integral
+    action) for a controller trial, None for an estimator trial (the core stays disabled)."""
+    return None if t.gait is None else (ref_index(core, t.gait, t.freq_Hz), True, t.integral)
+
+
 def _command_all(loop, core, trials: list[Trial]) -> None:
     for b, t in enumerate(trials):
-        if t.gait is not None:
-            loop.integral(t.integral, which=[b])
-            loop.command(ref_index(core, t.gait, t.freq_Hz), True, which=[b])
+        cmd = trial_command(core, t)
+        if cmd is not None:
+            loop.integral(cmd[2], which=[b])
+            loop.command(cmd[0], cmd[1], which=[b])
 
 
-def run_batch(des, core, lib_path, trials: list[Trial], seed: int = 11) -> list[TrialResult]:
-    """Fixed (native SIL), twin check and float runs of trials sharing one frequency."""
+def run_batch(des, core, lib_path, trials: list[Trial], seed: int = 11,
+              check_twin: bool = True) -> list[TrialResult]:
+    """Fixed (native SIL), twin check and float runs of trials sharing one frequency.
+    ``check_twin`` False leaves the twin check to the caller (each result's ``stream``,
+    :func:`hamrgen.sil.twin_check.parallel_twin_check` over several batches; its
+    ``mismatches`` are then None)."""
     freqs = {t.freq_Hz for t in trials}
     if len(freqs) != 1:
         raise ValueError("one batch holds trials of one frequency")
@@ -169,41 +183,36 @@ def run_batch(des, core, lib_path, trials: list[Trial], seed: int = 11) -> list[
     plant.reset()
     seg = Lockstep(plant, host).run(n, dac_override=drive)
     tel = parse_telemetry(seg.telemetry)
-    recs = as_records(seg.telemetry)
     q_hat_fixed = scales.q_hat(tel["x_hat"])
     q_ref_fixed = scales.q_ref(tel["x_ref"])
 
-    # twin and float shadow on the very ADC counts the firmware read
-    twin, shadow = CoreTwin(core, B), FloatCore(des, core, B)
-    _command_all(twin, core, trials)
-    _command_all(shadow, core, trials)
-    mismatch = np.zeros(B, int)
+    # The float shadow on the very ADC counts the firmware read, and the float loop on its
+    # own plant (same robots and seed), in one pass: the shadow is rows 0..B-1 and the float
+    # run rows B..2B-1 of one FloatCore (each row's arithmetic is its own), so one float
+    # tick serves both; the tick loop's per-call overhead, not its arithmetic, is what this
+    # stage spends its time in. The twin replays the same counts afterwards, batched.
+    flt = FloatCore(des, core, 2 * B)
+    _command_all(flt, core, trials + trials)
+    plant_f = make_plant(des, trials, seed)
+    s = plant_f.reset()
     gated = np.zeros(B, int)
     dq = np.empty((n, B, N_CHANNELS))
-    for k in range(n):
-        vm, v = seg.vm_counts[k].astype(np.int32), seg.v_counts[k].astype(np.int32)
-        d = twin.step(vm, v)
-        bad = ~np.all(d == seg.fw_dac[k], axis=1)
-        # the whole telemetry record: estimate, reference, phase, gate, recovery, counters
-        bad |= twin.telemetry() != recs[k]
-        mismatch += bad
-        shadow.step(vm, v)
-        gated += shadow.loop.gated.any(axis=1)
-        dq[k] = q_hat_fixed[k] - shadow.q_hat_m
-    lo, hi = dac_range(core)
-    in_range = bool(np.all((seg.fw_dac >= lo) & (seg.fw_dac <= hi)))
-
-    # float loop on its own plant, same robots and seed
-    plant_f = make_plant(des, trials, seed)
-    fc = FloatCore(des, core, B)
-    _command_all(fc, core, trials)
-    s = plant_f.reset()
     q_f, qh_f, qr_f = (np.empty((n, B, N_CHANNELS)) for _ in range(3))
     for k in range(n):
         q_f[k] = plant_f.truth().q_m
-        d = fc.step(s.vm_counts, s.v_counts)
-        qh_f[k], qr_f[k] = fc.q_hat_m, fc.q_ref_m
-        s = plant_f.step(np.where(drive[k] >= 0, drive[k], d))
+        d_f = flt.step(np.concatenate([seg.vm_counts[k], s.vm_counts]),
+                       np.concatenate([seg.v_counts[k], s.v_counts]))
+        gated += flt.loop.gated[:B].any(axis=1)
+        q_hat = flt.q_hat_m
+        dq[k] = q_hat_fixed[k] - q_hat[:B]
+        qh_f[k], qr_f[k] = q_hat[B:], flt.q_ref_m[B:]
+        s = plant_f.step(np.where(drive[k] >= 0, drive[k], d_f[B:]))
+    streams = [(seg.vm_counts[:, b].copy(), seg.v_counts[:, b].copy(), seg.fw_dac[:, b].copy(),
+                seg.telemetry[:, b].copy(), trial_command(core, tr)) for b, tr in enumerate(trials)]
+    mismatch = ([bad for bad, _ in twin_check(core, streams, lib_path)] if check_twin
+                else [None] * B)
+    lo, hi = dac_range(core)
+    in_range = bool(np.all((seg.fw_dac >= lo) & (seg.fw_dac <= hi)))
 
     t_s = np.arange(n) * plant.period_s
     out = []
@@ -212,8 +221,7 @@ def run_batch(des, core, lib_path, trials: list[Trial], seed: int = 11) -> list[
             tr, t_s, {"fixed": seg.q_m[:, b], "float": q_f[:, b]},
             {"fixed": q_hat_fixed[:, b], "float": qh_f[:, b]},
             {"fixed": q_ref_fixed[:, b], "float": qr_f[:, b]},
-            dq[:, b], int(mismatch[b]), in_range, int(gated[b]),
-            (seg.vm_counts[:, b].copy(), seg.v_counts[:, b].copy(), seg.fw_dac[:, b].copy())))
+            dq[:, b], mismatch[b], in_range, int(gated[b]), streams[b][:3], streams[b]))
     return out
 
 
@@ -330,6 +338,12 @@ def validate(des, core, lib_path, freqs_Hz=None, gaits=None, seed: int = 11,
                  f"x {replicas} noise realisations in lockstep (fixed, twin check, float)"
                  + (f" on {_workers(freqs)} cores" if _workers(freqs) > 1 else ""))
     by_freq = _run_batches(des, core, lib_path, batches, seed, progress)
+    # the twin check of every trial at once: the twin's cost is per step, so every stream
+    # side by side in segments costs a segment's steps, not every batch's
+    flat = [r for f in freqs for r in by_freq[f]]
+    checks = parallel_twin_check(core, [r.stream for r in flat], lib_path, _workers(freqs))
+    for r, (bad, _) in zip(flat, checks):
+        r.mismatches = bad
     counts = {f: [(r.trial, r.counts) for r in by_freq[f]] for f in freqs}
     for f in freqs:
         conditions = conditions_of[f]
@@ -377,12 +391,13 @@ def _run_batches(des, core, lib_path, batches: dict, seed: int,
     if workers == 1:
         out = {}
         for f in freqs:
-            out[f] = run_batch(des, core, lib_path, batches[f], seed)
+            out[f] = run_batch(des, core, lib_path, batches[f], seed, False)
             say(f"SIL {f:g} Hz done")
         return out
     out = {}
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        futs = {pool.submit(run_batch, des, core, lib_path, batches[f], seed): f for f in freqs}
+        futs = {pool.submit(run_batch, des, core, lib_path, batches[f], seed, False): f
+                for f in freqs}
         for fut in as_completed(futs):
             out[futs[fut]] = fut.result()
             say(f"SIL {futs[fut]:g} Hz done ({len(out)} of {len(freqs)})")

@@ -21,7 +21,6 @@ import math
 import queue
 import threading
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -32,9 +31,9 @@ from hamrgen.errors import UserError
 from hamrgen.plant.whole_robot import UnstableError
 from hamrgen.robot.ground import COLUMNS, ENDS, ground_range
 from hamrgen.sil.experiments import LONG_RUN_BOUNDS
+from hamrgen.sil.twin_check import parallel_twin_check
 from hamrgen.whole.locomotion import window_cycle_metric
-from hamrgen.whole.run import (HARD_STOP_LIMIT_S, MEASURE_STRIDES, PAPER_RANGES, SEGMENT_TICKS,
-                               RunSpec, run, twin_check)
+from hamrgen.whole.run import HARD_STOP_LIMIT_S, MEASURE_STRIDES, PAPER_RANGES, RunSpec, run
 
 E_EST_TIP_BOUND = 15.0
 E_CONT_BOUND = 16.0
@@ -52,7 +51,7 @@ CONTROLLER_SEEDS = (0, 1, 2)
 #: over seconds (docs/design.md, "Anchoring"). Judged: over its last 15 strides actuator
 #: E_est <= LONG_RUN_E_EST_BOUND, leg-tip E_est <= LONG_RUN_TIP_BOUND, and the actuator
 #: E_est at most LONG_RUN_DRIFT_PP above its first window's
-LONG_RUN_S = 30.0     # its twin check runs in segments beside the short runs (run.twin_check)
+LONG_RUN_S = 30.0     # its twin check runs in segments beside the short runs (hamrgen.sil.twin_check)
 LONG_RUN_E_EST_BOUND = LONG_RUN_BOUNDS["E_est"]
 LONG_RUN_TIP_BOUND = LONG_RUN_BOUNDS["E_est_leg_tip"]
 LONG_RUN_DRIFT_PP = LONG_RUN_BOUNDS["drift_pp"]
@@ -195,31 +194,6 @@ def validate_whole(des, core, lib: Path, freqs_Hz=None, gaits=None,
                          "first_mismatch": r.metrics["first_mismatch"]} for r in ran)
     return WholeValidation(tuple(grouped), time.perf_counter() - t0, long_doc, ground_doc,
                            ground_runs, running_docs)
-
-
-def parallel_twin_check(core, streams: list[tuple], lib: Path, workers: int,
-                        segment_ticks: int = SEGMENT_TICKS) -> list[tuple[int, str | None]]:
-    """:func:`hamrgen.whole.run.twin_check` of ``streams`` split into ``workers`` batches of
-    about equal ticks, one process each: the twin's per-tick loop holds the GIL, so threads
-    would not use the second core. Results in ``streams``' order. Measured on 390k ticks of
-    whole-robot runs (a 30 s trot and short runs): one batch 8.0 s; two processes 6.0 s
-    with 2500-tick segments, 4.0 s with run.SEGMENT_TICKS = 625."""
-    if workers <= 1 or len(streams) <= 1:
-        return twin_check(core, streams, lib, segment_ticks)
-    groups: list[list[int]] = [[] for _ in range(workers)]
-    load = [0] * workers
-    for i in sorted(range(len(streams)), key=lambda i: -len(streams[i][0])):
-        g = load.index(min(load))          # the longest stream to the lightest batch
-        groups[g].append(i)
-        load[g] += len(streams[i][0])
-    groups = [g for g in groups if g]
-    out: list = [None] * len(streams)
-    with ProcessPoolExecutor(max_workers=len(groups)) as pool:
-        futs = [pool.submit(twin_check, core, [streams[i] for i in g], lib, segment_ticks) for g in groups]
-        for g, fut in zip(groups, futs):
-            for i, r in zip(g, fut.result()):
-                out[i] = r
-    return out
 
 
 def parallel_map(fn: Callable, items: list, workers: int,
