@@ -106,6 +106,11 @@ class _InnovationLoop(FloatLoop):
     """The float loop, keeping the largest innovation it has seen."""
 
     max_innovation_V = 0.0
+    RECORD = ("inn0", "inn1")
+
+    def observe(self, records: dict[str, np.ndarray]) -> None:
+        for name in self.RECORD:
+            self.max_innovation_V = max(self.max_innovation_V, float(np.abs(records[name]).max()))
 
     def step(self, *args, **kwargs):
         out = super().step(*args, **kwargs)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 
 from conftest import adc_counts
 from hamrgen.checks.fuzz import load_design
@@ -46,6 +47,40 @@ def test_native_and_numpy_float_loops_agree_on_closed_loop_experiments():
                       anchor_m=des.anchor_idle_m)
         loops.append(loop)
     _same_signals(loops[0].sig, loops[1].sig, "per-robot feedback")
+
+
+def test_the_native_lockstep_runs_the_python_loops_experiments_bit_for_bit(monkeypatch):
+    """run_experiments steps plant and float loop in C (hamrgen.sil.float_lockstep) on a
+    design that learns, anchors and guards a reference: the truth, the estimate and the DAC
+    counts of every tick, and the loop's signals after, are the Python loop's; the
+    innovation a subclass records (the tuning search's) is the one its step sees; and a NaN
+    command makes the Python loop run the experiment instead."""
+    import hamrgen.sil.float_lockstep as fl
+    from hamrgen.tuning import _InnovationLoop
+    des = load_design()
+    des = dataclasses.replace(des, options=dataclasses.replace(
+        des.options, learning="lift", learn_cut_Hz=100.0, stop_guard="lift",
+        stop_guard_refs=("trot-30Hz",)))
+    conds = [(False, None), (True, None), (False, "trot"), (True, "trot")]
+    calls = []
+    real = fl.run_native
+    monkeypatch.setattr("hamrgen.sil.experiments.run_native",
+                        lambda *a, **k: calls.append(1) or real(*a, **k))
+    a_loop, b_loop = _InnovationLoop.of(des, len(conds)), _InnovationLoop.of(des, len(conds))
+    a = run_experiments(des, 30.0, conds, 11, a_loop, settle_cycles=8)
+    b = run_experiments(des, 30.0, conds, 11, b_loop, settle_cycles=8, native=False)
+    assert calls and a_loop.max_innovation_V == b_loop.max_innovation_V > 0
+    for ra, rb in zip(a, b):
+        for x, y in ((ra.q, rb.q), (ra.q_hat, rb.q_hat), (ra.dac, rb.dac)):
+            assert x.dtype == y.dtype and np.array_equal(x, y)
+    _same_signals(a_loop.sig, b_loop.sig, "after the run")
+    assert np.abs(a_loop.sig["lwl1"]).max() > 0     # the learning statements ran
+    # a NaN command: the run starts again in Python, whose plant refuses the count it makes
+    for native in (True, False):
+        loop = FloatLoop.of(des, 2, native=native)
+        loop.dac_lsb_V = float("nan")
+        with np.errstate(invalid="ignore"), pytest.raises(ValueError, match="DAC counts must lie"):
+            run_experiments(des, 30.0, conds[2:4], 11, loop, settle_cycles=3)
 
 
 def test_native_and_numpy_agree_on_the_learning_terms_statements():

@@ -101,6 +101,13 @@ class FloatLoop:
         self.persistent, self.extra_names = p.persistent, tuple(p.c_inputs)
         self.reset()
 
+    #: signals a native run (hamrgen.sil.float_lockstep) records per tick for :meth:`observe`
+    RECORD: tuple[str, ...] = ()
+
+    def observe(self, records: dict[str, np.ndarray]) -> None:
+        """What a subclass learns from a native run's ``RECORD`` signals, (T, B, legs) by
+        name, as its ``step`` would have tick by tick (here: nothing)."""
+
     @classmethod
     def of(cls, des: Design, batch: int = 1, native: bool = True) -> "FloatLoop":
         return cls(float_programs(des), batch, native)
@@ -286,6 +293,27 @@ class PhaseLearning:
         self.pending = np.zeros((B, N_LEGS), bool)
         self._gains: dict | None = None
         self._idle: dict | None = None
+
+    def constant_inputs(self) -> dict[str, np.ndarray]:
+        """The inputs that do not change during a run: the gains (B, legs) by name."""
+        if self._gains is None:   # (the references do not change during the run)
+            self._gains = learning_gain_inputs(self.gain, self.tags, self.H)
+        return self._gains
+
+    def varying_names(self) -> list[str]:
+        """The inputs that change from tick to tick: the flags and the stride basis."""
+        return ["lb0", "lu", "la", "lw", *(f"lb{j}" for j in range(1, 2 * self.H + 1))]
+
+    def chunk(self, k0: int, k1: int, t_s: np.ndarray) -> dict[str, np.ndarray]:
+        """The varying inputs of ticks k0 .. k1 - 1, name -> (k1 - k0, B, legs), as
+        :meth:`inputs` gives them tick by tick (and with its state carried on): only a
+        learning tick has any that is not 0."""
+        out = {n: np.zeros((k1 - k0,) + self.prev.shape) for n in self.varying_names()}
+        for k in np.flatnonzero(learning_ticks(np.arange(k0, k1), N_LEGS).any(axis=1)) + k0:
+            got = self.inputs(int(k), t_s[k])
+            for n, a in out.items():
+                a[k - k0] = got[n]
+        return out
 
     def inputs(self, k: int, t_s: float) -> dict[str, np.ndarray]:
         if self._gains is None:   # (the references do not change during the run)

@@ -21,6 +21,7 @@ numpy stays the specification (``FloatLoop(native=False)``).
 from __future__ import annotations
 
 import ctypes
+from pathlib import Path
 from dataclasses import replace
 from typing import Any
 
@@ -32,6 +33,9 @@ from hamrgen.codegen.realtick import CASADI, evaluate
 from hamrgen.plant.compiled import casadi_source, load_cached
 
 NAME = "hamr_ftick"
+#: the loop behind the firmware core's step interface, for the SIL's native lockstep
+#: (hamrgen.sil.float_lockstep); appended to every tick's source
+SEGMENT_C = Path(__file__).with_name("float_segment.c")
 #: the compiled tick of each program structure this process has loaded
 _LIBS: dict[tuple, ctypes.CDLL] = {}
 
@@ -143,6 +147,9 @@ class NativeTick:
         if key not in _LIBS:
             _LIBS[key] = _compile(stmts, first_tick, feedback, free, self.outputs, len(slots))
         lib = _LIBS[key]
+        #: the compiled library: the tick, and the segment's step and record functions
+        #: (hamr_fseg_step, hamr_fseg_tel: hamrgen.sil.float_lockstep)
+        self.lib = lib
         self._batch = lib[f"{NAME}_batch"]
         self._batch.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int] + [ctypes.c_void_p] * 4
         self._batch.restype = ctypes.c_int
@@ -184,7 +191,7 @@ def _compile(stmts: list[Stmt], first_tick: dict[str, tuple[str, ...]],
         fns.append(ca.Function(f"{NAME}{int(first)}", [x, p, g],
                                [ca.vertcat(*[sig[n] for n in outputs])]))
     return load_cached(_source(fns, len(free), n_params, len(outputs)), NAME,
-                       what="the float loop's tick")
+                       what="the float loop's tick", libs=("-lm",))
 
 def _source(fns: list[ca.Function], n_x: int, n_p: int, n_y: int) -> str:
     """CasADi's C for the two ticks (steady, first) and the loop over (robot, leg) rows:
@@ -192,7 +199,11 @@ def _source(fns: list[ca.Function], n_x: int, n_p: int, n_y: int) -> str:
     text = casadi_source(fns, f"{NAME}.c")
     sz_w = max(max(fn.sz_w() for fn in fns), 1)
     sz_iw = max(fn.sz_iw() for fn in fns) + 1
-    return text + f"""
+    return text + _batch_source(n_x, n_p, n_y, sz_w, sz_iw) + SEGMENT_C.read_text()
+
+
+def _batch_source(n_x: int, n_p: int, n_y: int, sz_w: int, sz_iw: int) -> str:
+    return f"""
 /* Added by hamrgen.codegen.floatnative: the tick on n (robot, leg) rows, row-major. */
 static casadi_real {NAME}_w[{sz_w}];
 static casadi_int {NAME}_iw[{sz_iw}];

@@ -28,6 +28,7 @@ from hamrgen.plant.drives import (MEASURE_CYCLES, SETTLE_CYCLES, SINE_AMPLITUDE_
                                   small_signal_drive_V)
 from hamrgen.plant.factory import make_plant
 from hamrgen.robot.shape import N_CHANNELS, N_LEGS
+from hamrgen.sil.float_lockstep import NativeRun, run_native
 
 #: Controller validation with contact: the surface sits this fraction of each leg tip's
 #: vertical reference stroke above its lowest point (the feet are on the ground for the
@@ -87,7 +88,7 @@ def run_experiments(design: Design, freq_Hz: float, conditions: list[tuple[bool,
                     seed: int = 11, loop=None, feedback: bool = True,
                     settle_cycles: int = SETTLE_CYCLES,
                     plant_overrides: dict[str, float] | None = None,
-                    estimator_ground_m: float = 0.0) -> list[Run]:
+                    estimator_ground_m: float = 0.0, native: bool = True) -> list[Run]:
     """Several experiments at one stride frequency, batched in one loop: ``conditions``
     are (contact, gait) pairs, gait None for estimator validation (the operator's
     open-loop sine, as in `hamrgen simulate`, with the estimator judged). The runs last
@@ -96,7 +97,9 @@ def run_experiments(design: Design, freq_Hz: float, conditions: list[tuple[bool,
     after the design was made (:meth:`RobotPlant.set_param`): the robot drifted.
     ``estimator_ground_m``: the surface of the estimator trials with contact relative to
     the leg tips' rest height (0: the paper's single-leg setup; above: the foot meets it
-    with the leg retracted)."""
+    with the leg retracted). ``native``: plant and loop stepped in C when the loop can be
+    (:mod:`hamrgen.sil.float_lockstep`, the same runs bit for bit); False: tick by tick in
+    Python."""
     robot = design.robot
     h = robot.period_s
     n = int(np.ceil((settle_cycles + MEASURE_CYCLES) / freq_Hz / h)) + 1
@@ -147,18 +150,61 @@ def run_experiments(design: Design, freq_Hz: float, conditions: list[tuple[bool,
     # the learned term (a design that learns): on the controller trials with feedback
     learning = (PhaseLearning(design, [f"{g}-{freq_Hz:g}Hz" if g is not None and feedback else None
                                        for _, g in conditions]) if design.learning else None)
-    for k in range(n):
-        q[k] = plant.truth().q_m
-        d = loop.step(s.vm_counts, s.v_counts, x_ref[k], u_f[k], feedback=fb_arg, run=run,
-                      anchor_m=anchor if design.anchoring else None,
-                      extra=None if learning is None else learning.inputs(k, t[k]),
-                      guard_on=guard_on)
-        q_hat[k] = loop.x_hat[:, :, [0, 2]].reshape(B, N_CHANNELS)
-        dac[k] = d
-        s = plant.step(d)
+    got = None
+    if native and not (loop.extra_names and learning is None):
+        got = _native(loop, plant, n, x_ref, u_f, fb_arg, run, anchor if design.anchoring else None,
+                      learning, guard_on, t)
+        if got is None and not loop._first:
+            # a NaN command on the way: the Python loop runs the experiment afresh
+            return run_experiments(design, freq_Hz, conditions, seed, loop, feedback, settle_cycles,
+                                   plant_overrides, estimator_ground_m, native=False)
+    if got is not None:
+        q, dac = got.q_m, got.dac
+        q_hat = np.stack([got.records["x0"], got.records["x2"]], axis=-1).reshape(n, B, N_CHANNELS)
+        loop.observe(got.records)
+    else:
+        for k in range(n):
+            q[k] = plant.truth().q_m
+            d = loop.step(s.vm_counts, s.v_counts, x_ref[k], u_f[k], feedback=fb_arg, run=run,
+                          anchor_m=anchor if design.anchoring else None,
+                          extra=None if learning is None else learning.inputs(k, t[k]),
+                          guard_on=guard_on)
+            q_hat[k] = loop.x_hat[:, :, [0, 2]].reshape(B, N_CHANNELS)
+            dac[k] = d
+            s = plant.step(d)
     return [Run(t, q[:, b], q_hat[:, b], None if g is None else
                 x_ref[:, b][:, :, [0, 2]].reshape(n, N_CHANNELS), dac[:, b], freq_Hz)
             for b, (_, g) in enumerate(conditions)]
+
+
+def _native(loop: FloatLoop, plant, n: int, x_ref: np.ndarray, u_f: np.ndarray, feedback,
+            run: np.ndarray, anchor: np.ndarray | None, learning: PhaseLearning | None,
+            guard_on: np.ndarray, t: np.ndarray) -> NativeRun | None:
+    """The loop of :func:`run_experiments` in C: FloatLoop.step's inputs, per tick (the
+    reference, the feed-forward, the learning's flags and basis) and constant."""
+    B = loop.batch
+    per_robot = lambda a: np.repeat(np.asarray(a, float).reshape(-1, 1), N_LEGS, axis=1)  # noqa: E731
+    const = {"resync": np.zeros((B, N_LEGS)), "run": per_robot(run)}
+    if loop.guard_refs:
+        const["sgon"] = per_robot(np.broadcast_to(np.asarray(guard_on, float), (B,)))
+    if loop.anchoring:
+        if anchor is None:
+            return None     # the Python loop names what is missing
+        const["ath"] = np.broadcast_to(np.asarray(anchor, float), (B, N_LEGS))
+    names = [f"xr{i}" for i in range(4)] + ["uf0", "uf1"]
+    if learning is not None and loop.extra_names:
+        const.update(learning.constant_inputs())
+        names += learning.varying_names()
+
+    def varying(k0: int, k1: int) -> dict[str, np.ndarray]:
+        out = {f"xr{i}": x_ref[k0:k1, ..., i] for i in range(4)}
+        out.update({f"uf{a}": u_f[k0:k1, ..., a] for a in range(2)})
+        if len(names) > 6:
+            out.update(learning.chunk(k0, k1, t))
+        return out
+
+    gain = None if feedback is True else np.asarray(feedback, float).reshape(-1)
+    return run_native(loop, plant, n, names, varying, const, gain, ("x0", "x2", *loop.RECORD))
 
 
 def stance_ground_offset_m(ref) -> np.ndarray:
