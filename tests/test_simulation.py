@@ -87,6 +87,37 @@ def test_contact_switches_mid_run():
     assert np.all(tr.contact_force_N[0, :, 2] > 0)
 
 
+def test_the_native_rig_session_is_the_python_plants_tick_by_tick():
+    """record_drive steps the plant in C (plant/openloop.py): its ADC counts and every
+    truth signal are RobotPlant.step's and .truth's, tick by tick, with contact and noise,
+    and the plant ends where the Python steps leave it."""
+    from hamrgen.plant.factory import make_plant
+    from hamrgen.plant.record import record_drive
+    robot = load("hamr")
+    n = 700
+    drive = 60.0 + 45.0 * np.sin(np.arange(n)[:, None] / 40.0 + np.arange(8)[None, :])
+    tj = record_drive(robot, drive, contact=True, seed=7)
+    plant = make_plant(robot, "rig", contact=True, seed=7)
+    s = plant.reset()
+    for k in range(n):
+        assert np.array_equal(tj.adc_vm_counts[k], s.vm_counts[0]), k
+        assert np.array_equal(tj.adc_v_counts[k], s.v_counts[0]), k
+        tr = plant.truth()
+        for key, val in tj.truth.items():
+            assert np.array_equal(val[k], getattr(tr, key)[0]), (k, key)
+        s = plant.step(tj.dac_counts[k:k + 1])
+    assert np.ptp(tj.truth["contact_force_N"][:, :, 2]) > 0     # the foot met the floor
+    # the native run leaves the plant on the same tick: continuing in Python agrees
+    from hamrgen.plant.openloop import run_open_loop
+    p2 = make_plant(robot, "rig", contact=True, seed=7)
+    p2.reset()
+    run_open_loop(p2, tj.dac_counts[:, None])
+    assert np.array_equal(p2.last_sample.vm_counts, s.vm_counts)
+    assert np.array_equal(p2.truth().q_m, plant.truth().q_m)
+    nxt = np.full((1, 8), int(tj.dac_counts[-1, 0]))
+    assert np.array_equal(p2.step(nxt).v_counts, plant.step(nxt).v_counts)
+
+
 def test_trajectory_roundtrip(tmp_path):
     traj = open_loop_sine(ROBOT, 30.0, 80e-6, seconds=0.05, seed=3)
     path = tmp_path / "run.npz"

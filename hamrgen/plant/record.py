@@ -8,6 +8,7 @@ import numpy as np
 
 from hamrgen._version import __version__
 from hamrgen.plant.factory import make_plant
+from hamrgen.plant.openloop import run_open_loop
 from hamrgen.robot.load import Robot
 from hamrgen.robot.shape import N_CHANNELS, N_LEGS
 from hamrgen.trajectory import Trajectory
@@ -29,16 +30,18 @@ def record_drive(robot: Robot, drive_V: np.ndarray, contact: bool = False, seed:
     truth = {"q_m": np.empty((n, N_CHANNELS)), "qdot_m_per_s": np.empty((n, N_CHANNELS)),
              "leg_xz_m": np.empty((n, N_LEGS, 2)), "foot_m": np.empty((n, N_LEGS, 3)),
              "contact_force_N": np.empty((n, N_LEGS, 3))}
-    s = plant.reset()
-    every = max(1, n // 20)
-    for k in range(n):
-        rec["adc_vm_counts"][k], rec["adc_v_counts"][k] = s.vm_counts[0], s.v_counts[0]
-        tr = plant.truth()
+    plant.reset()
+    # in C (plant/openloop.py: RobotPlant.step's ticks bit for bit), in 20 parts for progress
+    every = max(1, -(-n // 20))
+    for a in range(0, n, every):
+        b = min(a + every, n)
+        got = run_open_loop(plant, dac[a:b, None])
+        rec["adc_vm_counts"][a:b], rec["adc_v_counts"][a:b] = got.vm_counts[:, 0], got.v_counts[:, 0]
+        tr = plant.truth_of(got.x)
         for key in truth:
-            truth[key][k] = getattr(tr, key)[0]
-        s = plant.step(dac[k:k + 1])
-        if progress and (k + 1) % every == 0:
-            progress(k + 1, n)
+            truth[key][a:b] = getattr(tr, key)[:, 0]
+        if progress:
+            progress(b, n)
     meta = {"robot": robot.name, "robot_toml": robot.text, "loop_hz": robot.loop_hz,
             "dac_lsb_V": float(el.dac_lsb_V[0, 0]), "adc_lsb_V": float(el.adc_lsb_V[0, 0]),
             "channels": list(robot.channel_names), "generator": f"hamrgen {__version__}",

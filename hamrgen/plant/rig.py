@@ -248,6 +248,29 @@ class RobotPlant:
             i_m_A=y[:, OUTPUT_LAYOUT["i_m_A"]].reshape(b, N_CHANNELS),
         )
 
+    def truth_of(self, x: np.ndarray, chunk: int = 2048) -> Truth:
+        """Ground truth of states this plant went through (T, B * legs, n_states), as
+        :meth:`truth` gives it tick by tick, with a leading T axis (a native run's records:
+        ``hamrgen.sil.lockstep.Segment.x``)."""
+        T, b = x.shape[0], self.batch
+        rows = x.reshape(T * b * N_LEGS, -1)
+        y = np.empty((rows.shape[0], self._tp._plant.n_outputs))
+        for a in range(0, T, chunk):
+            z = slice(a * b * N_LEGS, min(a + chunk, T) * b * N_LEGS)
+            y[z] = self._tp._plant.outputs(np.ascontiguousarray(rows[z]),
+                                           np.tile(self._tp.params, (min(chunk, T - a), 1)))
+        y = y.reshape(T, b * N_LEGS, -1)
+        return Truth(
+            q_m=x[..., _Q].reshape(T, b, N_CHANNELS),
+            qdot_m_per_s=x[..., _QD].reshape(T, b, N_CHANNELS),
+            vm_V=x[..., _VM].reshape(T, b, N_CHANNELS),
+            v_V=x[..., _V].reshape(T, b, N_CHANNELS),
+            leg_xz_m=y[..., OUTPUT_LAYOUT["leg_xz_m"]].reshape(T, b, N_LEGS, 2),
+            foot_m=y[..., OUTPUT_LAYOUT["foot_m"]].reshape(T, b, N_LEGS, 3),
+            contact_force_N=y[..., OUTPUT_LAYOUT["contact_force_N"]].reshape(T, b, N_LEGS, 3),
+            i_m_A=y[..., OUTPUT_LAYOUT["i_m_A"]].reshape(T, b, N_CHANNELS),
+        )
+
     def rest_dac(self) -> np.ndarray:
         """DAC counts nearest to u_0 = V_b / 2 on every channel, shape (B, 8)."""
         vb = self._tp.params[:, PARAM_INDEX["bias_V"]].reshape(self.batch, N_LEGS)[:, :1]

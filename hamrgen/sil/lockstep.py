@@ -24,6 +24,7 @@ import numpy as np
 
 from hamrgen.sil.host import HostCore
 from hamrgen.plant.compiled import load_cached
+from hamrgen.plant.openloop import EXCHANGE_H, adc_noise, kernel_source  # noqa: F401  (re-exported)
 from hamrgen.robot.shape import N_CHANNELS, N_LEGS
 
 
@@ -43,28 +44,6 @@ class _Spec(ctypes.Structure):
 class _Fns(ctypes.Structure):
     _fields_ = [("tick", ctypes.c_void_p), ("step", ctypes.c_void_p),
                 ("telemetry", ctypes.c_void_p)]
-
-
-#: the per-tick DAC/ADC exchange both native loops share (this one and hamrgen/whole/lockstep.c)
-EXCHANGE_H = Path(__file__).with_name("exchange.h")
-
-
-def kernel_source(kernel: Path, defines: str) -> str:
-    """A native loop's C: ``defines`` (its shape's #defines), then ``kernel`` with its
-    ``#include "exchange.h"`` replaced by that file's text (so that the compiled kernel's
-    cache key covers it)."""
-    text = kernel.read_text()
-    include = '#include "exchange.h"'
-    if text.count(include) != 1:
-        raise ValueError(f"{kernel} must include exchange.h once")
-    return defines + text.replace(include, EXCHANGE_H.read_text(), 1)
-
-
-def adc_noise(rng: np.random.Generator | None, n_ticks: int, batch: int) -> np.ndarray | None:
-    """The standard normals of ``n_ticks`` ADC samples (n_ticks, 2 (V^m, V), batch,
-    N_CHANNELS): the same draws, in the same order, as ``n_ticks`` calls of the plant's
-    ``step`` (None without noise)."""
-    return None if rng is None else rng.standard_normal((n_ticks, 2, batch, N_CHANNELS))
 
 
 @lru_cache(maxsize=1)

@@ -30,7 +30,7 @@ from hamrgen.plant.compiled import load_cached
 from hamrgen.plant.whole_robot import (RECORD_DEFINES, RECORD_LAYOUT, RECORD_QPOS, TICK_EVAL_FAILED,
                                        UnstableError, WholeRobotPlant)
 from hamrgen.sil.host import HostCore
-from hamrgen.sil.lockstep import adc_noise, kernel_source
+from hamrgen.plant.openloop import adc_noise, kernel_source
 from hamrgen.robot.shape import N_CHANNELS
 
 #: a transmission past its hard stop (|q| > stop) for longer than this fails the run

@@ -1,12 +1,12 @@
 /*
- * exchange.h - the per-tick exchange of a native SIL loop with the firmware, in the rules
- * of plant/electronics.py (the same double operations in the same order, so that a native
- * run equals stepping the plant from Python bit for bit): the DAC count the firmware wrote
- * to the amplifier's command, and a voltage to the ADC count the firmware reads.
+ * exchange.h - the per-tick exchange of a native loop with the firmware, in the rules of
+ * plant/electronics.py (the same double operations in the same order, so that a native run
+ * equals stepping the plant from Python bit for bit): the DAC count the firmware wrote to
+ * the amplifier's command, and a voltage to the ADC count the firmware reads.
  *
- * Shared by the rig's loop (sil/lockstep.c) and the whole robot's (whole/lockstep.c):
- * sil/lockstep.py's kernel_source() puts this text in place of their #include of it, after
- * their <math.h> and <stdint.h>.
+ * Shared by the rig's loops (sil/lockstep.c, plant/openloop.c) and the whole robot's
+ * (whole/lockstep.c): plant/openloop.py's kernel_source() puts this text in place of their
+ * #include of it, after their <math.h> and <stdint.h>.
  */
 
 /* The amplifier command of DAC count `count`: clip(count * lsb, v_min, v_max), volts. */
