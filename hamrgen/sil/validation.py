@@ -341,6 +341,8 @@ def validate(des, core, lib_path, freqs_Hz=None, gaits=None, seed: int = 11,
     # the twin check of every trial at once: the twin's cost is per step, so every stream
     # side by side in segments costs a segment's steps, not every batch's
     flat = [r for f in freqs for r in by_freq[f]]
+    if progress:
+        progress(f"SIL: twin check of every tick of the {len(flat)} runs")
     checks = parallel_twin_check(core, [r.stream for r in flat], lib_path, _workers(freqs))
     for r, (bad, _) in zip(flat, checks):
         r.mismatches = bad
