@@ -1,13 +1,16 @@
 """Cost of the float loop: FloatLoop.step per tick, numpy statements (the specification)
 against the native tick (hamrgen.codegen.floatnative, the default), and the tuning
-search's experiment batch at one frequency with each (not a test).
+search's experiment batch at one frequency three ways: the numpy loop, the native tick
+stepped from Python, and loop and plant in the SIL's native lockstep
+(hamrgen.sil.float_lockstep, run_experiments' default) (not a test).
 
 Both step the same realistic ADC counts (near the operating point, with noise) on the
 checked-in small design; the two are timed in alternating repeats, each figure the median
 over repeats of the mean over a block of ticks, all in one run. The experiment figure is
 ``hamrgen.sil.experiments.run_experiments`` on the search's batch (6 conditions x 4
-realisations, 30 Hz), float loop and plant together, and checks that the two give the
-same estimates bit for bit.
+realisations, 30 Hz), float loop and plant together: the median of ``--repeats`` runs of
+each way, alternating, and a check that all three give the same truth, estimates and
+commands bit for bit.
 
 Run: PYTHONPATH=. python benchmarks/float_loop_speed.py [--sizes 1 4 24] [--repeats 7]
 """
@@ -56,18 +59,26 @@ def main() -> None:
         a, b = statistics.median(times[False]), statistics.median(times[True])
         print(f"{n:5d} {a:9.0f} {b:9.0f} {a / b:8.1f}x")
     conds = [(c, g) for g in (None, "trot") for c in (False, True) for _ in range(4)]
-    print("# run_experiments, the search's batch at 30 Hz (float loop and rig plant), s")
-    out = {}
-    for nat in (False, True):
-        loop = FloatLoop.of(des, len(conds), native=nat)
-        t0 = time.perf_counter()
-        runs = run_experiments(des, 30.0, conds, 11, loop)
-        out[nat] = (time.perf_counter() - t0, runs)
-    same = all(np.array_equal(a.q_hat, b.q_hat) and np.array_equal(a.dac, b.dac)
-               for a, b in zip(out[False][1], out[True][1]))
-    print(f"numpy {out[False][0]:.1f} s, native {out[True][0]:.1f} s "
-          f"({out[False][0] / out[True][0]:.1f}x), {len(out[True][1][0].t_s)} ticks, "
-          f"the same estimates and commands bit for bit: {same}")
+    print(f"# run_experiments, the search's batch at 30 Hz (float loop and rig plant), s "
+          f"(median of {args.repeats})")
+    ways = {"numpy, Python steps": (False, False), "native tick, Python steps": (True, False),
+            "native lockstep": (True, True)}
+    secs: dict[str, list[float]] = {w: [] for w in ways}
+    runs: dict[str, list] = {}
+    for _ in range(args.repeats):
+        for way, (tick, lockstep) in ways.items():
+            loop = FloatLoop.of(des, len(conds), native=tick)
+            t0 = time.perf_counter()
+            runs[way] = run_experiments(des, 30.0, conds, 11, loop, native=lockstep)
+            secs[way].append(time.perf_counter() - t0)
+    ref = runs["numpy, Python steps"]
+    base = statistics.median(secs["numpy, Python steps"])
+    for way in ways:
+        same = all(np.array_equal(a.q, b.q) and np.array_equal(a.q_hat, b.q_hat)
+                   and np.array_equal(a.dac, b.dac) for a, b in zip(ref, runs[way]))
+        med = statistics.median(secs[way])
+        print(f"{way:>26}: {med:6.2f} s ({base / med:4.1f}x), bit for bit the numpy loop's: {same}")
+    print(f"({len(ref[0].t_s)} ticks of {len(conds)} robots)")
 
 
 if __name__ == "__main__":

@@ -109,8 +109,11 @@ class _InnovationLoop(FloatLoop):
     RECORD = ("inn0", "inn1")
 
     def observe(self, records: dict[str, np.ndarray]) -> None:
-        for name in self.RECORD:
-            self.max_innovation_V = max(self.max_innovation_V, float(np.abs(records[name]).max()))
+        # as step's max(m, tick's max) tick by tick: a tick whose max is NaN is passed over
+        per_tick = np.abs(np.stack([records[n] for n in self.RECORD])).max(axis=(0, 2, 3))
+        per_tick = per_tick[~np.isnan(per_tick)]
+        if per_tick.size:
+            self.max_innovation_V = max(self.max_innovation_V, float(per_tick.max()))
 
     def step(self, *args, **kwargs):
         out = super().step(*args, **kwargs)

@@ -65,11 +65,12 @@ def test_the_native_lockstep_runs_the_python_loops_experiments_bit_for_bit(monke
     calls = []
     real = fl.run_native
     monkeypatch.setattr("hamrgen.sil.experiments.run_native",
-                        lambda *a, **k: calls.append(1) or real(*a, **k))
+                        lambda *a, **k: calls.append(real(*a, **k)) or calls[-1])
     a_loop, b_loop = _InnovationLoop.of(des, len(conds)), _InnovationLoop.of(des, len(conds))
     a = run_experiments(des, 30.0, conds, 11, a_loop, settle_cycles=8)
     b = run_experiments(des, 30.0, conds, 11, b_loop, settle_cycles=8, native=False)
-    assert calls and a_loop.max_innovation_V == b_loop.max_innovation_V > 0
+    assert len(calls) == 1 and calls[0] is not None   # the native run ran, and only once
+    assert a_loop.max_innovation_V == b_loop.max_innovation_V > 0
     for ra, rb in zip(a, b):
         for x, y in ((ra.q, rb.q), (ra.q_hat, rb.q_hat), (ra.dac, rb.dac)):
             assert x.dtype == y.dtype and np.array_equal(x, y)

@@ -27,6 +27,7 @@ static uint16_t adc_count(double v, double offset, double noise_std, const doubl
     double c;
     if (n) { t = t + noise_std * *n; }
     c = floor(t / lsb + 0.5);
+    if (c != c) { c = 0.0; }   /* a NaN voltage (a failed plant): defined, not a sample */
     if (c < 0.0) { c = 0.0; }
     if (c > (double)max) { c = (double)max; }
     return (uint16_t)c;

@@ -70,8 +70,8 @@ def _kernel() -> ctypes.CDLL:
 
 @dataclass(frozen=True)
 class OpenLoopRun:
-    """Per tick k: the ADC sample of t_k (T, B, 8) and the plant's state at t_k (T, B * legs,
-    n_states), as ``RobotPlant.last_sample`` and its state read before ``step``."""
+    """Per tick k: the ADC sample of t_k (T, B, 8, uint16) and the plant's state at t_k (T,
+    B * legs, n_states), as ``RobotPlant.last_sample`` and its state read before ``step``."""
     vm_counts: np.ndarray
     v_counts: np.ndarray
     x: np.ndarray

@@ -251,7 +251,7 @@ class RobotPlant:
     def truth_of(self, x: np.ndarray, chunk: int = 2048) -> Truth:
         """Ground truth of states this plant went through (T, B * legs, n_states), as
         :meth:`truth` gives it tick by tick, with a leading T axis (a native run's records:
-        ``hamrgen.sil.lockstep.Segment.x``)."""
+        :class:`hamrgen.plant.openloop.OpenLoopRun`'s ``x``)."""
         T, b = x.shape[0], self.batch
         rows = x.reshape(T * b * N_LEGS, -1)
         y = np.empty((rows.shape[0], self._tp._plant.n_outputs))

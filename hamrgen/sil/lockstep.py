@@ -4,8 +4,9 @@
 and ``advance_native()``, today :class:`hamrgen.plant.rig.RobotPlant`) and a compiled core
 (:class:`hamrgen.sil.host.HostCore`) in ``sil/lockstep.c``: one native call runs a
 whole segment of ticks. The loop is the firmware's interface, raw ADC counts in and DAC
-counts out; the conversions (``sil/exchange.h``, shared with the whole robot's loop through
-:func:`kernel_source`) are those of ``plant/electronics.py``, so a native segment equals
+counts out; the conversions (``plant/exchange.h``, shared with the whole robot's loop and
+the rig's open-loop sessions through :func:`hamrgen.plant.openloop.kernel_source`) are those
+of ``plant/electronics.py``, so a native segment equals
 stepping the plant from Python tick by tick (tested), only faster.
 
 A segment may carry faults, all on the interface: ADC channels stuck at a count (a rail is

@@ -153,7 +153,7 @@ def parallel_twin_check(core, streams: list[tuple], lib: Path, workers: int,
     about equal ticks, one process each: the twin's per-tick loop holds the GIL, so threads
     would not use the second core. Results in ``streams``' order. Measured on 390k ticks of
     whole-robot runs (a 30 s trot and short runs): one batch 8.0 s; two processes 6.0 s
-    with 2500-tick segments, 4.0 s with run.SEGMENT_TICKS = 625."""
+    with 2500-tick segments, 4.0 s with SEGMENT_TICKS = 625."""
     if workers <= 1 or len(streams) <= 1:
         return twin_check(core, streams, lib, segment_ticks)
     groups: list[list[int]] = [[] for _ in range(workers)]

@@ -5,9 +5,12 @@ For every trial (estimator validation with the open-loop sine, or controller val
 with a trot/pronk reference; in air or with contact; 10-50 Hz) three loops run:
 
 * **fixed**: the compiled core closed with the plant natively (:mod:`sil.lockstep`);
-* **twin check**: the Python twin and a float *shadow* fed exactly the ADC counts the
-  firmware read, tick by tick: the twin must reproduce every DAC count and every telemetry
-  word (``bit_exact``); the shadow gives the estimate's fixed-minus-float error;
+* **twin check**: the Python twin fed exactly the ADC counts the firmware read must
+  reproduce every DAC count and every telemetry word (``bit_exact``), checked after the
+  runs for every trial at once (:mod:`hamrgen.sil.twin_check`: a stream in 625-tick
+  segments side by side, each from the C's state before it, and each seam's state
+  compared; a mismatched tick or seam counts one); a float *shadow* on the same counts
+  gives the estimate's fixed-minus-float error;
 * **float**: the float loop (:class:`hamrgen.codegen.floatloop.FloatCore`) closed with its own
   plant of the same robots and noise seed.
 
@@ -335,7 +338,7 @@ def validate(des, core, lib_path, freqs_Hz=None, gaits=None, seed: int = 11,
     batches = {f: batch_trials(f, gaits, replicas) for f in freqs}
     if progress:
         progress(f"SIL: {len(freqs)} frequencies x {len(conditions_of[freqs[0]])} experiments "
-                 f"x {replicas} noise realisations in lockstep (fixed, twin check, float)"
+                 f"x {replicas} noise realisations in lockstep (fixed and float; then the twin check)"
                  + (f" on {_workers(freqs)} cores" if _workers(freqs) > 1 else ""))
     by_freq = _run_batches(des, core, lib_path, batches, seed, progress)
     # the twin check of every trial at once: the twin's cost is per step, so every stream

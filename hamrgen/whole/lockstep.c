@@ -15,7 +15,7 @@
  *      the pre-drawn standard normal of this tick;
  *   5. a channel past its hard stop (|q| > stop) for more than stop_ticks consecutive
  *      records fails the run.
- * Steps 3 and 4's conversions are exchange.h's (hamrgen/sil/), shared with the rig's loop:
+ * Steps 3 and 4's conversions are exchange.h's (hamrgen/plant/), shared with the rig's loops:
  * the same double operations, in the same order, as WholeRobotPlant.step and
  * plant/electronics.py, so a run here equals the step-by-step Python run bit for bit (tested).
  */
