@@ -11,6 +11,7 @@ firmware for a reference its design lacks).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Callable
@@ -74,6 +75,23 @@ def tuned_guarded_design(ident, options: DesignOptions, reference_set: Reference
     return choose_stop_guard(tuned_design(ident, options, reference_set, say, reuse), say)
 
 
+def changed_options(prev: Design, options: DesignOptions, reference_set: ReferenceSet) -> str:
+    """What differs between a stored design's request and this one, for the build's
+    progress: each changed option and reference-set field with its old and new value
+    (a default that changed since the design was made shows up here too)."""
+    diffs = []
+    for label, old, new in (("", prev.requested, options), ("references: ", prev.reference_set,
+                                                             reference_set)):
+        if old is None:
+            diffs.append(f"{label}the stored design records no request")
+            continue
+        for f in dataclasses.fields(new):
+            a, b = getattr(old, f.name, None), getattr(new, f.name)
+            if a != b:
+                diffs.append(f"{label}{f.name} {a!r} -> {b!r}")
+    return "design options changed (" + ", ".join(diffs or ["none named"]) + ")"
+
+
 def build_design(robot: Robot, ident_options: IdentOptions, options: DesignOptions,
                  reference_set: ReferenceSet, path: Path, say: Say) -> tuple[Design, dict, str]:
     """The design of a build folder's design file ``path``: (design, identification report,
@@ -94,7 +112,8 @@ def build_design(robot: Robot, ident_options: IdentOptions, options: DesignOptio
             if prev.requested == options and prev.reference_set == reference_set:
                 say("design: up to date (design.json)")
                 return prev, prev_report["identification"], "reused"
-            say("design: design options changed; redesigning on the stored identification")
+            say(f"design: {changed_options(prev, options, reference_set)}; redesigning on the "
+                "stored identification")
             des = tuned_guarded_design(ident, options, reference_set, say, reuse=prev)
             artifact.save(des, path, {"identification": prev_report["identification"],
                                       "limits": limits(des)})

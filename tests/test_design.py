@@ -510,3 +510,15 @@ def test_build_reuse_is_keyed_on_what_each_stage_reads(des, tmp_path, monkeypatc
     with pytest.raises(Reidentified):
         build.stage_design(des.robot, replace(same, seed=same.seed + 1), gain, des.reference_set,
                            paths, print)
+
+
+def test_a_redesign_names_what_changed(des):
+    """A build folder whose stored design was asked for other options (or a default that
+    has changed since) says which, with the old and new values, before it redesigns."""
+    from hamrgen.workspace import changed_options
+    asked = des.requested or des.options
+    text = changed_options(des, replace(asked, k_p=2.0, stop_guard="off"),
+                           replace(des.reference_set, s1=55.0))
+    assert "k_p" in text and "-> 2.0" in text and "stop_guard" in text
+    assert "references: s1" in text and "-> 55.0" in text
+    assert "learning" not in text     # an option left alone is not named
