@@ -32,3 +32,23 @@ static uint16_t adc_count(double v, double offset, double noise_std, const doubl
     if (c > (double)max) { c = (double)max; }
     return (uint16_t)c;
 }
+
+/* The rig's ADC sample after a tick (sil/lockstep.c, plant/openloop.c): V^m and V of the
+   B * ch channels from the state rows x (one row per transmission of 2 channels, ns states,
+   V^m and V at columns col_vm[a], col_v[a]), with the tick's pre-drawn normals nk (2, B, ch:
+   V^m's, then V's) or NULL; offsets and noise per channel, lsb and max per robot. */
+static void adc_sample_rows(int32_t B, int32_t ch, int32_t ns, const int32_t *col_vm,
+                            const int32_t *col_v, const double *x, const double *offset_vm,
+                            const double *offset_v, const double *noise_vm, const double *noise_v,
+                            const double *nk, const double *lsb, const int32_t *max,
+                            uint16_t *vm, uint16_t *v)
+{
+    int32_t i, nch = B * ch;
+    for (i = 0; i < nch; ++i) {
+        int32_t b = i / ch, row = i / 2, a = i % 2;
+        vm[i] = adc_count(x[row * ns + col_vm[a]], offset_vm[i], noise_vm[i], nk ? nk + i : NULL,
+                          lsb[b], max[b]);
+        v[i] = adc_count(x[row * ns + col_v[a]], offset_v[i], noise_v[i], nk ? nk + nch + i : NULL,
+                         lsb[b], max[b]);
+    }
+}

@@ -6,7 +6,7 @@
  *      clip(count * dac_lsb, v_min, v_max) of the drive's DAC count;
  *   3. the ADCs sample V^m and V: round_half_up((V + offset + noise_std * n) / adc_lsb),
  *      clipped to [0, adc_max], n the pre-drawn standard normal of this tick.
- * Steps 2 and 3 are exchange.h's: the same double operations, in the same order, as
+ * Steps 2 and 3 are exchange.h's (dac_volts, adc_sample_rows): the same double operations, in the same order, as
  * plant/electronics.py and the SIL's loop (sil/lockstep.c), so a run here equals stepping
  * RobotPlant from Python bit for bit (tested).
  */
@@ -54,14 +54,10 @@ int ol_run(const ol_spec_t *s, plant_tick_fn tick, int32_t n_ticks, double *x, d
         }
         if (tick(B * N_LEGS, x, ubuf, params, xtmp)) { return 1; }
         memcpy(x, xtmp, state_bytes);
-        for (i = 0; i < nch; ++i) {
-            int32_t b = i / N_CH, row = i / 2, a = i % 2;
-            const double *nk = noise ? noise + (size_t)k * 2u * (size_t)nch : NULL;
-            vm[i] = adc_count(x[row * ns + s->col_vm[a]], s->offset_vm_V[i], s->noise_vm_V[i],
-                              nk ? nk + i : NULL, s->adc_lsb_V[b], s->adc_max[b]);
-            v[i] = adc_count(x[row * ns + s->col_v[a]], s->offset_v_V[i], s->noise_v_V[i],
-                             nk ? nk + nch + i : NULL, s->adc_lsb_V[b], s->adc_max[b]);
-        }
+        adc_sample_rows(B, N_CH, ns, s->col_vm, s->col_v, x, s->offset_vm_V, s->offset_v_V,
+                        s->noise_vm_V, s->noise_v_V,
+                        noise ? noise + (size_t)k * 2u * (size_t)nch : NULL, s->adc_lsb_V,
+                        s->adc_max, vm, v);
     }
     return 0;
 }

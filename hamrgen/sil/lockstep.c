@@ -100,14 +100,10 @@ int sil_run(const sil_spec_t *s, const sil_fns_t *f, int32_t n_ticks, double *x,
         }
         if (f->tick(B * N_LEGS, x, ubuf, params, xtmp)) { return 1; }
         memcpy(x, xtmp, state_bytes);
-        for (i = 0; i < nch; ++i) {
-            int32_t b = i / N_CH, row = i / 2, a = i % 2;
-            const double *nk = noise ? noise + (size_t)k * 2u * (size_t)nch : NULL;
-            vm[i] = adc_count(x[row * ns + s->col_vm[a]], s->offset_vm_V[i], s->noise_vm_V[i],
-                              nk ? nk + i : NULL, s->adc_lsb_V[b], s->adc_max[b]);
-            v[i] = adc_count(x[row * ns + s->col_v[a]], s->offset_v_V[i], s->noise_v_V[i],
-                             nk ? nk + nch + i : NULL, s->adc_lsb_V[b], s->adc_max[b]);
-        }
+        adc_sample_rows(B, N_CH, ns, s->col_vm, s->col_v, x, s->offset_vm_V, s->offset_v_V,
+                        s->noise_vm_V, s->noise_v_V,
+                        noise ? noise + (size_t)k * 2u * (size_t)nch : NULL, s->adc_lsb_V,
+                        s->adc_max, vm, v);
     }
     return 0;
 }
