@@ -45,6 +45,19 @@ def adc_noise(rng: np.random.Generator | None, n_ticks: int, batch: int) -> np.n
     return None if rng is None else rng.standard_normal((n_ticks, 2, batch, N_CHANNELS))
 
 
+def electronics_arrays(e, batch: int) -> dict[str, np.ndarray]:
+    """A batch's electronics as the native loops read them, contiguous: per robot the DAC
+    and ADC steps, the amplifier's range and the counts' maxima, per channel the offsets
+    and noise (``exchange.h``'s arguments)."""
+    per_robot = lambda a, t: np.ascontiguousarray(np.asarray(a).reshape(batch), t)  # noqa: E731
+    per_ch = lambda a: np.ascontiguousarray(np.broadcast_to(a, (batch, N_CHANNELS)), np.float64)  # noqa: E731
+    return dict(dac_lsb=per_robot(e.dac_lsb_V, np.float64), vmin=per_robot(e.v_min_V, np.float64),
+                vmax=per_robot(e.v_max_V, np.float64), adc_lsb=per_robot(e.adc_lsb_V, np.float64),
+                dac_max=per_robot(e.dac_max, np.int32), adc_max=per_robot(e.adc_max, np.int32),
+                ovm=per_ch(e.offset_vm_V), ov=per_ch(e.offset_v_V), nvm=per_ch(e.noise_vm_V),
+                nv=per_ch(e.noise_v_V))
+
+
 _d = ctypes.POINTER(ctypes.c_double)
 _i32 = ctypes.POINTER(ctypes.c_int32)
 _u16 = ctypes.POINTER(ctypes.c_uint16)
@@ -59,11 +72,17 @@ class _Spec(ctypes.Structure):
                 ("noise_vm_V", _d), ("noise_v_V", _d)]
 
 
+def load_rig_kernel(c_file: Path, stem: str, what: str) -> ctypes.CDLL:
+    """A rig loop's C (``c_file`` with the rig's shape and ``exchange.h``), compiled once and
+    cached (this module's ``openloop.c``, the SIL's ``sil/lockstep.c``)."""
+    src = kernel_source(c_file, f"#define N_CH {N_CHANNELS}\n#define N_LEGS {N_LEGS}\n")
+    return load_cached(src, stem, what, libs=("-lm",))
+
+
 @lru_cache(maxsize=1)
 def _kernel() -> ctypes.CDLL:
-    src = kernel_source(Path(__file__).with_name("openloop.c"),
-                        f"#define N_CH {N_CHANNELS}\n#define N_LEGS {N_LEGS}\n")
-    lib = load_cached(src, "plant_openloop", "the open-loop rig session", libs=("-lm",))
+    lib = load_rig_kernel(Path(__file__).with_name("openloop.c"), "plant_openloop",
+                          "the open-loop rig session")
     lib.ol_run.restype = ctypes.c_int
     return lib
 
@@ -93,12 +112,7 @@ def run_open_loop(plant, dac_counts: np.ndarray) -> OpenLoopRun:
     e.dac_to_volts(dac)     # its checks: integer counts within the DAC's range
     dac = np.ascontiguousarray(dac, np.uint16)
     n = dac.shape[0]
-    per_robot = lambda a, t: np.ascontiguousarray(np.asarray(a).reshape(B), t)  # noqa: E731
-    per_ch = lambda a: np.ascontiguousarray(np.broadcast_to(a, (B, N_CHANNELS)), np.float64)  # noqa: E731
-    keep = dict(dac_lsb=per_robot(e.dac_lsb_V, np.float64), vmin=per_robot(e.v_min_V, np.float64),
-                vmax=per_robot(e.v_max_V, np.float64), adc_lsb=per_robot(e.adc_lsb_V, np.float64),
-                adc_max=per_robot(e.adc_max, np.int32), ovm=per_ch(e.offset_vm_V),
-                ov=per_ch(e.offset_v_V), nvm=per_ch(e.noise_vm_V), nv=per_ch(e.noise_v_V))
+    keep = electronics_arrays(e, B)
     spec = _Spec(B, ni.n_states, (ctypes.c_int32 * 2)(*ni.col_vm), (ctypes.c_int32 * 2)(*ni.col_v),
                  _ptr(keep["dac_lsb"], ctypes.c_double), _ptr(keep["vmin"], ctypes.c_double),
                  _ptr(keep["vmax"], ctypes.c_double), _ptr(keep["adc_lsb"], ctypes.c_double),
@@ -126,4 +140,5 @@ def run_open_loop(plant, dac_counts: np.ndarray) -> OpenLoopRun:
     return OpenLoopRun(rec_vm, rec_v, xs)
 
 
-__all__ = ["EXCHANGE_H", "OpenLoopRun", "adc_noise", "kernel_source", "run_open_loop"]
+__all__ = ["EXCHANGE_H", "OpenLoopRun", "adc_noise", "electronics_arrays", "kernel_source",
+           "load_rig_kernel", "run_open_loop"]

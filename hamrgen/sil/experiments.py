@@ -28,7 +28,7 @@ from hamrgen.plant.drives import (MEASURE_CYCLES, SETTLE_CYCLES, SINE_AMPLITUDE_
                                   small_signal_drive_V)
 from hamrgen.plant.factory import make_plant
 from hamrgen.robot.shape import N_CHANNELS, N_LEGS
-from hamrgen.sil.float_lockstep import NativeRun, run_native
+from hamrgen.sil.float_lockstep import NaNCommand, NativeRun, run_native
 
 #: Controller validation with contact: the surface sits this fraction of each leg tip's
 #: vertical reference stroke above its lowest point (the feet are on the ground for the
@@ -151,11 +151,11 @@ def run_experiments(design: Design, freq_Hz: float, conditions: list[tuple[bool,
     learning = (PhaseLearning(design, [f"{g}-{freq_Hz:g}Hz" if g is not None and feedback else None
                                        for _, g in conditions]) if design.learning else None)
     got = None
-    if native and not (loop.extra_names and learning is None):
-        got = _native(loop, plant, n, x_ref, u_f, fb_arg, run, anchor if design.anchoring else None,
-                      learning, guard_on, t)
-        if got is None and not loop._first:
-            # a NaN command on the way: the Python loop runs the experiment afresh
+    if native:
+        try:
+            got = _native(loop, plant, n, x_ref, u_f, fb_arg, run,
+                          anchor if design.anchoring else None, learning, guard_on, t)
+        except NaNCommand:      # the Python loop runs the experiment afresh
             return run_experiments(design, freq_Hz, conditions, seed, loop, feedback, settle_cycles,
                                    plant_overrides, estimator_ground_m, native=False)
     if got is not None:
@@ -192,14 +192,16 @@ def _native(loop: FloatLoop, plant, n: int, x_ref: np.ndarray, u_f: np.ndarray, 
             return None     # the Python loop names what is missing
         const["ath"] = np.broadcast_to(np.asarray(anchor, float), (B, N_LEGS))
     names = [f"xr{i}" for i in range(4)] + ["uf0", "uf1"]
-    if learning is not None and loop.extra_names:
+    if loop.extra_names:
+        if learning is None:
+            return None     # the Python loop names what is missing
         const.update(learning.constant_inputs())
         names += learning.varying_names()
 
     def varying(k0: int, k1: int) -> dict[str, np.ndarray]:
         out = {f"xr{i}": x_ref[k0:k1, ..., i] for i in range(4)}
         out.update({f"uf{a}": u_f[k0:k1, ..., a] for a in range(2)})
-        if len(names) > 6:
+        if loop.extra_names:
             out.update(learning.chunk(k0, k1, t))
         return out
 

@@ -26,9 +26,6 @@ import numpy as np
 from hamrgen.codegen.floatloop import FloatLoop
 from hamrgen.sil.lockstep import Lockstep
 
-_i32p = ctypes.c_void_p
-
-
 class _Seg(ctypes.Structure):
     """``hamr_fseg_t`` of float_segment.c."""
     _fields_ = [("rows", ctypes.c_int32), ("legs", ctypes.c_int32),
@@ -38,8 +35,9 @@ class _Seg(ctypes.Structure):
                 ("dac_max", ctypes.c_int32),
                 ("vm_idx", ctypes.c_int32 * 2), ("v_idx", ctypes.c_int32 * 2),
                 ("cmd_idx", ctypes.c_int32 * 2), ("dac_lsb_V", ctypes.c_double),
-                ("free_idx", _i32p), ("out_idx", _i32p), ("carry_dst", _i32p), ("carry_src", _i32p),
-                ("in_idx", _i32p), ("rec_idx", _i32p), ("sig", ctypes.c_void_p),
+                ("free_idx", ctypes.c_void_p), ("out_idx", ctypes.c_void_p),
+                ("carry_dst", ctypes.c_void_p), ("carry_src", ctypes.c_void_p),
+                ("in_idx", ctypes.c_void_p), ("rec_idx", ctypes.c_void_p), ("sig", ctypes.c_void_p),
                 ("x", ctypes.c_void_p), ("y", ctypes.c_void_p), ("p", ctypes.c_void_p),
                 ("g", ctypes.c_void_p), ("inp", ctypes.c_void_p)]
 
@@ -49,7 +47,7 @@ class _Slot(ctypes.Structure):
     _fields_ = [("seg", ctypes.c_void_p), ("robot", ctypes.c_int64)]
 
 
-@dataclass
+@dataclass(frozen=True)
 class _Host:
     """What :class:`hamrgen.sil.lockstep.Lockstep` reads of a core (HostCore's names)."""
     n: int
@@ -73,6 +71,11 @@ class NativeRun:
 CHUNK_TICKS = 512
 
 
+class NaNCommand(RuntimeError):
+    """A tick's command was NaN: numpy's rounding of it cannot be reproduced in C, so the
+    experiment is to run again in Python (the plant and the loop have moved on)."""
+
+
 def run_native(loop: FloatLoop, plant, n_ticks: int, v_names: list[str], varying,
                constant: dict[str, np.ndarray], gain: np.ndarray | None,
                record: tuple[str, ...]) -> NativeRun | None:
@@ -81,8 +84,8 @@ def run_native(loop: FloatLoop, plant, n_ticks: int, v_names: list[str], varying
     name -> (k1 - k0, B, legs), called once per chunk, in order; ``constant`` the others,
     name -> (B, legs) (the ADC counts are the plant's); ``gain`` (B,) the feedback terms'
     factor (None: 1); ``record``: the signals to return per tick. None where the Python
-    loop must run instead (module docstring): refused before the first tick, the plant and
-    the loop are as they were; after a NaN command they are not (start again)."""
+    loop must run instead (module docstring), refused before the first tick: the plant and
+    the loop are as they were. :class:`NaNCommand` after a NaN command: they are not."""
     tick = loop.native
     if tick is None:
         return None
@@ -126,7 +129,6 @@ def run_native(loop: FloatLoop, plant, n_ticks: int, v_names: list[str], varying
                  ctypes.cast(lib.hamr_fseg_step, ctypes.c_void_p).value,
                  ctypes.cast(lib.hamr_fseg_tel, ctypes.c_void_p).value, ctypes.addressof(slots))
     step = Lockstep(plant, host)
-    loop._first = False     # from here on, a refusal means starting again
     q = np.empty((n_ticks, B, 2 * legs))
     dac = np.empty((n_ticks, B, 2 * legs), np.int32)
     recs = np.empty((n_ticks, B, legs, max(len(record), 1)))
@@ -139,13 +141,14 @@ def run_native(loop: FloatLoop, plant, n_ticks: int, v_names: list[str], varying
         seg.inp, seg.k = inp.ctypes.data, 0
         out = step.run(k1 - k0)
         if seg.bad:
-            return None
+            raise NaNCommand(f"a NaN command in ticks {k0}-{k1 - 1}")
         q[k0:k1], dac[k0:k1] = out.q_m, out.fw_dac
         recs[k0:k1] = out.telemetry.view(np.float64).reshape(k1 - k0, B, legs, -1)
+    loop._first = False
     for n in names:
         if n in loop.sig or n in tick.outputs or n in inputs:
             loop.sig[n] = sig[:, at[n]].reshape(B, legs).copy()
     return NativeRun(q, dac, {n: recs[..., j] for j, n in enumerate(record)})
 
 
-__all__ = ["CHUNK_TICKS", "NativeRun", "run_native"]
+__all__ = ["CHUNK_TICKS", "NaNCommand", "NativeRun", "run_native"]

@@ -24,8 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from hamrgen.sil.host import HostCore
-from hamrgen.plant.compiled import load_cached
-from hamrgen.plant.openloop import EXCHANGE_H, adc_noise, kernel_source  # noqa: F401  (re-exported)
+from hamrgen.plant.openloop import adc_noise, electronics_arrays, load_rig_kernel
 from hamrgen.robot.shape import N_CHANNELS, N_LEGS
 
 
@@ -49,9 +48,7 @@ class _Fns(ctypes.Structure):
 
 @lru_cache(maxsize=1)
 def _kernel() -> ctypes.CDLL:
-    src = kernel_source(Path(__file__).with_name("lockstep.c"),
-                        f"#define N_CH {N_CHANNELS}\n#define N_LEGS {N_LEGS}\n")
-    lib = load_cached(src, "sil_lockstep", "the SIL loop", libs=("-lm",))
+    lib = load_rig_kernel(Path(__file__).with_name("lockstep.c"), "sil_lockstep", "the SIL loop")
     lib.sil_run.restype = ctypes.c_int
     return lib
 
@@ -98,13 +95,7 @@ class Lockstep:
         ni = plant.native_interface()
         e = ni.electronics
         B = plant.batch
-        per_robot = lambda a, t: np.ascontiguousarray(np.asarray(a).reshape(B), t)  # noqa: E731
-        per_ch = lambda a: np.ascontiguousarray(np.broadcast_to(a, (B, N_CHANNELS)), np.float64)  # noqa: E731
-        keep = dict(dac_lsb=per_robot(e.dac_lsb_V, np.float64), vmin=per_robot(e.v_min_V, np.float64),
-                    vmax=per_robot(e.v_max_V, np.float64), adc_lsb=per_robot(e.adc_lsb_V, np.float64),
-                    dac_max=per_robot(e.dac_max, np.int32), adc_max=per_robot(e.adc_max, np.int32),
-                    ovm=per_ch(e.offset_vm_V), ov=per_ch(e.offset_v_V), nvm=per_ch(e.noise_vm_V),
-                    nv=per_ch(e.noise_v_V))
+        keep = electronics_arrays(e, B)
         spec = _Spec(B, ni.n_states, (ctypes.c_int32 * 2)(*ni.col_vm), (ctypes.c_int32 * 2)(*ni.col_v),
                      (ctypes.c_int32 * 2)(*ni.col_q), core.size, core.tel_size,
                      _ptr(keep["dac_lsb"], ctypes.c_double), _ptr(keep["vmin"], ctypes.c_double),

@@ -71,12 +71,15 @@ class TrialResult:
     mismatches: int | None          # ticks where the twin differed from the C (None: not checked yet)
     dac_in_range: bool
     gated_ticks: int = 0            # ticks where the innovation gate held a transmission
-    #: what the firmware read and wrote, (vm, v, fw_dac) counts (T, 8) each: the PIL stage
-    #: replays these very streams (hamrgen.targets.cortex_m.pil.sil_streams)
-    counts: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-    #: the same with the telemetry and the trial's command: the twin check's stream
-    #: (hamrgen.sil.twin_check)
+    #: what the firmware read and wrote, its telemetry and the trial's command: (vm, v,
+    #: fw_dac, telemetry, command), the twin check's stream (hamrgen.sil.twin_check)
     stream: tuple | None = None
+
+    @property
+    def counts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """(vm, v, fw_dac) counts (T, 8) each: the PIL stage replays these very streams
+        (hamrgen.targets.cortex_m.pil.sil_streams)."""
+        return None if self.stream is None else self.stream[:3]
 
 
 @dataclass
@@ -224,7 +227,7 @@ def run_batch(des, core, lib_path, trials: list[Trial], seed: int = 11,
             tr, t_s, {"fixed": seg.q_m[:, b], "float": q_f[:, b]},
             {"fixed": q_hat_fixed[:, b], "float": qh_f[:, b]},
             {"fixed": q_ref_fixed[:, b], "float": qr_f[:, b]},
-            dq[:, b], mismatch[b], in_range, int(gated[b]), streams[b][:3], streams[b]))
+            dq[:, b], mismatch[b], in_range, int(gated[b]), streams[b]))
     return out
 
 
