@@ -118,6 +118,40 @@ def test_the_native_rig_session_is_the_python_plants_tick_by_tick():
     assert np.array_equal(p2.step(nxt).v_counts, plant.step(nxt).v_counts)
 
 
+def test_the_plant_compiled_for_this_cpu_is_the_generic_builds_bit_for_bit(tmp_path, monkeypatch):
+    """The simulation's C is compiled for the machine's CPU (-march=<its name>) because it
+    runs faster; that must not change a bit: the same tick, compiled for the generic
+    target, steps random states and drives to the same numbers. The CPU's name is in the
+    flags (and so in the cache key); a bad HAMRGEN_MARCH is the user's error, named."""
+    from hamrgen.errors import UserError
+    from hamrgen.plant import compiled
+    monkeypatch.setenv("HAMRGEN_CACHE", str(tmp_path))
+    cpu = compiled._native_march(compiled._cc())
+    if cpu is None:
+        pytest.skip("the C compiler does not name this CPU: the generic build is the only one")
+    assert compiled.cflags()[-1] == f"-march={cpu}" and "native" not in " ".join(compiled.cflags())
+    fast = compiled.CompiledPlant(ROBOT.period_s, 4)
+    monkeypatch.setenv("HAMRGEN_MARCH", "generic")
+    assert not any(f.startswith("-march") for f in compiled.cflags())
+    generic = compiled.CompiledPlant(ROBOT.period_s, 4)
+    assert len(list(tmp_path.glob("hamr_plant_*.so"))) == 2      # one build per target
+    from hamrgen.plant.factory import make_plant
+    tp = make_plant(ROBOT, "rig", contact=True, seed=1)._tp     # its transmissions' parameters
+    rng = np.random.default_rng(3)
+    x = tp.x0 * (1.0 + rng.normal(0.0, 1e-3, tp.x0.shape))
+    for _ in range(50):
+        v = rng.uniform(0.0, 225.0, (tp.n, 2))
+        a, b = fast.step(x, v, tp.params), generic.step(x, v, tp.params)
+        assert np.array_equal(a, b)
+        assert np.array_equal(fast.outputs(a, tp.params), generic.outputs(b, tp.params))
+        x = a
+    assert not np.array_equal(x, tp.x0)
+    monkeypatch.setenv("HAMRGEN_MARCH", "no-such-cpu")
+    with pytest.raises(UserError, match="HAMRGEN_MARCH=no-such-cpu"):
+        compiled.CompiledPlant(ROBOT.period_s, 4)
+    assert len(list(tmp_path.glob("hamr_plant_*.so"))) == 2      # nothing half-written
+
+
 def test_trajectory_roundtrip(tmp_path):
     traj = open_loop_sine(ROBOT, 30.0, 80e-6, seconds=0.05, seed=3)
     path = tmp_path / "run.npz"

@@ -7,6 +7,12 @@ call, compile it once with the host C compiler and cache the shared library unde
 
 Floating-point contraction is disabled (``-ffp-contract=off``) so that results do not
 depend on whether the compiler fuses multiply-adds: the same seed gives the same numbers.
+The code is compiled for this machine's CPU (``-march=<its name>``, :func:`target_flags`):
+the transmissions' straight-line CasADi code runs in about 0.8x the time with the wider
+instruction set, and with contraction off and no fast-math the results are the same
+IEEE operations, bit for bit. The CPU's name (not ``native``) is in the flags, so the
+cache key differs between CPUs and a cache shared by machines (a home directory on a
+cluster's workers) never hands one CPU another's instructions.
 """
 
 from __future__ import annotations
@@ -27,6 +33,44 @@ from hamrgen.errors import UserError
 from hamrgen.plant.transmission import outputs_function, tick_function
 
 CFLAGS: tuple[str, ...] = ("-O2", "-ffp-contract=off", "-fPIC", "-shared", "-std=c99")
+
+
+@lru_cache(maxsize=None)
+def _native_march(cc: str) -> str | None:
+    """The CPU name ``cc`` resolves ``-march=native`` to (gcc's ``-Q --help=target``), or
+    None where it cannot say (clang, another compiler)."""
+    try:
+        out = subprocess.run([cc, "-march=native", "-Q", "--help=target"], capture_output=True,
+                             text=True, timeout=30).stdout
+    except (OSError, subprocess.SubprocessError):
+        return None
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) == 2 and parts[0] == "-march=" and parts[1] != "native":
+            return parts[1]
+    return None
+
+
+def target_flags(cc: str) -> tuple[str, ...]:
+    """``("-march=<cpu>",)`` for this machine's CPU, ``()`` where the compiler cannot name
+    it. ``HAMRGEN_MARCH=generic`` compiles for the generic target; ``HAMRGEN_MARCH=<cpu>``
+    for a named CPU (a cache shared by machines of several CPUs: their common one)."""
+    forced = os.environ.get("HAMRGEN_MARCH", "").strip()
+    if forced:
+        return () if forced == "generic" else (f"-march={forced}",)
+    cpu = _native_march(cc)
+    return (f"-march={cpu}",) if cpu else ()
+
+
+def _cc() -> str:
+    return os.environ.get("CC", "cc")
+
+
+def cflags() -> tuple[str, ...]:
+    """The flags every simulation library is compiled with: :data:`CFLAGS` and the CPU's."""
+    cc = _cc()
+    return CFLAGS + (target_flags(cc) if shutil.which(cc) else ())
+
 
 def _batch_loop(fn: ca.Function) -> str:
     """C loop that evaluates ``fn`` on ``n`` rows of every (dense, vector) argument."""
@@ -76,7 +120,7 @@ def _source(fns: list[ca.Function]) -> str:
 def compile_shared(src: str, out: Path, what: str = "the plant", libs: tuple[str, ...] = ()
                    ) -> None:
     """Compile C source ``src`` into the shared library ``out`` (atomically replaced)."""
-    cc = os.environ.get("CC", "cc")
+    cc = _cc()
     if shutil.which(cc) is None:
         raise UserError(f"no C compiler '{cc}' on PATH: the simulation compiles {what} "
                         "once; install gcc (apt-get install gcc) or set CC")
@@ -85,9 +129,14 @@ def compile_shared(src: str, out: Path, what: str = "the plant", libs: tuple[str
         c_file = Path(tmp, "src.c")
         c_file.write_text(src)
         so_tmp = Path(tmp, out.name)
-        proc = subprocess.run([cc, *CFLAGS, "-o", str(so_tmp), str(c_file), *libs],
+        proc = subprocess.run([cc, *cflags(), "-o", str(so_tmp), str(c_file), *libs],
                               capture_output=True, text=True)
         if proc.returncode != 0:
+            forced = os.environ.get("HAMRGEN_MARCH", "").strip()
+            if forced and "march" in proc.stderr:
+                raise UserError(f"HAMRGEN_MARCH={forced}: {cc} does not compile {what} for that "
+                                f"CPU ({proc.stderr.strip().splitlines()[0]}); unset it, or set "
+                                "it to 'generic' or a CPU name gcc knows (gcc --help=target)")
             raise RuntimeError(f"compiling {what} failed:\n{proc.stderr[-4000:]}")
         os.replace(so_tmp, out)  # atomic: concurrent processes never see a partial file
 
@@ -97,7 +146,7 @@ def load_cached(src: str, stem: str, what: str = "the plant", libs: tuple[str, .
     """The shared library of C source ``src`` (compiled with the extra arguments ``libs``),
     compiled once and cached under ``cache_dir()`` as ``<stem>_<hash>.so``, the hash of the
     source and the compiler arguments."""
-    key = hashlib.sha256((src + " ".join(CFLAGS + libs)).encode()).hexdigest()[:16]
+    key = hashlib.sha256((src + " ".join(cflags() + libs)).encode()).hexdigest()[:16]
     so = cache_dir() / f"{stem}_{key}.so"
     if not so.exists():
         compile_shared(src, so, what, libs=libs)

@@ -108,7 +108,10 @@ class _Substep:
         tick = tick_function(h_s, RK4_PER_SUBSTEP, external=True)
         pose = leg_pose_function(N_EXT_STATES)
         outs = outputs_function(N_EXT_STATES)
-        self.lib = load_batched([tick, pose, outs], "hamr_whole")
+        # the native substeps' library holds these very functions (the same source, in the
+        # same order): one compile of the ~12k lines serves both paths
+        native = _native(h_s)
+        self.lib = native if native is not None else load_batched([tick, pose, outs], "hamr_whole")
         # raw pointers (the caller passes .ctypes.data of C-contiguous float64 arrays): the
         # checked ndpointer conversion costs ~20 us a call, more than the substep itself
         for name, n in (("hamr_plant_tick_ext_batch", 4), ("hamr_leg_pose_batch", 3),
