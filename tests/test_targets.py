@@ -18,7 +18,8 @@ from hamrgen.codegen.firmware import generate
 from hamrgen.codegen.render import _source_dir
 from hamrgen.codegen.sources import FOLDER_SOURCES
 from hamrgen.targets.registry import TARGETS
-from hamrgen.targets.streams import OP_COMMAND, OP_MISSED, OP_STEP, Stream, twin_output
+from hamrgen.targets.streams import (OP_COMMAND, OP_MISSED, OP_STEP, Stream, twin_output,
+                                     twin_outputs)
 
 REPO = Path(__file__).resolve().parents[1]
 #: 300 ticks of the default robot trotting at 30 Hz in air, recorded from the SIL (the
@@ -67,6 +68,32 @@ def case(tmp_path_factory):
     tel = np.concatenate([t for _, t in twin])
     assert len(dac) == 300 + 297 and np.ptp(dac.astype(int), axis=0).min() > 0   # it drives
     return fw.core, out, streams, dac, tel
+
+
+def test_the_batched_twin_gives_each_streams_own_output(case):
+    """twin_outputs (every stream side by side in one twin, as the PIL's adversarial set is
+    computed) gives what one twin per stream gives: streams of different lengths, missed
+    ticks before a step and a burst, a command on a later tick, another reference, integral
+    action off, a stream missing its first tick."""
+    core, _, streams, dac, tel = case
+    rec, missed = streams
+    later = rec.ops.copy()
+    later[:] = OP_STEP
+    later[[0, 1, 2]] = OP_MISSED
+    later[40] = OP_COMMAND                  # the command after 40 ticks of the idle core
+    specs = [(rec.ops, rec.vm, rec.v, rec.ref, rec.enable, True),
+             (missed.ops, missed.vm, missed.v, missed.ref, missed.enable, True),
+             (rec.ops[:57], rec.vm[:57], rec.v[:57], len(core.refs) - 1, 1, False),
+             (later, rec.vm, rec.v, rec.ref, 1, True),
+             (np.array([OP_MISSED, OP_COMMAND, OP_STEP], np.uint8), rec.vm[:3], rec.v[:3], 0, 1, True)]
+    got = twin_outputs(core, specs)
+    for spec, (d, t) in zip(specs, got):
+        ops, vm, v, ref, enable, integral = spec
+        want_d, want_t = twin_output(core, ops, vm, v, ref, enable, integral=integral)
+        assert d.dtype == want_d.dtype and np.array_equal(d, want_d)
+        assert np.array_equal(t, want_t)
+    assert np.array_equal(np.concatenate([d for d, _ in got[:2]]), dac)
+    assert not np.array_equal(got[3][0][:57], got[0][0][:57])     # the streams differ
 
 
 @pytest.mark.parametrize("name", sorted(TARGETS))

@@ -97,3 +97,47 @@ def twin_output(core, ops: np.ndarray, vm: np.ndarray, v: np.ndarray, ref: int, 
         dac.append(twin.step(vm[k][None].astype(np.int64), v[k][None].astype(np.int64))[0])
         tel.append(np.frombuffer(twin.telemetry().tobytes(), np.uint8))
     return np.array(dac, np.uint16).reshape(-1, N_CHANNELS), np.array(tel, np.uint8)
+
+
+def twin_outputs(core, streams: list[tuple]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """:func:`twin_output` of several streams, each given as ``(ops, vm, v, ref, enable,
+    integral)``, side by side in one twin (one instance per stream, each from init): the
+    j-th step of every stream is one batched step, with each stream's command and missed
+    ticks applied to its own instance first, in :func:`twin_output`'s order. The same
+    integers as one twin per stream, at the cost of the longest stream's steps: a twin
+    step costs its per-call overhead, not its rows."""
+    n = len(streams)
+    if n == 0:
+        return []
+    plans = []
+    for ops, vm, v, ref, enable, integral in streams:
+        ops = np.asarray(ops)
+        stepped = np.flatnonzero(ops != OP_MISSED)
+        missed = np.cumsum(ops == OP_MISSED)[stepped]
+        pending = np.diff(np.concatenate([[0], missed]))        # missed ticks before each step
+        plans.append((stepped, pending, ops[stepped] == OP_COMMAND, np.asarray(vm), np.asarray(v),
+                      ref, enable, integral))
+    steps = max(len(pl[0]) for pl in plans)
+    twin = CoreTwin(core, n)
+    twin.init()
+    dac = np.zeros((steps, n, N_CHANNELS), np.uint16)
+    tel: list[np.ndarray] = []
+    vm_j = np.zeros((n, N_CHANNELS), np.int64)
+    v_j = np.zeros((n, N_CHANNELS), np.int64)
+    for j in range(steps):
+        by_pending: dict[int, list[int]] = {}
+        for i, (stepped, pending, cmd, vm, v, ref, enable, integral) in enumerate(plans):
+            if j >= len(stepped):
+                continue        # past its end: its instance steps on, its outputs are not kept
+            if cmd[j]:
+                twin.integral(integral, which=[i])
+                twin.command(ref, bool(enable), which=[i])
+            if pending[j]:
+                by_pending.setdefault(int(pending[j]), []).append(i)
+            vm_j[i], v_j[i] = vm[stepped[j]], v[stepped[j]]
+        for count, rows in by_pending.items():
+            twin.missed(count, which=rows)
+        dac[j] = twin.step(vm_j, v_j)
+        tel.append(np.frombuffer(twin.telemetry().tobytes(), np.uint8).reshape(n, -1))
+    tel_all = np.stack(tel)                                       # (steps, n, T)
+    return [(dac[:len(pl[0]), i].copy(), tel_all[:len(pl[0]), i].copy()) for i, pl in enumerate(plans)]

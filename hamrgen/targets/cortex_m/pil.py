@@ -48,7 +48,7 @@ from hamrgen.sil.validation import (REPLICAS, SEED, batch_trials, make_plant, op
 from hamrgen.robot.shape import N_CHANNELS
 # the stream format is every target's (targets/streams.py); its names stay readable here
 from hamrgen.targets.streams import (OP_COMMAND, OP_MISSED, OP_RESET, OP_STEP,  # noqa: F401
-                                     REC_BYTES, Stream, twin_output)
+                                     REC_BYTES, Stream, twin_outputs)
 
 MAGIC = 0x4C495048             # "HPIL"
 #: an output record (pil_main.c's PIL_OUT_*): the DAC counts (uint16), the tick's SysTick
@@ -192,7 +192,7 @@ def _first_tick_all_gates_open(core, ref: int, rng: np.random.Generator,
 def adversarial_streams(core, seed: int = ADV_SEED, ticks: int = ADV_TICKS) -> list[Stream]:
     """Streams chosen for their cost, each from init with the command on its first tick
     (every reference enabled; the expected DAC and telemetry are the twin's,
-    :func:`twin_output`):
+    :func:`~hamrgen.targets.streams.twin_outputs`):
 
     * ``rails``: every channel at 0 or full scale, in blocks of all-low / all-high and then
       independently per channel and tick (the gate shuts and reopens, the recovery gain
@@ -205,15 +205,12 @@ def adversarial_streams(core, seed: int = ADV_SEED, ticks: int = ADV_TICKS) -> l
       resync shuts the gates)."""
     rng = np.random.default_rng(seed)
     amax = int(core.adc_max)
-    twin = CoreTwin(core, 1)
     n_refs = len(core.refs)
-    out: list[Stream] = []
+    specs: list[tuple] = []
 
     def add(name: str, ops, vm, v, ref: int) -> None:
-        vm, v = np.asarray(vm, np.uint16), np.asarray(v, np.uint16)
-        dac, tel = twin_output(core, ops, vm, v, ref, 1, twin)
-        out.append(Stream(f"adversarial {name}", "adversarial", np.asarray(ops, np.uint8), vm, v,
-                          dac, ref, 1, twin_tel=tel))
+        specs.append((name, np.asarray(ops, np.uint8), np.asarray(vm, np.uint16),
+                      np.asarray(v, np.uint16), ref))
 
     def commanded(n: int) -> np.ndarray:
         ops = np.zeros(n, np.uint8)
@@ -243,7 +240,10 @@ def adversarial_streams(core, seed: int = ADV_SEED, ticks: int = ADV_TICKS) -> l
             n = len(ops)
             add(f"first tick, ref {ref}{', after a missed tick' if missed_first else ''}", ops,
                 np.repeat(vm[None], n, 0), np.repeat(v[None], n, 0), ref)
-    return out
+    # the expected outputs: every stream side by side in one twin
+    outputs = twin_outputs(core, [(ops, vm, v, ref, 1, True) for _, ops, vm, v, ref in specs])
+    return [Stream(f"adversarial {name}", "adversarial", ops, vm, v, dac, ref, 1, twin_tel=tel)
+            for (name, ops, vm, v, ref), (dac, tel) in zip(specs, outputs)]
 
 
 def _run(cmd: list[str], cwd: Path | None = None, timeout: float | None = None) -> str:
