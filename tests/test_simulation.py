@@ -119,20 +119,22 @@ def test_the_native_rig_session_is_the_python_plants_tick_by_tick():
 
 
 def test_the_plant_compiled_for_this_cpu_is_the_generic_builds_bit_for_bit(tmp_path, monkeypatch):
-    """The simulation's C is compiled for the machine's CPU (-march=<its name>) because it
-    runs faster; that must not change a bit: the same tick, compiled for the generic
-    target, steps random states and drives to the same numbers. The CPU's name is in the
-    flags (and so in the cache key); a bad HAMRGEN_MARCH is the user's error, named."""
+    """The simulation's C is compiled for the machine's CPU (-march=native) because it runs
+    faster; that must not change a bit: the rig's plant tick, compiled for the generic
+    target, steps random states and drives to the same numbers (the other simulation
+    libraries take the same flags). What -march=native means here is in the cache key; a
+    bad HAMRGEN_MARCH is the user's error, named, with nothing written."""
     from hamrgen.errors import UserError
     from hamrgen.plant import compiled
     monkeypatch.setenv("HAMRGEN_CACHE", str(tmp_path))
-    cpu = compiled._native_march(compiled._cc())
-    if cpu is None:
-        pytest.skip("the C compiler does not name this CPU: the generic build is the only one")
-    assert compiled.cflags()[-1] == f"-march={cpu}" and "native" not in " ".join(compiled.cflags())
+    monkeypatch.delenv("HAMRGEN_MARCH", raising=False)
+    flags, key = compiled.target_flags(compiled._cc())
+    if not flags:
+        pytest.skip("the C compiler does not say what -march=native means: generic builds only")
+    assert flags == ("-march=native",) and key.startswith("native:") and len(key) > 10
     fast = compiled.CompiledPlant(ROBOT.period_s, 4)
     monkeypatch.setenv("HAMRGEN_MARCH", "generic")
-    assert not any(f.startswith("-march") for f in compiled.cflags())
+    assert compiled.target_flags(compiled._cc()) == ((), "")
     generic = compiled.CompiledPlant(ROBOT.period_s, 4)
     assert len(list(tmp_path.glob("hamr_plant_*.so"))) == 2      # one build per target
     from hamrgen.plant.factory import make_plant

@@ -85,7 +85,9 @@ def test_the_batched_twin_gives_each_streams_own_output(case):
              (missed.ops, missed.vm, missed.v, missed.ref, missed.enable, True),
              (rec.ops[:57], rec.vm[:57], rec.v[:57], len(core.refs) - 1, 1, False),
              (later, rec.vm, rec.v, rec.ref, 1, True),
-             (np.array([OP_MISSED, OP_COMMAND, OP_STEP], np.uint8), rec.vm[:3], rec.v[:3], 0, 1, True)]
+             (np.array([OP_MISSED, OP_COMMAND, OP_STEP], np.uint8), rec.vm[:3], rec.v[:3],
+              0, 1, True),
+             (np.array([OP_MISSED, OP_MISSED], np.uint8), rec.vm[:2], rec.v[:2], 0, 1, True)]
     got = twin_outputs(core, specs)
     for spec, (d, t) in zip(specs, got):
         ops, vm, v, ref, enable, integral = spec
@@ -93,6 +95,7 @@ def test_the_batched_twin_gives_each_streams_own_output(case):
         assert d.dtype == want_d.dtype and np.array_equal(d, want_d)
         assert np.array_equal(t, want_t)
     assert np.array_equal(np.concatenate([d for d, _ in got[:2]]), dac)
+    assert np.array_equal(np.concatenate([t for _, t in got[:2]]), tel)
     assert not np.array_equal(got[3][0][:57], got[0][0][:57])     # the streams differ
 
 

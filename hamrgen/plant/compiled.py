@@ -7,12 +7,13 @@ call, compile it once with the host C compiler and cache the shared library unde
 
 Floating-point contraction is disabled (``-ffp-contract=off``) so that results do not
 depend on whether the compiler fuses multiply-adds: the same seed gives the same numbers.
-The code is compiled for this machine's CPU (``-march=<its name>``, :func:`target_flags`):
+The code is compiled for this machine's CPU (``-march=native`` with gcc, :func:`target_flags`):
 the transmissions' straight-line CasADi code runs in about 0.8x the time with the wider
 instruction set, and with contraction off and no fast-math the results are the same
-IEEE operations, bit for bit. The CPU's name (not ``native``) is in the flags, so the
-cache key differs between CPUs and a cache shared by machines (a home directory on a
-cluster's workers) never hands one CPU another's instructions.
+IEEE operations, bit for bit. The cache key holds a digest of every target option
+``-march=native`` sets here (the CPU's name and each instruction set on or off), so a
+cache shared by machines (a home directory on a cluster's workers) never hands one CPU
+another's instructions; a compiler that cannot say (clang) builds for the generic target.
 """
 
 from __future__ import annotations
@@ -36,30 +37,59 @@ CFLAGS: tuple[str, ...] = ("-O2", "-ffp-contract=off", "-fPIC", "-shared", "-std
 
 
 @lru_cache(maxsize=None)
-def _native_march(cc: str) -> str | None:
-    """The CPU name ``cc`` resolves ``-march=native`` to (gcc's ``-Q --help=target``), or
-    None where it cannot say (clang, another compiler)."""
+def _native_target(cc: str) -> str | None:
+    """A digest of every target option ``-march=native`` sets on this machine for ``cc``
+    (gcc's ``-Q --help=target``: the CPU's name and each instruction set on or off; two
+    CPUs of one name may differ in them), or None where ``cc`` cannot say (clang, another
+    compiler) or does not compile with it."""
     try:
         out = subprocess.run([cc, "-march=native", "-Q", "--help=target"], capture_output=True,
                              text=True, timeout=30).stdout
     except (OSError, subprocess.SubprocessError):
         return None
-    for line in out.splitlines():
-        parts = line.split()
-        if len(parts) == 2 and parts[0] == "-march=" and parts[1] != "native":
-            return parts[1]
-    return None
+    if not any(line.split()[:1] == ["-march="] for line in out.splitlines()):
+        return None
+    if _flag_error(cc, "-march=native") is not None:
+        return None
+    return hashlib.sha256(out.encode()).hexdigest()[:16]
 
 
-def target_flags(cc: str) -> tuple[str, ...]:
-    """``("-march=<cpu>",)`` for this machine's CPU, ``()`` where the compiler cannot name
-    it. ``HAMRGEN_MARCH=generic`` compiles for the generic target; ``HAMRGEN_MARCH=<cpu>``
-    for a named CPU (a cache shared by machines of several CPUs: their common one)."""
+@lru_cache(maxsize=None)
+def _flag_error(cc: str, flag: str) -> str | None:
+    """The compiler's first error line for an empty file compiled with ``flag``, or None."""
+    with tempfile.TemporaryDirectory() as tmp:
+        src = Path(tmp, "empty.c")
+        src.write_text("int hamrgen_flag_check;\n")
+        try:
+            proc = subprocess.run([cc, flag, "-c", "-o", str(Path(tmp, "empty.o")), str(src)],
+                                  capture_output=True, text=True, timeout=60)
+        except (OSError, subprocess.SubprocessError) as exc:
+            return str(exc)
+    if proc.returncode == 0:
+        return None
+    lines = proc.stderr.splitlines()
+    return next((ln for ln in lines if "error" in ln), lines[0] if lines else "").strip()
+
+
+def target_flags(cc: str) -> tuple[tuple[str, ...], str]:
+    """(flags, their cache-key part) of the target: ``-march=native`` keyed by what it means
+    on this CPU (:func:`_native_target`), or nothing where ``cc`` cannot say.
+    ``HAMRGEN_MARCH=generic`` compiles for the generic target, ``HAMRGEN_MARCH=<cpu>`` for
+    a named one (a cache shared by machines of several CPUs: their common one); a name
+    ``cc`` does not take is the user's error."""
     forced = os.environ.get("HAMRGEN_MARCH", "").strip()
-    if forced:
-        return () if forced == "generic" else (f"-march={forced}",)
-    cpu = _native_march(cc)
-    return (f"-march={cpu}",) if cpu else ()
+    if forced == "generic":
+        return (), ""
+    if forced and forced != "native":
+        flag = f"-march={forced}"
+        err = _flag_error(cc, flag)
+        if err is not None:
+            raise UserError(f"HAMRGEN_MARCH={forced}: {cc} does not compile for that CPU ({err}); "
+                            "unset it, or set it to 'generic' or a CPU name the compiler knows "
+                            "(gcc: gcc --help=target)")
+        return (flag,), flag
+    target = _native_target(cc)
+    return (("-march=native",), f"native:{target}") if target else ((), "")
 
 
 def _cc() -> str:
@@ -69,13 +99,24 @@ def _cc() -> str:
 def cflags() -> tuple[str, ...]:
     """The flags every simulation library is compiled with: :data:`CFLAGS` and the CPU's."""
     cc = _cc()
-    return CFLAGS + (target_flags(cc) if shutil.which(cc) else ())
+    return CFLAGS + (target_flags(cc)[0] if shutil.which(cc) else ())
+
+
+def _cache_key(src: str, libs: tuple[str, ...]) -> str:
+    cc = _cc()
+    target = target_flags(cc)[1] if shutil.which(cc) else ""
+    return hashlib.sha256((src + " ".join(cflags() + libs) + target).encode()).hexdigest()[:16]
 
 
 def _batch_loop(fn: ca.Function) -> str:
     """C loop that evaluates ``fn`` on ``n`` rows of every (dense, vector) argument."""
     ins = [fn.size1_in(i) * fn.size2_in(i) for i in range(fn.n_in())]
     outs = [fn.size1_out(i) * fn.size2_out(i) for i in range(fn.n_out())]
+    if not fn.is_a("SXFunction"):
+        # an SX function keeps its intermediates in locals and never touches the work
+        # arrays below, so one library serves several threads (the whole robot's runs in
+        # parallel, its Python and native paths); an MX function would share them
+        raise ValueError(f"{fn.name()}: only SX functions are batched here (thread safety)")
     name = fn.name()
     params = ", ".join([f"const casadi_real* a{i}" for i in range(len(ins))]
                        + [f"casadi_real* r{j}" for j in range(len(outs))])
@@ -83,7 +124,8 @@ def _batch_loop(fn: ca.Function) -> str:
     sets += "".join(f"    res[{j}] = r{j} + {s} * i;\n" for j, s in enumerate(outs))
     return f"""
 /* Added by hamrgen.plant.compiled: evaluate {name} on n rows (row-major arrays),
-   each row an independent transmission. Returns 0 on success. Not reentrant. */
+   each row an independent transmission. Returns 0 on success. The work arrays are
+   never touched by an SX function's code (its intermediates are locals). */
 static casadi_real {name}_bw[{max(fn.sz_w(), 1)}];
 static casadi_int {name}_biw[{fn.sz_iw() + 1}];
 int {name}_batch(int n, {params}) {{
@@ -132,11 +174,6 @@ def compile_shared(src: str, out: Path, what: str = "the plant", libs: tuple[str
         proc = subprocess.run([cc, *cflags(), "-o", str(so_tmp), str(c_file), *libs],
                               capture_output=True, text=True)
         if proc.returncode != 0:
-            forced = os.environ.get("HAMRGEN_MARCH", "").strip()
-            if forced and "march" in proc.stderr:
-                raise UserError(f"HAMRGEN_MARCH={forced}: {cc} does not compile {what} for that "
-                                f"CPU ({proc.stderr.strip().splitlines()[0]}); unset it, or set "
-                                "it to 'generic' or a CPU name gcc knows (gcc --help=target)")
             raise RuntimeError(f"compiling {what} failed:\n{proc.stderr[-4000:]}")
         os.replace(so_tmp, out)  # atomic: concurrent processes never see a partial file
 
@@ -146,7 +183,7 @@ def load_cached(src: str, stem: str, what: str = "the plant", libs: tuple[str, .
     """The shared library of C source ``src`` (compiled with the extra arguments ``libs``),
     compiled once and cached under ``cache_dir()`` as ``<stem>_<hash>.so``, the hash of the
     source and the compiler arguments."""
-    key = hashlib.sha256((src + " ".join(cflags() + libs)).encode()).hexdigest()[:16]
+    key = _cache_key(src, libs)
     so = cache_dir() / f"{stem}_{key}.so"
     if not so.exists():
         compile_shared(src, so, what, libs=libs)

@@ -110,7 +110,10 @@ class _Substep:
         outs = outputs_function(N_EXT_STATES)
         # the native substeps' library holds these very functions (the same source, in the
         # same order): one compile of the ~12k lines serves both paths
-        native = _native(h_s)
+        try:
+            native = _native(h_s)
+        except RuntimeError:    # the MuJoCo-linked build failed: the Python path compiles its own
+            native = None
         self.lib = native if native is not None else load_batched([tick, pose, outs], "hamr_whole")
         # raw pointers (the caller passes .ctypes.data of C-contiguous float64 arrays): the
         # checked ndpointer conversion costs ~20 us a call, more than the substep itself

@@ -118,6 +118,8 @@ def twin_outputs(core, streams: list[tuple]) -> list[tuple[np.ndarray, np.ndarra
         plans.append((stepped, pending, ops[stepped] == OP_COMMAND, np.asarray(vm), np.asarray(v),
                       ref, enable, integral))
     steps = max(len(pl[0]) for pl in plans)
+    if steps == 0:      # nothing stepped: twin_output's empty arrays
+        return [(np.zeros((0, N_CHANNELS), np.uint16), np.zeros(0, np.uint8)) for _ in plans]
     twin = CoreTwin(core, n)
     twin.init()
     dac = np.zeros((steps, n, N_CHANNELS), np.uint16)
@@ -140,4 +142,6 @@ def twin_outputs(core, streams: list[tuple]) -> list[tuple[np.ndarray, np.ndarra
         dac[j] = twin.step(vm_j, v_j)
         tel.append(np.frombuffer(twin.telemetry().tobytes(), np.uint8).reshape(n, -1))
     tel_all = np.stack(tel)                                       # (steps, n, T)
-    return [(dac[:len(pl[0]), i].copy(), tel_all[:len(pl[0]), i].copy()) for i, pl in enumerate(plans)]
+    return [(dac[:len(pl[0]), i].copy(),
+             tel_all[:len(pl[0]), i].copy() if len(pl[0]) else np.zeros(0, np.uint8))
+            for i, pl in enumerate(plans)]
