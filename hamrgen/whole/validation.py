@@ -21,7 +21,7 @@ import math
 import queue
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable
 
@@ -154,15 +154,23 @@ def validate_whole(des, core, lib: Path, freqs_Hz=None, gaits=None,
     gspecs = [(end, RunSpec(g, f, seed=GROUND_SEED)) for end in robots for g in gaits for f in freqs]
     jobs = [(None, s) for s in long_specs + specs] + gspecs
 
+    windows: dict = {}      # a long run's windows, by its spec
+
     def one(job):
         end, spec = job
         try:
-            return run(des, spec, robot=robots.get(end), fw=(core, lib), allow_hard_stop=True,
-                       check_twin=False)
+            res = run(des, spec, robot=robots.get(end), fw=(core, lib), allow_hard_stop=True,
+                      check_twin=False)
         except (UnstableError, UserError) as exc:
             if end is None:
                 raise
             return str(exc).splitlines()[0]     # a ground-range run that stopped: reported
+        # what is read of a run's trajectory is read now (a long run's windows; the metrics
+        # are in res.metrics): the twin check needs its stream alone, and every run's arrays
+        # kept to the end were the build's peak memory
+        if end is None and spec.seconds:
+            windows[spec] = (_estimate_windows if spec.gait == "sine" else _running_windows)(res)
+        return replace(res, trajectory={})
 
     def done(i, job, res):
         end, spec = job
@@ -182,8 +190,9 @@ def validate_whole(des, core, lib: Path, freqs_Hz=None, gaits=None,
     checks = parallel_twin_check(core, [r.stream[1] for r in checked], lib, WORKERS)
     for res, (bad, first) in zip(checked, checks):
         res.metrics.update(bit_exact=bad == 0, mismatched_ticks=bad, first_mismatch=first)
-    long_doc = _long_run(long_res[0]) if long_res else None
-    running_docs = tuple(_long_running(r) for r in long_res[1:])
+    long_doc = _long_run(long_res[0], windows[long_specs[0]]) if long_res else None
+    running_docs = tuple(_long_running(r, windows[sp])
+                         for r, sp in zip(long_res[1:], long_specs[1:]))
     grouped = _grouped(results)
     ground_doc = None if rng is None else {
         **_ground(rng, grouped, ground_res),
@@ -293,7 +302,7 @@ def _window_starts(t: np.ndarray, f: float) -> list[float]:
             if s >= 0.2 and s + strides / f <= t[-1]]
 
 
-def _long_run(res) -> dict:
+def _estimate_windows(res) -> list[dict]:
     """Actuator and leg-tip E_est over the paper's 15 strides from 0.2 s (the short runs'
     settling), from mid-run and at the run's end (worst channel); windows that do not fit
     the run are left out."""
@@ -309,6 +318,13 @@ def _long_run(res) -> dict:
                                                          start, strides).max()), 2),
             "E_est_leg_tip_max": round(float(window_cycle_metric(tip_hat, tip, tip, t, f, start,
                                                                  strides).max()), 2)})
+    return windows
+
+
+def _long_run(res, windows: list[dict]) -> dict:
+    """The estimator experiment's long run: its ``windows`` (:func:`_estimate_windows`) and
+    checks."""
+    f = res.spec.freq_Hz
     m = res.metrics
     return {"gait": res.spec.gait, "freq_Hz": f, "seconds": res.spec.seconds,
             "ticks": m["ticks"], "bit_exact": m["bit_exact"],
@@ -316,7 +332,7 @@ def _long_run(res) -> dict:
             "hard_stop": m["hard_stop"], "tipped_over": m.get("tipped_over")}
 
 
-def _long_running(res) -> dict:
+def _running_windows(res) -> list[dict]:
     """The running robot over a long run: E_cont, E_track and the actuators' E_est (worst
     channel, named) over the paper's 15 strides from 0.2 s, from mid-run and at the run's
     end; windows that do not fit the run are left out."""
@@ -334,6 +350,12 @@ def _long_running(res) -> dict:
             w[f"{metric}_max"] = round(float(e.max()), 2)
             w[f"{metric}_channel"] = names[int(e.argmax())]
         windows.append(w)
+    return windows
+
+
+def _long_running(res, windows: list[dict]) -> dict:
+    """The running robot's long run: its ``windows`` (:func:`_running_windows`) and checks."""
+    f = res.spec.freq_Hz
     m = res.metrics
     return {"gait": res.spec.gait, "freq_Hz": f, "seconds": res.spec.seconds, "seed": res.spec.seed,
             "ticks": m["ticks"], "bit_exact": m["bit_exact"], "dac_in_range": m["dac_in_range"],
