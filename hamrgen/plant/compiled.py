@@ -96,16 +96,20 @@ def _cc() -> str:
     return os.environ.get("CC", "cc")
 
 
+def _target() -> tuple[tuple[str, ...], str]:
+    cc = _cc()
+    return target_flags(cc) if shutil.which(cc) else ((), "")
+
+
 def cflags() -> tuple[str, ...]:
     """The flags every simulation library is compiled with: :data:`CFLAGS` and the CPU's."""
-    cc = _cc()
-    return CFLAGS + (target_flags(cc)[0] if shutil.which(cc) else ())
+    return CFLAGS + _target()[0]
 
 
 def _cache_key(src: str, libs: tuple[str, ...]) -> str:
-    cc = _cc()
-    target = target_flags(cc)[1] if shutil.which(cc) else ""
-    return hashlib.sha256((src + " ".join(cflags() + libs) + target).encode()).hexdigest()[:16]
+    flags, target = _target()
+    text = src + " ".join(CFLAGS + flags + libs) + target
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def _batch_loop(fn: ca.Function) -> str:

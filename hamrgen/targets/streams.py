@@ -120,8 +120,7 @@ def twin_outputs(core, streams: list[tuple]) -> list[tuple[np.ndarray, np.ndarra
     steps = max(len(pl[0]) for pl in plans)
     if steps == 0:      # nothing stepped: twin_output's empty arrays
         return [(np.zeros((0, N_CHANNELS), np.uint16), np.zeros(0, np.uint8)) for _ in plans]
-    twin = CoreTwin(core, n)
-    twin.init()
+    twin = CoreTwin(core, n)     # each instance from init
     dac = np.zeros((steps, n, N_CHANNELS), np.uint16)
     tel: list[np.ndarray] = []
     vm_j = np.zeros((n, N_CHANNELS), np.int64)
